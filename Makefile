@@ -1,0 +1,32 @@
+# lipcal: the two commands of the README are `make demo` and `make test`.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.lipcal-installed
+OUT    ?= demo_out
+
+.PHONY: install demo test clean
+
+$(STAMP): setup.cfg pyproject.toml
+	bash tools/install_system_deps.sh
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# The main job on the bundled sample data.
+demo: install
+	mkdir -p $(OUT)
+	$(BIN)/lipcal --version
+	$(BIN)/lipcal profile show
+	$(BIN)/lipcal model --rate 117
+	$(BIN)/lipcal model --rate 286
+
+# The whole test suite.
+test: install
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache
