@@ -221,9 +221,16 @@ def _schema_error(data):
     import jsonschema
 
     err = jsonschema.exceptions.best_match(errors)
-    # Descend into oneOf/anyOf to name the deepest field.
+    # Descend into oneOf/anyOf to name the deepest field; a oneOf over force models is
+    # discriminated by its "model" field, so report the errors of the branch that was meant.
     while err.context:
-        err = jsonschema.exceptions.best_match(err.context)
+        inst = err.instance
+        meant = None
+        if err.validator == "oneOf" and isinstance(inst, dict) and "model" in inst:
+            for i, branch in enumerate(err.validator_value):
+                if branch.get("properties", {}).get("model", {}).get("const") == inst["model"]:
+                    meant = [e for e in err.context if e.schema_path and e.schema_path[0] == i]
+        err = jsonschema.exceptions.best_match(meant or err.context)
     where = _path(err.absolute_path)
     message = err.message
     if err.validator == "required":

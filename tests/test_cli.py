@@ -1,0 +1,81 @@
+"""The command line as a user runs it: exit codes, one-line errors, no tracebacks."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lipcal.cli import main
+from lipcal.profile import default_profile
+
+
+def run(*args):
+    proc = subprocess.run([sys.executable, "-m", "lipcal", *args], capture_output=True, text=True, timeout=120)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_version():
+    code, out, _ = run("--version")
+    assert code == 0 and out.startswith("lipcal ")
+
+
+def test_profile_check_valid(tmp_path):
+    path = tmp_path / "p.json"
+    path.write_text(default_profile().to_json())
+    assert main(["profile", "check", str(path)]) == 0
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("", "empty"),
+    ('{"format": "lipcal-profile", "version": 3}', "upgrade"),
+    ('{"format": "lipcal-profile"', "not valid JSON"),
+])
+def test_profile_check_invalid_is_one_line_exit_2(tmp_path, content, needle):
+    path = tmp_path / "p.json"
+    path.write_text(content)
+    code, out, err = run("profile", "check", str(path))
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_profile_check_names_field(tmp_path):
+    d = default_profile().to_dict()
+    d["regions"]["lower_lip"]["xi"]["mean"] = 1.4
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(d))
+    code, _, err = run("profile", "check", str(path))
+    assert code == 2 and "regions.lower_lip.xi.mean" in err
+
+
+def test_model_calculator_round_trip(capsys):
+    assert main(["model", "--rate", "150", "--displacement", "6", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    v = out["v_mm_s"]
+    assert main(["model", "--rate", "150", "--speed", str(v), "--json"]) == 0
+    back = json.loads(capsys.readouterr().out)
+    assert back["s_mm"] == pytest.approx(6.0, rel=1e-9)
+    assert back["contraction_time_T4_s"] == pytest.approx(6.0 / v, rel=1e-9)  # eq. 7: T/4 = s/v
+    assert back["rise_time_exact_s"] > back["contraction_time_T4_s"]
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["model", "--rate", "117", "--speed", "500"], "eq. 12"),
+    (["model", "--rate", "900"], "valid range"),
+    (["model", "--xi", "1.5", "--rate", "190"], "xi"),
+    (["model", "--region", "nose"], "no region"),
+    (["model", "--profile", "/nonexistent/p.json"], "does not exist"),
+])
+def test_model_user_errors_exit_2(args, needle):
+    code, _, err = run(*args)
+    assert code == 2, err
+    assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_import_lipcal_is_light():
+    # `import lipcal` (and the model/profile core) must never import torch, kornia or matplotlib.
+    code = ("import sys, lipcal, lipcal.viscoelastic, lipcal.profile, lipcal.cli; "
+            "bad = [m for m in ('torch', 'kornia', 'matplotlib') if m in sys.modules]; print(bad)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
