@@ -1,0 +1,425 @@
+"""Finding the face and the lips in a frame, with nothing to download.
+
+The face box comes from OpenCV's bundled Haar frontal-face cascade
+(``cv2.data.haarcascades``). Inside the lower part of the box the lips are
+segmented by colour: the pseudo-hue ``R / (R + G)`` is higher on the lips than
+on the skin around them (Hulbert & Poggio 1998), so an Otsu threshold of it,
+the connected component nearest the mouth's expected place, and the dark
+mouth opening inside that component give the lip contour. Six points are read
+off the contour (:data:`POINT_NAMES`): the two corners (the component's
+extreme columns), and on the column midway between the corners the outer edge
+of the upper lip, the inner edges of the upper and lower lip (the top and
+bottom of the dark opening, or the dark seam between closed lips) and the outer
+edge of the lower lip.
+
+Detection gives the points to a pixel or so; the tracker
+(:mod:`lipcal.flow`, :mod:`lipcal.track`) refines and follows them. Where
+detection fails -- a face in profile, a beard, unusual lighting -- the six
+points of frame 0 can be given by hand (:func:`load_points`).
+
+The ``--init`` JSON format
+--------------------------
+An object with the frame the points belong to (only 0 is accepted for now) and
+the six points in image pixels (x right, y down, as displayed)::
+
+    {"frame": 0,
+     "points": {"left_corner": [261.0, 300.5], "right_corner": [379.0, 300.0],
+                "upper_outer": [320.0, 285.0], "upper_inner": [320.0, 299.0],
+                "lower_inner": [320.0, 301.0], "lower_outer": [320.0, 318.0]}}
+
+A list of six ``[x, y]`` pairs in :data:`POINT_NAMES` order is accepted for
+``"points"`` too. ``left_corner`` is the corner on the image's left.
+
+Examples
+--------
+>>> import numpy as np
+>>> from lipcal.face import lip_points_from_mask
+>>> mask = np.zeros((60, 100), bool)
+>>> mask[20:27, 20:81] = True          # upper lip
+>>> mask[29:38, 20:81] = True          # lower lip, a 2-pixel opening between
+>>> opening = np.zeros_like(mask)
+>>> opening[27:29, 22:79] = True
+>>> pts = lip_points_from_mask(mask | opening, opening)
+>>> [tuple(round(float(v), 1) for v in p) for p in pts]
+[(20.0, 28.6), (80.0, 28.6), (50.0, 19.5), (50.0, 26.5), (50.0, 28.5), (50.0, 37.5)]
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import NoFaceFoundError, ParameterError
+
+__all__ = [
+    "POINT_NAMES",
+    "FaceBox",
+    "LipDetection",
+    "detect_faces",
+    "find_lips",
+    "lip_points_from_mask",
+    "load_points",
+    "save_points",
+    "validate_points",
+]
+
+POINT_NAMES = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
+
+
+@dataclass(frozen=True)
+class FaceBox:
+    """A face's bounding box in image pixels (x, y: top-left corner)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+
+    @property
+    def center(self):
+        return np.array([self.x + self.w / 2.0, self.y + self.h / 2.0])
+
+
+@dataclass(frozen=True)
+class LipDetection:
+    """The lips found in one frame.
+
+    Attributes
+    ----------
+    points : ndarray, shape (6, 2)
+        The six lip points in :data:`POINT_NAMES` order (image px).
+    face : FaceBox
+        The face box the lips were searched in.
+    score : float
+        In [0, 1]: how clearly the lips stand out from the skin (Fisher
+        separation of the pseudo-hue, squashed to [0, 1]) times a shape plausibility.
+    mask : ndarray of bool
+        The lip+opening mask in the coordinates of ``roi``.
+    roi : tuple of int
+        ``(x0, y0, x1, y1)`` of the searched region.
+    """
+
+    points: np.ndarray
+    face: FaceBox
+    score: float
+    mask: np.ndarray
+    roi: tuple
+
+
+# ------------------------------------------------------------------ points
+def validate_points(points, *, shape=None, name="points"):
+    """Check six finite lip points (and that they lie inside an image of ``shape``).
+
+    Returns the points as a float64 ``(6, 2)`` array.
+
+    Raises
+    ------
+    ParameterError
+        Wrong shape, non-finite values, points outside the image, or corners not
+        left/right of each other.
+    """
+    try:
+        p = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be six [x, y] pairs of numbers") from None
+    if p.shape != (6, 2):
+        raise ParameterError(f"{name} must be six [x, y] pairs ({', '.join(POINT_NAMES)}), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ParameterError(f"{name} must be finite numbers")
+    if shape is not None:
+        h, w = shape[:2]
+        if np.any(p < 0) or np.any(p[:, 0] > w - 1) or np.any(p[:, 1] > h - 1):
+            raise ParameterError(f"{name} lie outside the {w}x{h} frame; give image pixels (x right, y down)")
+    if p[0, 0] >= p[1, 0]:
+        raise ParameterError(f"{name}: left_corner (x={p[0, 0]:g}) must be left of right_corner (x={p[1, 0]:g})")
+    return p
+
+
+def load_points(path):
+    """Read six lip points of frame 0 from a JSON file (format in the module docs).
+
+    Raises
+    ------
+    ParameterError
+        Missing file, bad JSON, a frame other than 0, or bad points.
+    """
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ParameterError(f"{path}: no such points file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"{path}: not a JSON points file ({exc})") from None
+    if isinstance(data, dict):
+        frame = data.get("frame", 0)
+        if frame != 0:
+            raise ParameterError(f"{path}: points must be for frame 0, got frame {frame!r}")
+        pts = data.get("points")
+    else:
+        pts = data
+    if isinstance(pts, dict):
+        missing = [n for n in POINT_NAMES if n not in pts]
+        if missing:
+            raise ParameterError(f"{path}: points lack {', '.join(missing)}")
+        pts = [pts[n] for n in POINT_NAMES]
+    if pts is None:
+        raise ParameterError(f'{path}: no "points" in the file')
+    return validate_points(pts, name=f"{path}: points")
+
+
+def save_points(points, path):
+    """Write six lip points as an ``--init`` JSON file (atomically)."""
+    from .profile import atomic_write_bytes
+
+    p = validate_points(points)
+    data = {"frame": 0, "points": {n: [float(x), float(y)] for n, (x, y) in zip(POINT_NAMES, p)}}
+    atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode("utf-8"))
+
+
+# -------------------------------------------------------------------- face
+_CASCADE = None
+
+
+def _cascade():
+    global _CASCADE
+    if _CASCADE is None:
+        import cv2
+
+        path = Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"
+        cascade = cv2.CascadeClassifier(str(path))
+        if cascade.empty():  # pragma: no cover - a broken OpenCV install
+            raise NoFaceFoundError(f"OpenCV's face cascade {path} could not be loaded; reinstall "
+                                   "opencv-contrib-python-headless or give --init points.json")
+        _CASCADE = cascade
+    return _CASCADE
+
+
+def detect_faces(image, *, min_size=24):
+    """Frontal faces in an image, largest first (OpenCV's Haar cascade).
+
+    Parameters
+    ----------
+    image : ndarray, (h, w, 3) BGR or (h, w) gray, uint8
+    min_size : int, optional
+        Smallest face side searched (px).
+
+    Returns
+    -------
+    list of FaceBox
+    """
+    import cv2
+
+    img = np.asarray(image)
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
+    gray = cv2.equalizeHist(np.ascontiguousarray(gray, dtype=np.uint8))
+    found = _cascade().detectMultiScale(gray, scaleFactor=1.1, minNeighbors=4,
+                                        minSize=(int(min_size), int(min_size)))
+    boxes = [FaceBox(float(x), float(y), float(w), float(h)) for x, y, w, h in found]
+    return sorted(boxes, key=lambda b: -b.w * b.h)
+
+
+# -------------------------------------------------------------------- lips
+def _largest_run(flags):
+    """(start, stop) of the longest run of True in a 1-D bool array, or None."""
+    best, start = None, None
+    for i, f in enumerate(list(flags) + [False]):
+        if f and start is None:
+            start = i
+        elif not f and start is not None:
+            if best is None or i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    return best
+
+
+def lip_points_from_mask(mask, opening, *, gray=None):
+    """The six lip points from a lip mask and the mouth opening inside it.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, (h, w)
+        Lips together with the opening between them (one blob).
+    opening : ndarray of bool, (h, w)
+        The dark opening between the lips (may be empty: lips closed).
+    gray : ndarray, (h, w), optional
+        Luma, used to find the seam of closed lips (its darkest row on the middle
+        column); without it the seam is the middle of the mouth.
+
+    Returns
+    -------
+    ndarray, shape (6, 2)
+        Points in :data:`POINT_NAMES` order, in the mask's pixel coordinates.
+        Edges lie half a pixel outside the last pixel of a region (the boundary
+        between pixels), corners at the centre of the extreme column.
+
+    Raises
+    ------
+    NoFaceFoundError
+        The mask is empty.
+    """
+    mask = np.asarray(mask, bool)
+    opening = np.asarray(opening, bool) & mask
+    cols = np.nonzero(mask.any(axis=0))[0]
+    if cols.size == 0:
+        raise NoFaceFoundError("no lip pixels in the mask")
+    x0, x1 = int(cols[0]), int(cols[-1])
+
+    def corner(x):
+        ys = np.nonzero(mask[:, x])[0]
+        return np.array([float(x), float(ys.mean())])
+
+    left, right = corner(x0), corner(x1)
+    xm = int(round((x0 + x1) / 2.0))
+    band = range(max(0, xm - 1), min(mask.shape[1], xm + 2))
+    tops, bottoms, itops, ibots, seams = [], [], [], [], []
+    for x in band:
+        ys = np.nonzero(mask[:, x])[0]
+        if ys.size == 0:
+            continue
+        tops.append(ys[0] - 0.5)
+        bottoms.append(ys[-1] + 0.5)
+        run = _largest_run(opening[:, x])
+        if run is not None:
+            itops.append(run[0] - 0.5)
+            ibots.append(run[1] - 0.5)
+        elif gray is not None:
+            col = np.asarray(gray, np.float64)[ys[0]:ys[-1] + 1, x]
+            inner = col[1:-1] if col.size > 4 else col
+            seams.append(ys[0] + (1 if col.size > 4 else 0) + float(np.argmin(inner)))
+        else:
+            seams.append((ys[0] + ys[-1]) / 2.0)
+    if not tops:
+        raise NoFaceFoundError("the lip mask has no middle column")
+    if itops and len(itops) >= len(seams):
+        ui, li = float(np.median(itops)), float(np.median(ibots))
+    else:
+        ui = li = float(np.median(seams))
+    return np.array([left, right,
+                     [float(xm), float(np.median(tops))], [float(xm), ui],
+                     [float(xm), li], [float(xm), float(np.median(bottoms))]])
+
+
+def _pseudo_hue(bgr):
+    b = bgr.astype(np.float32)
+    return b[..., 2] / (b[..., 2] + b[..., 1] + 1.0)
+
+
+def _lip_roi(face, shape):
+    h, w = shape[:2]
+    x0 = int(max(0, face.x + 0.15 * face.w))
+    x1 = int(min(w, face.x + 0.85 * face.w))
+    y0 = int(max(0, face.y + 0.6 * face.h))
+    y1 = int(min(h, face.y + 1.02 * face.h))
+    return x0, y0, x1, y1
+
+
+# Thresholds tried on the pseudo-hue (percentiles of the search region): the lips
+# cover roughly 5-35% of it, depending on the face box and how open the mouth is.
+_PERCENTILES = (65, 70, 75, 80, 85, 90, 93)
+
+
+def _segment_lips(bgr, face, roi):
+    """Lip mask (lips + opening), opening mask, luma and a score inside ``roi``.
+
+    Tries several thresholds of the pseudo-hue; for each, the connected component
+    that is wide, central and lies about where a mouth is; keeps the one that is
+    most separated from the skin around it (Fisher ratio of the pseudo-hue).
+    """
+    import cv2
+
+    x0, y0, x1, y1 = roi
+    patch = bgr[y0:y1, x0:x1]
+    if patch.shape[0] < 8 or patch.shape[1] < 12:
+        return None
+    hue = cv2.GaussianBlur(_pseudo_hue(patch), (0, 0), max(0.7, face.w / 120.0))
+    gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
+    ph, pw = hue.shape
+    cx_face = face.x + face.w / 2.0 - x0
+    best = None
+    for q in _PERCENTILES:
+        thr = np.percentile(hue, q)
+        lip = (hue > thr).astype(np.uint8)
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(lip, connectivity=8)
+        for k in range(1, n):
+            x, y, bw, bh, area = stats[k]
+            if bw < 0.15 * face.w or bw > 0.75 * face.w or area < 12 or bh < 3:
+                continue
+            off = abs(cents[k][0] - cx_face) / face.w
+            if off > 0.15 or bh > 1.2 * bw:
+                continue
+            comp = labels == k
+            kk = max(3, int(round(bh * 0.5)) | 1)
+            closed = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_CLOSE,
+                                      cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk)))
+            contours, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            contour = max(contours, key=cv2.contourArea)
+            filled = np.zeros((ph, pw), np.uint8)
+            cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
+            filled = filled.astype(bool) | comp
+            ring = cv2.dilate(filled.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) & ~filled
+            if ring.sum() < 8:
+                continue
+            a, b = hue[comp], hue[ring]
+            if a.mean() <= b.mean():
+                continue
+            fisher = (a.mean() - b.mean()) ** 2 / (a.var() + b.var() + 1e-12)
+            score = float(1.0 - np.exp(-fisher)) * (1.0 - off)
+            if best is None or score > best[0]:
+                best = (score, filled, comp)
+    if best is None:
+        return None
+    score, filled, comp = best
+    lip_gray = gray[comp]
+    inside = filled & ~comp
+    opening = inside & (gray < np.median(lip_gray))
+    return filled, opening, gray, score
+
+
+def find_lips(image, *, face=None, min_score=0.3):
+    """Find the six lip points in one frame.
+
+    Parameters
+    ----------
+    image : ndarray, (h, w, 3) uint8 BGR
+    face : FaceBox, optional
+        Where the face is; found with :func:`detect_faces` when omitted.
+    min_score : float, optional
+        Smallest :attr:`LipDetection.score` accepted.
+
+    Returns
+    -------
+    LipDetection
+
+    Raises
+    ------
+    NoFaceFoundError
+        No face, or no lips inside it that stand out from the skin.
+    ParameterError
+        Not a colour image.
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ParameterError(f"find_lips needs an (h, w, 3) uint8 BGR image, got {img.shape} {img.dtype}")
+    faces = [face] if face is not None else detect_faces(img)
+    if not faces:
+        raise NoFaceFoundError("no frontal face in the frame; give the six lip points with --init points.json")
+    best = None
+    for box in faces[:3]:
+        roi = _lip_roi(box, img.shape)
+        seg = _segment_lips(img, box, roi)
+        if seg is None:
+            continue
+        filled, opening, gray, score = seg
+        if best is None or score > best[0]:
+            best = (score, box, roi, filled, opening, gray)
+    if best is None or best[0] < min_score:
+        got = "" if best is None else f" (best lip score {best[0]:.2f} < {min_score:g})"
+        raise NoFaceFoundError(f"a face but no clear lips in the frame{got}; give the six lip points "
+                               "with --init points.json")
+    score, box, roi, filled, opening, gray = best
+    pts = lip_points_from_mask(filled, opening, gray=gray)
+    pts = pts + np.array([roi[0], roi[1]], dtype=np.float64)
+    return LipDetection(points=pts, face=box, score=float(score), mask=filled, roi=tuple(int(v) for v in roi))
