@@ -1,0 +1,23 @@
+"""The bundled synthesizer: Mandarin text + speech rate + speaker profile -> lip animation.
+
+The stages read as a pipeline: :mod:`~lipcal.synth.text` (characters or pinyin
+to syllables), :mod:`~lipcal.synth.visemes` (lip targets of initials and
+finals), :mod:`~lipcal.synth.timing` (when each syllable is spoken),
+:mod:`~lipcal.synth.coarticulation` (context-dependent targets),
+:mod:`~lipcal.synth.dynamics` (the profile's second-order lip dynamics, giving
+an :class:`~lipcal.synth.animation.Animation`) and
+:mod:`~lipcal.synth.export` (curves for other tools). Importing this package is
+light: no video or plotting library is imported until a function needs it.
+
+Examples
+--------
+>>> from lipcal.synth import animate
+>>> anim = animate("中国科大", rate=190)
+>>> len(anim.syllables), anim.fps
+(4, 30.0)
+"""
+
+from .animation import Animation, GestureTruth, RegionTruth, SyllableTiming
+from .dynamics import animate
+
+__all__ = ["animate", "Animation", "GestureTruth", "RegionTruth", "SyllableTiming"]
