@@ -1,0 +1,754 @@
+r"""Identify a lip region's second-order dynamics from its gesture trajectories.
+
+Each lip region obeys (MODEL.md, eqs. 4-5)
+
+.. math:: \ddot x = -\omega_n^2 x - 2\xi\omega_n \dot x + \omega_n^2 u(t)
+
+with ``u`` a piecewise-constant target. System identification reads
+``(xi, wn)`` off the trajectories, which the endpoints ``(s, v)`` alone cannot
+give (MODEL.md, "Identifiability"). Trajectories are pooled as a **list** (one
+per gesture, or one per stretch of speech with its target switch times), never
+stitched into one series: one decaying trajectory identifies only the
+linearisation, and stitching invents jumps.
+
+Four estimators are offered (``method``):
+
+``"step"`` (the default)
+    Direct least squares on the analytic solution. On each trajectory the
+    response is the general solution for a constant target plus one step
+    response (eq. 5) per target switch inside it,
+    ``x = u0 + e^{-sigma t}(a cos wd t + b sin wd t) + sum_k d_k g(t - tau_k)``,
+    which is linear in ``(u0, a, b, d_k)`` given ``(xi, wn)``; the linear part is
+    solved exactly and ``(xi, wn)`` (and, if asked, small shifts of the switch
+    times) by nonlinear least squares over the pooled residuals (variable
+    projection). The target steps ``d_k`` come out too: they are the gestures'
+    ``s``. Standard errors from the Gauss-Newton covariance of all parameters.
+``"discrete"``
+    :class:`pysindy.DiscreteSINDy` on the exact zero-order-hold map
+    ``x[k+1] = a1 x[k] + a2 x[k-1] + c_j``, mapped to continuous time by the
+    matrix logarithm of the companion matrix.
+``"weak"``
+    Weak-form SINDy: the equation integrated against compactly supported test
+    functions (``int phi'' x = c_x int phi x - c_v int phi' x + c_j int phi``, by
+    parts, so no derivative of the data is taken), solved with pysindy's STLSQ.
+``"finite_difference"``
+    Continuous-time :class:`pysindy.SINDy` with ``x'`` and ``x''`` from finite
+    differences.
+
+Every SINDy variant gets one constant per constant-target window (the target
+differs from gesture to gesture), passed to pysindy as control inputs.
+
+What was chosen, and why (measured)
+-----------------------------------
+``python tools/bench_fit.py --methods --reps 10 --noise N`` (40 gestures of 0.3 s
+each from a moving start, ``xi = 0.35``, ``wn = 40 rad/s``, targets 2-8 mm, seed 0;
+median relative error of ``wn`` with its rms in brackets, median absolute error
+of ``xi``, over 10 repetitions):
+
+================= ============== ======= ============== =======
+noise 0.05 mm     wn, 30 fps     xi      wn, 60 fps     xi
+================= ============== ======= ============== =======
+finite_difference -40.8% (40.9%) 0.006   -15.4% (15.3%) 0.052
+discrete          +0.2% (0.2%)   0.001   +0.8% (0.9%)   0.008
+weak              -6.4% (6.5%)   0.002   -0.4% (0.4%)   0.001
+step              +0.1% (0.2%)   0.001   +0.0% (0.1%)   0.001
+================= ============== ======= ============== =======
+
+================= ============== ======= ============== =======
+noise 0.2 mm      wn, 30 fps     xi      wn, 60 fps     xi
+================= ============== ======= ============== =======
+finite_difference -42.0% (41.9%) 0.018   -16.5% (16.2%) 0.078
+discrete          +2.5% (2.3%)   0.011   +13.4% (13.4%) 0.108
+weak              -6.0% (6.1%)   0.010   -0.4% (0.6%)   0.006
+step              +0.3% (0.7%)   0.004   +0.0% (0.4%)   0.002
+================= ============== ======= ============== =======
+
+Finite differences lose ``wn`` at 30 fps as the issue warned (about five
+frames per period); the discrete map is unbiased without noise, but least
+squares on noisy regressors (errors in variables) biases it as the noise grows,
+and more so at 60 fps where consecutive samples differ less; the weak form needs
+test functions several samples wide, which 30 fps gestures barely hold (-6%);
+the analytic step response is unbiased and has the smallest spread at both
+rates, and alone handles target switches inside a trajectory (fast speech, where
+gestures overlap). ``"step"`` is therefore the default and what ``lipcal fit``
+uses; the SINDy equations are still reported, and the library comparison
+(:func:`compare_libraries`) uses the discrete map.
+
+Linear against cubic stiffness
+------------------------------
+:func:`compare_libraries` fits the discrete map with and without a cubic
+stiffness term ``x^3`` (displacement from rest: the nonlinearity of eq. 10;
+Kirkham 2025 found about a third of real gestures need one) and compares them
+by BIC and by held-out one-step error over folds of whole trajectories. The
+cubic library is chosen only when both say so.
+
+Examples
+--------
+>>> import numpy as np
+>>> t = np.arange(0, 0.4, 1 / 30)
+>>> x = piecewise_response(t, xi=0.3, wn=40.0, switch_times=[0.0, 0.2], targets=[5.0, 1.0])
+>>> ident = LipDynamicsIdentifier().fit([Trajectory(t, x, switches=(0.2,))])
+>>> round(ident.wn_, 3), round(ident.xi_, 3)
+(40.0, 0.3)
+>>> [round(float(d), 3) for d in ident.steps_[0]]
+[-4.0]
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg, optimize
+
+from . import viscoelastic as ve
+from .errors import NotEnoughDataError, NotFittedError, ParameterError
+
+__all__ = [
+    "METHODS",
+    "Trajectory",
+    "piecewise_response",
+    "LipDynamicsIdentifier",
+    "LibraryComparison",
+    "compare_libraries",
+]
+
+METHODS = ("step", "discrete", "weak", "finite_difference")
+_LIBRARIES = ("linear", "cubic")
+
+
+# ----------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Trajectory:
+    """One trajectory of one lip region.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times (s), increasing.
+    x : ndarray, shape (n,)
+        Displacement from rest (mm).
+    switches : tuple of float
+        Times inside ``(t[0], t[-1])`` where the target changes (s). Empty for
+        one gesture whose target is constant over the window.
+    mask : ndarray of bool, shape (n,), optional
+        Samples to use (e.g. False where the lips are pressed together and the
+        visible position is not the dynamics' state).
+    label : object
+        Anything that identifies the trajectory (a gesture index).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    switches: tuple = ()
+    mask: np.ndarray | None = None
+    label: object = None
+
+    def __post_init__(self):
+        t = np.asarray(self.t, dtype=float)
+        x = np.asarray(self.x, dtype=float)
+        if t.ndim != 1 or x.shape != t.shape:
+            raise ParameterError(f"a trajectory needs t and x of the same 1-D shape, got {t.shape} and {x.shape}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+            raise ParameterError("a trajectory's t and x must be finite numbers")
+        if t.size > 1 and np.any(np.diff(t) <= 0):
+            raise ParameterError("a trajectory's times must be strictly increasing")
+        sw = tuple(float(s) for s in self.switches)
+        if any(not np.isfinite(s) for s in sw) or list(sw) != sorted(sw):
+            raise ParameterError(f"switch times must be finite and increasing, got {self.switches!r}")
+        mask = None
+        if self.mask is not None:
+            mask = np.asarray(self.mask, dtype=bool)
+            if mask.shape != t.shape:
+                raise ParameterError("a trajectory's mask must have the shape of t")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "switches", sw)
+        object.__setattr__(self, "mask", mask)
+
+    @property
+    def used(self):
+        """Boolean array of the samples that enter the fit."""
+        return np.ones(self.t.size, bool) if self.mask is None else self.mask
+
+    def windows(self):
+        """Index slices of the constant-target windows between switches."""
+        edges = np.searchsorted(self.t, self.switches, side="left")
+        bounds = [0, *edges.tolist(), self.t.size]
+        return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _as_trajectories(trajectories):
+    if isinstance(trajectories, Trajectory):
+        trajectories = [trajectories]
+    out = []
+    for item in trajectories:
+        if isinstance(item, Trajectory):
+            out.append(item)
+        else:
+            try:
+                t, x = item
+            except (TypeError, ValueError):
+                raise ParameterError("trajectories must be Trajectory objects or (t, x) pairs") from None
+            out.append(Trajectory(t, x))
+    if not out:
+        raise NotEnoughDataError("no trajectories to identify from; give at least one gesture",
+                                 found=0, needed=1)
+    return out
+
+
+# -------------------------------------------------------------- forward model
+def piecewise_response(t, *, xi, wn, switch_times, targets, x0=0.0, v0=0.0):
+    """Exact response to piecewise-constant targets (superposed eq. 5 step responses).
+
+    Parameters
+    ----------
+    t : array_like
+        Times (s).
+    xi, wn : float
+        Damping ratio and natural frequency (rad/s).
+    switch_times : sequence of float
+        Times at which the target takes each value of ``targets``; the first is
+        the start of the motion (state ``x0``, ``v0`` there).
+    targets : sequence of float
+        Target after each switch (mm).
+    x0, v0 : float
+        Displacement (mm) and speed (mm/s) at ``switch_times[0]``.
+
+    Returns
+    -------
+    ndarray
+        Displacement (mm); ``x0`` before the first switch.
+
+    Examples
+    --------
+    >>> round(float(piecewise_response([10.0], xi=0.3, wn=40, switch_times=[0, 1], targets=[2, 5])[0]), 6)
+    5.0
+    """
+    t = np.asarray(t, dtype=float)
+    sw = np.asarray(switch_times, dtype=float)
+    u = np.asarray(targets, dtype=float)
+    if sw.ndim != 1 or sw.shape != u.shape or sw.size == 0:
+        raise ParameterError("switch_times and targets must be non-empty sequences of the same length")
+    sigma = xi * wn
+    wd = ve.damped_frequency(xi=xi, wn=wn)
+    tau = np.maximum(t - sw[0], 0.0)
+    # free response from (x0, v0) around target 0
+    e = np.exp(-sigma * tau)
+    x = (x0 * e * (np.cos(wd * tau) + sigma / wd * np.sin(wd * tau))
+         + v0 * e * np.sin(wd * tau) / wd)
+    previous = 0.0
+    for s, target in zip(sw, u):
+        x = x + ve.step_response(t - s, xi=xi, wn=wn, final=target - previous)
+        previous = target
+    return np.where(t < sw[0], x0, x)
+
+
+# ----------------------------------------------------------- step (VarPro)
+def _unit_step(tau, sigma, wd):
+    """Unit step response at times ``tau`` (0 for tau <= 0), from sigma = xi wn and wd."""
+    tt = np.maximum(tau, 0.0)
+    e = np.exp(-sigma * tt)
+    return np.where(tau > 0, 1.0 - e * (np.cos(wd * tt) + sigma / wd * np.sin(wd * tt)), 0.0)
+
+
+def _design(traj, sigma, wd, switches):
+    tau = traj.t - traj.t[0]
+    e = np.exp(-sigma * tau)
+    cols = [np.ones_like(tau), e * np.cos(wd * tau), e * np.sin(wd * tau)]
+    cols += [_unit_step(traj.t - s, sigma, wd) for s in switches]
+    return np.column_stack(cols)
+
+
+@dataclass
+class _StepProblem:
+    trajs: list
+    max_shift: float
+    refine: bool
+
+    def __post_init__(self):
+        self.n_shift = sum(len(tr.switches) for tr in self.trajs) if self.refine else 0
+
+    def split(self, p):
+        sigma, wd = np.exp(p[0]), np.exp(p[1])
+        shifts = p[2:]
+        out, i = [], 0
+        for tr in self.trajs:
+            k = len(tr.switches)
+            if self.refine:
+                out.append(np.asarray(tr.switches) + shifts[i:i + k])
+                i += k
+            else:
+                out.append(np.asarray(tr.switches))
+        return sigma, wd, out
+
+    def solve_linear(self, p):
+        sigma, wd, switches = self.split(p)
+        coefs, resid = [], []
+        for tr, sw in zip(self.trajs, switches):
+            A = _design(tr, sigma, wd, sw)
+            m = tr.used
+            c, *_ = np.linalg.lstsq(A[m], tr.x[m], rcond=None)
+            coefs.append(c)
+            resid.append((A @ c - tr.x)[m])
+        return coefs, np.concatenate(resid)
+
+    def residuals(self, p):
+        return self.solve_linear(p)[1]
+
+    def full_prediction(self, q, n_lin):
+        """Prediction of every used sample from nonlinear params q and all linear coefs."""
+        p, lin = q[: 2 + self.n_shift], q[2 + self.n_shift:]
+        sigma, wd, switches = self.split(p)
+        out, i = [], 0
+        for tr, sw, k in zip(self.trajs, switches, n_lin):
+            A = _design(tr, sigma, wd, sw)
+            out.append((A @ lin[i:i + k])[tr.used])
+            i += k
+        return np.concatenate(out)
+
+
+def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds):
+    n_used = sum(int(tr.used.sum()) for tr in trajs)
+    n_lin = [3 + len(tr.switches) for tr in trajs]
+    n_par = 2 + sum(n_lin) + (sum(len(tr.switches) for tr in trajs) if refine_switches else 0)
+    if n_used <= n_par:
+        raise NotEnoughDataError(
+            f"{n_used} samples cannot identify {n_par} parameters; give more or longer gesture trajectories",
+            found=n_used, needed=n_par + 1)
+    prob = _StepProblem(trajs, max_shift, refine_switches)
+    lo_wn, hi_wn = wn_bounds
+    # Sampled at interval dt, a damped frequency wd and its alias 2 pi / dt - wd fit equally
+    # well; only wd below the Nyquist frequency pi / dt is identifiable.
+    dt = max(float(np.median(np.diff(tr.t))) for tr in trajs if tr.t.size > 1)
+    hi_wd = min(hi_wn, 0.98 * np.pi / dt)
+    # coarse grid over (wn, xi), then refine
+    best = None
+    for wn in np.geomspace(lo_wn, hi_wn, 28):
+        for xi in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9):
+            if wn * np.sqrt(1 - xi**2) >= hi_wd:
+                continue
+            p = np.r_[np.log(xi * wn), np.log(wn * np.sqrt(1 - xi**2)), np.zeros(prob.n_shift)]
+            cost = float(np.sum(prob.residuals(p) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, p)
+    p0 = best[1]
+    lb = np.r_[np.log(0.01 * lo_wn), np.log(0.1 * lo_wn), -max_shift * np.ones(prob.n_shift)]
+    ub = np.r_[np.log(hi_wn), np.log(hi_wd), max_shift * np.ones(prob.n_shift)]
+    p0 = np.clip(p0, lb + 1e-9, ub - 1e-9)
+    sol = optimize.least_squares(prob.residuals, p0, bounds=(lb, ub), x_scale="jac", method="trf",
+                                 xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+    p = sol.x
+    coefs, resid = prob.solve_linear(p)
+    sigma, wd, switches = prob.split(p)
+    # covariance of all parameters (nonlinear + linear) by Gauss-Newton
+    q = np.r_[p, np.concatenate(coefs)]
+    n_q = q.size
+    dof = max(n_used - n_q, 1)
+    s2 = float(np.sum(resid**2)) / dof
+    J = optimize.approx_fprime(q, lambda qq: prob.full_prediction(qq, n_lin), 1e-7 * np.maximum(np.abs(q), 1.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cov = s2 * np.linalg.pinv(J.T @ J)
+    # (log sigma, log wd) -> (wn, xi)
+    wn = float(np.hypot(sigma, wd))
+    xi = float(sigma / wn)
+    G = np.array([[sigma**2 / wn, wd**2 / wn],                      # d wn / d log(sigma), d log(wd)
+                  [sigma * wd**2 / wn**3, -sigma * wd**2 / wn**3]])  # d xi / ...
+    cov_wx = G @ cov[:2, :2] @ G.T
+    steps, initial = [], []
+    for c in coefs:
+        steps.append(np.asarray(c[3:], dtype=float))
+        initial.append(float(c[0]))
+    return dict(wn=wn, xi=xi, wn_sd=float(np.sqrt(max(cov_wx[0, 0], 0.0))),
+                xi_sd=float(np.sqrt(max(cov_wx[1, 1], 0.0))), cov=cov_wx,
+                steps=steps, initial_targets=initial, switches=[tuple(map(float, s)) for s in switches],
+                rmse=float(np.sqrt(np.mean(resid**2))), coefs=coefs, n_used=n_used, converged=bool(sol.success))
+
+
+# ----------------------------------------------------------- SINDy variants
+def _windows(trajs, min_len):
+    out = []
+    for tr in trajs:
+        for sl in tr.windows():
+            t, x, m = tr.t[sl], tr.x[sl], tr.used[sl]
+            if t.size >= min_len and m.all():
+                out.append((t, x))
+    return out
+
+
+def _onehot(n, j, n_windows):
+    u = np.zeros((n, n_windows))
+    u[:, j] = 1.0
+    return u
+
+
+def _stlsq(threshold=1e-10):
+    import pysindy as ps
+
+    return ps.STLSQ(threshold=threshold, alpha=0.0)
+
+
+def _continuous_from_discrete(a1, a2, dt):
+    """(wn, xi) of the continuous system whose ZOH map has ARX(2) coefficients a1, a2."""
+    A = np.array([[a1, a2], [1.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        Ac = linalg.logm(A) / dt
+    if np.max(np.abs(np.imag(Ac))) > 1e-6 * max(1.0, np.max(np.abs(Ac))):
+        return np.nan, np.nan
+    Ac = np.real(Ac)
+    det, tr = np.linalg.det(Ac), np.trace(Ac)
+    if det <= 0:
+        return np.nan, np.nan
+    wn = float(np.sqrt(det))
+    return wn, float(-tr / (2 * wn))
+
+
+def _fit_discrete(trajs, *, cubic):
+    import pysindy as ps
+
+    wins = _windows(trajs, 4)
+    if len(wins) < 1:
+        raise NotEnoughDataError("no constant-target window of 4 samples or more for the discrete map",
+                                 found=0, needed=1)
+    dts = np.concatenate([np.diff(t) for t, _ in wins])
+    dt = float(np.median(dts))
+    if np.max(np.abs(dts - dt)) > 1e-3 * dt:
+        raise ParameterError("the discrete map needs a constant frame interval")
+    X, Xn, U = [], [], []
+    nw = len(wins)
+    for j, (t, x) in enumerate(wins):
+        X.append(np.c_[x[1:-1], x[:-2]])
+        Xn.append(np.c_[x[2:], x[1:-1]])
+        extra = [x[1:-1, None] ** 3] if cubic else []
+        U.append(np.hstack([*extra, _onehot(t.size - 2, j, nw)]))
+    model = ps.DiscreteSINDy(feature_library=ps.PolynomialLibrary(degree=1, include_bias=False),
+                             optimizer=_stlsq())
+    names = ["x", "x_prev"] + (["x^3"] if cubic else []) + [f"c{j}" for j in range(nw)]
+    model.fit(X, t=dt, x_next=Xn, u=U, feature_names=names)
+    a = model.coefficients()[0]
+    wn, xi = _continuous_from_discrete(a[0], a[1], dt)
+    pred = np.concatenate([np.hstack([x, u]) for x, u in zip(X, U)]) @ a
+    resid = np.concatenate(Xn)[:, 0] - pred
+    eq = f"x[k+1] = {a[0]:.4g} x[k] + {a[1]:.4g} x[k-1]" + (f" + {a[2]:.4g} x[k]^3" if cubic else "") + " + c_j"
+    c3 = None
+    if cubic:
+        # continuous-time coefficient of x^3: the ZOH map's x^3 term divided by the map's input gain
+        gain = 1.0 - a[0] - a[1]
+        c3 = float(a[2] / gain * wn**2) if np.isfinite(wn) and gain != 0 else np.nan
+    return dict(wn=wn, xi=xi, model=model, equation=eq, resid=resid, a=a, dt=dt, n_windows=nw, c3=c3)
+
+
+def _fit_finite_difference(trajs, *, cubic):
+    import pysindy as ps
+
+    wins = _windows(trajs, 5)
+    if not wins:
+        raise NotEnoughDataError("no constant-target window of 5 samples or more for finite differences",
+                                 found=0, needed=1)
+    fd = ps.FiniteDifference()
+    X, XD, U, T = [], [], [], []
+    nw = len(wins)
+    for j, (t, x) in enumerate(wins):
+        xd = fd._differentiate(x[:, None], t)[:, 0]
+        xdd = fd._differentiate(xd[:, None], t)[:, 0]
+        X.append(np.c_[x, xd])
+        XD.append(np.c_[xd, xdd])
+        extra = [x[:, None] ** 3] if cubic else []
+        U.append(np.hstack([*extra, _onehot(t.size, j, nw)]))
+        T.append(t)
+    model = ps.SINDy(feature_library=ps.PolynomialLibrary(degree=1, include_bias=False), optimizer=_stlsq())
+    names = ["x", "x'"] + (["x^3"] if cubic else []) + [f"c{j}" for j in range(nw)]
+    model.fit(X, t=T, x_dot=XD, u=U, feature_names=names)
+    c = model.coefficients()[1]
+    wn = float(np.sqrt(-c[0])) if c[0] < 0 else np.nan
+    xi = float(-c[1] / (2 * wn)) if np.isfinite(wn) else np.nan
+    eq = f"x'' = {c[0]:.4g} x + {c[1]:.4g} x'" + (f" + {c[2]:.4g} x^3" if cubic else "") + " + c_j"
+    return dict(wn=wn, xi=xi, model=model, equation=eq, c3=float(c[2]) if cubic else None)
+
+
+def _fit_weak(trajs, *, cubic, order=4):
+    wins = _windows(trajs, 6)
+    if not wins:
+        raise NotEnoughDataError("no constant-target window of 6 samples or more for the weak form",
+                                 found=0, needed=1)
+    rows_lhs, rows = [], []
+    nw = len(wins)
+    for j, (t, x) in enumerate(wins):
+        n = t.size
+        width = max(6, min(n, int(round(0.6 * n))))
+        starts = sorted({int(round(s)) for s in np.linspace(0, n - width, max(1, min(6, n - width + 1)))})
+        for s0 in starts:
+            tt, xx = t[s0:s0 + width], x[s0:s0 + width]
+            a, b = tt[0], tt[-1]
+            h = (b - a) / 2
+            z = (tt - (a + b) / 2) / h                        # in [-1, 1]
+            p = order
+            phi = (1 - z**2) ** p
+            dphi = -2 * p * z * (1 - z**2) ** (p - 1) / h
+            d2phi = (-2 * p * (1 - z**2) ** (p - 1) + 4 * p * (p - 1) * z**2 * (1 - z**2) ** (p - 2)) / h**2
+            integ = lambda f: np.trapezoid(f, tt)  # noqa: E731
+            lhs = integ(d2phi * xx)
+            feats = [integ(phi * xx), -integ(dphi * xx)]
+            if cubic:
+                feats.append(integ(phi * xx**3))
+            const = np.zeros(nw)
+            const[j] = integ(phi)
+            rows_lhs.append(lhs)
+            rows.append(np.r_[feats, const])
+    Theta = np.asarray(rows)
+    y = np.asarray(rows_lhs)[:, None]
+    if Theta.shape[0] <= Theta.shape[1]:
+        raise NotEnoughDataError("too few test functions for the weak form; give longer trajectories",
+                                 found=Theta.shape[0], needed=Theta.shape[1] + 1)
+    opt = _stlsq()
+    opt.fit(Theta, y)
+    c = np.asarray(opt.coef_)[0]
+    wn = float(np.sqrt(-c[0])) if c[0] < 0 else np.nan
+    xi = float(-c[1] / (2 * wn)) if np.isfinite(wn) else np.nan
+    eq = f"x'' = {c[0]:.4g} x + {c[1]:.4g} x'" + (f" + {c[2]:.4g} x^3" if cubic else "") + " + c_j"
+    return dict(wn=wn, xi=xi, model=opt, equation=eq, c3=float(c[2]) if cubic else None)
+
+
+# --------------------------------------------------------------- estimator
+class LipDynamicsIdentifier:
+    """Identify ``x'' = -wn^2 x - 2 xi wn x' + wn^2 u`` from a list of trajectories.
+
+    Parameters
+    ----------
+    method : {"step", "discrete", "weak", "finite_difference"}
+        See the module docstring; ``"step"`` was chosen by measurement.
+    library : {"linear", "cubic"}
+        For the SINDy methods: add a cubic stiffness term ``x^3``. ``"step"``
+        is linear only (the analytic solution); use :func:`compare_libraries`
+        to ask whether the data need the cubic term.
+    refine_switches : bool
+        ``"step"`` only: also fit small shifts of the given switch times (up to
+        ``max_shift`` seconds each), for switch times known only roughly.
+    max_shift : float
+        Largest shift of a switch time (s).
+    wn_bounds : (float, float)
+        Natural frequencies searched (rad/s).
+
+    Attributes
+    ----------
+    wn_, xi_ : float
+        Natural frequency (rad/s) and damping ratio.
+    wn_sd_, xi_sd_ : float
+        Their standard errors (``"step"``: Gauss-Newton; NaN for the others).
+    equation_ : str
+        The identified equation, in the units of the data.
+    coef_ : dict
+        ``{"x": -wn^2, "x'": -2 xi wn}`` (and ``"x^3"`` for a cubic library).
+    steps_ : list of ndarray
+        ``"step"``: the fitted target step at each switch of each trajectory (mm).
+    initial_targets_ : list of float
+        ``"step"``: the target in force at the start of each trajectory (mm).
+    switches_ : list of tuple
+        ``"step"``: switch times used (refined if asked).
+    rmse_ : float
+        Root-mean-square residual (mm) of the ``"step"`` fit (NaN otherwise).
+    model_ : object
+        The fitted pysindy model (None for ``"step"``).
+    n_trajectories_, n_samples_ : int
+
+    Examples
+    --------
+    >>> LipDynamicsIdentifier().wn_
+    Traceback (most recent call last):
+    ...
+    lipcal.errors.NotFittedError: this LipDynamicsIdentifier is not fitted yet; call fit(trajectories) first
+    """
+
+    def __init__(self, *, method="step", library="linear", refine_switches=False, max_shift=0.02,
+                 wn_bounds=(5.0, 200.0)):
+        self.method = method
+        self.library = library
+        self.refine_switches = refine_switches
+        self.max_shift = max_shift
+        self.wn_bounds = wn_bounds
+
+    def __getattr__(self, name):
+        if name.endswith("_") and not name.startswith("_"):
+            raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit(trajectories) first")
+        raise AttributeError(name)
+
+    def _validate(self):
+        if self.method not in METHODS:
+            raise ParameterError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.library not in _LIBRARIES:
+            raise ParameterError(f"library must be 'linear' or 'cubic', got {self.library!r}")
+        if self.method == "step" and self.library != "linear":
+            raise ParameterError("the 'step' method fits the linear model only; use compare_libraries "
+                                 "or a SINDy method for the cubic library")
+        lo, hi = (float(b) for b in self.wn_bounds)
+        if not 0 < lo < hi:
+            raise ParameterError(f"wn_bounds must satisfy 0 < low < high, got {self.wn_bounds!r}")
+        if not self.max_shift >= 0:
+            raise ParameterError(f"max_shift must be >= 0 s, got {self.max_shift!r}")
+
+    def fit(self, trajectories):
+        """Fit to a list of :class:`Trajectory` (or ``(t, x)`` pairs); returns ``self``.
+
+        Raises
+        ------
+        NotEnoughDataError
+            Too few samples for the parameters.
+        """
+        self._validate()
+        trajs = _as_trajectories(trajectories)
+        nan = float("nan")
+        self.n_trajectories_ = len(trajs)
+        self.n_samples_ = int(sum(tr.used.sum() for tr in trajs))
+        cubic = self.library == "cubic"
+        if self.method == "step":
+            r = _fit_step(trajs, refine_switches=self.refine_switches, max_shift=float(self.max_shift),
+                          wn_bounds=tuple(float(b) for b in self.wn_bounds))
+            self.wn_, self.xi_ = r["wn"], r["xi"]
+            self.wn_sd_, self.xi_sd_ = r["wn_sd"], r["xi_sd"]
+            self.cov_ = r["cov"]
+            self.steps_ = r["steps"]
+            self.initial_targets_ = r["initial_targets"]
+            self.switches_ = r["switches"]
+            self.rmse_ = r["rmse"]
+            self.converged_ = r["converged"]
+            self.model_ = None
+        else:
+            fitter = {"discrete": _fit_discrete, "weak": _fit_weak,
+                      "finite_difference": _fit_finite_difference}[self.method]
+            r = fitter(trajs, cubic=cubic)
+            self.wn_, self.xi_ = r["wn"], r["xi"]
+            self.wn_sd_ = self.xi_sd_ = nan
+            self.cov_ = np.full((2, 2), nan)
+            self.steps_, self.initial_targets_, self.switches_ = [], [], []
+            self.rmse_ = nan
+            self.converged_ = bool(np.isfinite(r["wn"]) and np.isfinite(r["xi"]))
+            self.model_ = r["model"]
+        wn, xi = self.wn_, self.xi_
+        self.coef_ = {"x": -wn**2, "x'": -2 * xi * wn}
+        if cubic:
+            self.coef_["x^3"] = r.get("c3")
+        self.equation_ = (f"x'' = {-wn**2:.4g} x {-2 * xi * wn:+.4g} x' + {wn**2:.4g} u"
+                          f"   (wn = {wn:.4g} rad/s, xi = {xi:.3g})")
+        if self.method != "step":
+            self.equation_ = r["equation"] + f"   (wn = {wn:.4g} rad/s, xi = {xi:.3g})"
+        return self
+
+    def predict(self, trajectories):
+        """``"step"``: the fitted response on each of the trajectories passed to ``fit``."""
+        if self.method != "step":
+            raise ParameterError("predict is available for the 'step' method only")
+        trajs = _as_trajectories(trajectories)
+        if len(trajs) != len(self.steps_):
+            raise ParameterError("predict takes the trajectories that were fitted (their targets are fitted)")
+        sigma = self.xi_ * self.wn_
+        wd = self.wn_ * np.sqrt(1 - self.xi_**2)
+        out = []
+        for tr, sw in zip(trajs, self.switches_):
+            A = _design(tr, sigma, wd, sw)
+            m = tr.used
+            c, *_ = np.linalg.lstsq(A[m], tr.x[m], rcond=None)
+            out.append(A @ c)
+        return out
+
+
+# -------------------------------------------------------- library choice
+@dataclass(frozen=True)
+class LibraryComparison:
+    """Linear against cubic stiffness, by BIC and held-out one-step error.
+
+    Attributes
+    ----------
+    chosen : str
+        ``"linear"`` or ``"cubic"``.
+    bic_linear, bic_cubic : float
+        Bayesian information criteria of the discrete map's one-step residuals.
+    heldout_linear, heldout_cubic : float
+        Root-mean-square held-out one-step error (mm), folds of whole trajectories.
+    cubic_coefficient : float
+        Coefficient of ``x^3`` in the continuous equation for ``x''`` (1/(mm^2 s^2));
+        negative when the tissue stiffens with displacement.
+    equations : dict
+        The identified equation of each library.
+    """
+
+    chosen: str
+    bic_linear: float
+    bic_cubic: float
+    heldout_linear: float
+    heldout_cubic: float
+    cubic_coefficient: float
+    equations: dict = field(default_factory=dict)
+
+
+def _heldout(trajs, folds, cubic):
+    idx = np.arange(len(trajs))
+    errs = []
+    for k in range(folds):
+        test = [trajs[i] for i in idx[idx % folds == k]]
+        train = [trajs[i] for i in idx[idx % folds != k]]
+        if not test or not train:
+            continue
+        fit = _fit_discrete(train, cubic=cubic)
+        a = fit["a"]
+        for t, x in _windows(test, 4):
+            # the test window's own constant is fitted (it is the unknown target), the dynamics are not
+            X = np.c_[x[1:-1], x[:-2]] @ a[:2]
+            if cubic:
+                X = X + a[2] * x[1:-1] ** 3
+            r = x[2:] - X
+            errs.append(r - r.mean())
+    e = np.concatenate(errs)
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def compare_libraries(trajectories, *, folds=5):
+    """Whether the data support a cubic stiffness term ``x^3`` beyond the linear model.
+
+    Parameters
+    ----------
+    trajectories : list of Trajectory
+        Constant frame interval (the discrete map is used).
+    folds : int
+        Folds of whole trajectories for the held-out error.
+
+    Returns
+    -------
+    LibraryComparison
+        ``chosen = "cubic"`` only if BIC is lower by more than 10 (very strong
+        evidence on Kass & Raftery's scale) and the held-out error is lower too.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> t = np.arange(0, 0.4, 1 / 60)
+    >>> trajs = [Trajectory(t, piecewise_response(t, xi=0.3, wn=35, switch_times=[0], targets=[u], x0=1.0)
+    ...          + rng.normal(0, 0.02, t.size)) for u in rng.uniform(2, 8, 20)]
+    >>> compare_libraries(trajs).chosen
+    'linear'
+    """
+    trajs = _as_trajectories(trajectories)
+    folds = int(folds)
+    if folds < 2:
+        raise ParameterError(f"folds must be >= 2, got {folds}")
+    if len(trajs) < folds:
+        raise NotEnoughDataError(
+            f"{len(trajs)} trajectories cannot be split into {folds} folds; give more gestures or fewer folds",
+            found=len(trajs), needed=folds)
+    lin = _fit_discrete(trajs, cubic=False)
+    cub = _fit_discrete(trajs, cubic=True)
+    n = lin["resid"].size
+
+    def bic(resid, k):
+        return float(n * np.log(np.mean(resid**2) + 1e-300) + k * np.log(n))
+
+    k_lin = 2 + lin["n_windows"]
+    b_lin, b_cub = bic(lin["resid"], k_lin), bic(cub["resid"], k_lin + 1)
+    h_lin, h_cub = _heldout(trajs, folds, False), _heldout(trajs, folds, True)
+    chosen = "cubic" if (b_lin - b_cub > 10.0 and h_cub < h_lin) else "linear"
+    return LibraryComparison(chosen=chosen, bic_linear=b_lin, bic_cubic=b_cub, heldout_linear=h_lin,
+                             heldout_cubic=h_cub, cubic_coefficient=float(cub["c3"]),
+                             equations={"linear": lin["equation"], "cubic": cub["equation"]})

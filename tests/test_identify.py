@@ -1,0 +1,139 @@
+"""Identification of (xi, wn) from gesture trajectories: ground truth from the exact solution."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from lipcal.errors import NotEnoughDataError, NotFittedError, ParameterError
+from lipcal.identify import LipDynamicsIdentifier, Trajectory, compare_libraries, piecewise_response
+from lipcal import viscoelastic as ve
+
+
+def gestures(rng, fps, *, n=30, dur=0.3, xi=0.35, wn=40.0, noise=0.1):
+    out = []
+    for _ in range(n):
+        t = np.arange(int(round(dur * fps))) / fps
+        x = piecewise_response(t, xi=xi, wn=wn, switch_times=[0.0], targets=[rng.uniform(2, 8)],
+                               x0=rng.uniform(-1, 1), v0=rng.uniform(-20, 20))
+        out.append(Trajectory(t, x + rng.normal(0, noise, t.size)))
+    return out
+
+
+def test_piecewise_response_matches_step_response():
+    t = np.linspace(0, 0.5, 51)
+    x = piecewise_response(t, xi=0.3, wn=40, switch_times=[0.0], targets=[4.0])
+    np.testing.assert_allclose(x, ve.step_response(t, xi=0.3, wn=40, final=4.0), atol=1e-12)
+
+
+@pytest.mark.parametrize("fps", [30.0, 60.0])
+def test_step_method_recovers_xi_wn_and_its_errors_are_honest(rng, fps):
+    xi, wn = 0.35, 40.0
+    ident = LipDynamicsIdentifier().fit(gestures(rng, fps, xi=xi, wn=wn))
+    # 30 gestures x 9-18 samples with 0.1 mm noise on 2-8 mm steps: the Gauss-Newton
+    # standard error is well under 1% of wn; the truth must lie within 4 of them.
+    assert abs(ident.wn_ - wn) < 4 * ident.wn_sd_
+    assert abs(ident.xi_ - xi) < 4 * ident.xi_sd_
+    assert ident.wn_sd_ < 0.02 * wn and ident.xi_sd_ < 0.02
+    assert ident.rmse_ == pytest.approx(0.1, rel=0.2)   # residual ~ the noise added
+    assert ident.converged_
+
+
+def test_step_method_with_switches_inside_a_trajectory(rng):
+    """Fast speech: targets change every 0.1 s, faster than the response settles."""
+    fps, xi, wn = 30.0, 0.3, 45.0
+    trajs, true_steps = [], []
+    for _ in range(8):
+        sw = np.cumsum(rng.uniform(0.08, 0.14, 12))
+        targets = rng.uniform(0, 6, sw.size)
+        t = np.arange(0, sw[-1] + 0.2, 1 / fps)
+        x = piecewise_response(t, xi=xi, wn=wn, switch_times=np.r_[0.0, sw], targets=np.r_[1.0, targets])
+        trajs.append(Trajectory(t, x + rng.normal(0, 0.05, t.size), switches=tuple(sw)))
+        true_steps.append(np.diff(np.r_[1.0, targets]))
+    ident = LipDynamicsIdentifier().fit(trajs)
+    assert ident.wn_ == pytest.approx(wn, rel=0.02)
+    assert ident.xi_ == pytest.approx(xi, abs=0.02)
+    # a step's error ~ noise / sqrt(frames it influences) ~ 0.05 mm / 2; 0.2 mm is 4 sd
+    np.testing.assert_allclose(np.concatenate(ident.steps_), np.concatenate(true_steps), atol=0.2)
+
+
+def test_refined_switch_times(rng):
+    fps, xi, wn = 60.0, 0.35, 40.0
+    sw = np.array([0.3, 0.55, 0.8, 1.05])
+    t = np.arange(0, 1.4, 1 / fps)
+    x = piecewise_response(t, xi=xi, wn=wn, switch_times=np.r_[0.0, sw], targets=[0, 5, 1, 6, 0])
+    x = x + rng.normal(0, 0.03, t.size)
+    off = Trajectory(t, x, switches=tuple(sw + 0.012))           # switch times known 12 ms late
+    rough = LipDynamicsIdentifier().fit([off])
+    fine = LipDynamicsIdentifier(refine_switches=True, max_shift=0.03).fit([off])
+    assert abs(fine.wn_ - wn) < abs(rough.wn_ - wn)
+    assert fine.wn_ == pytest.approx(wn, rel=0.02)
+    np.testing.assert_allclose(fine.switches_[0], sw, atol=0.004)   # a quarter frame
+
+
+def test_masked_samples_are_ignored(rng):
+    t = np.arange(0, 0.4, 1 / 30)
+    x = piecewise_response(t, xi=0.3, wn=40, switch_times=[0.0], targets=[5.0])
+    bad = x.copy()
+    bad[:3] = 0.0           # as if clamped at closure
+    mask = np.ones(t.size, bool)
+    mask[:3] = False
+    ident = LipDynamicsIdentifier().fit([Trajectory(t, bad, mask=mask)])
+    assert ident.wn_ == pytest.approx(40, rel=1e-4)
+
+
+def test_finite_differences_underestimate_wn_at_30fps_and_discrete_does_not(rng):
+    trajs = gestures(rng, 30.0, noise=0.02)
+    fd = LipDynamicsIdentifier(method="finite_difference").fit(trajs)
+    dis = LipDynamicsIdentifier(method="discrete").fit(trajs)
+    weak = LipDynamicsIdentifier(method="weak").fit(trajs)
+    # five frames per period: central differences lose ~40% of wn (the issue's measurement)
+    assert fd.wn_ < 0.7 * 40
+    assert dis.wn_ == pytest.approx(40, rel=0.03)
+    assert weak.wn_ == pytest.approx(40, rel=0.12)  # trapezoid quadrature on 9-sample windows
+    assert "x[k+1]" in dis.equation_ and dis.model_ is not None
+
+
+def test_alias_above_nyquist_is_not_chosen(rng):
+    # at 30 fps wd = 37.5 rad/s and its alias 2 pi 30 - 37.5 = 151 rad/s fit equally well
+    ident = LipDynamicsIdentifier().fit(gestures(rng, 30.0, noise=0.01, n=10))
+    assert ident.wn_ < 60
+
+
+def _cubic_trajectory(t, u, k3, xi=0.3, wn=40.0, x0=0.0):
+    def rhs(_, z):
+        x, v = z
+        return [v, -wn**2 * (x - u) - 2 * xi * wn * v - k3 * x**3]
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), [x0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12)
+    return sol.y[0]
+
+
+def test_compare_libraries_finds_cubic_stiffness(rng):
+    t = np.arange(0, 0.4, 1 / 60)
+    # at 6 mm the cubic term is 0.3 of the linear restoring force: k3 * 6^3 = 0.3 * 40^2 * 6
+    k3 = 0.3 * 1600 * 6 / 216
+    trajs = [Trajectory(t, _cubic_trajectory(t, u, k3) + rng.normal(0, 0.02, t.size))
+             for u in rng.uniform(3, 8, 25)]
+    cmp = compare_libraries(trajs)
+    assert cmp.chosen == "cubic"
+    assert cmp.bic_cubic < cmp.bic_linear and cmp.heldout_cubic < cmp.heldout_linear
+    # the ZOH map's cubic term mapped back to x'' is an approximation (the state moves within a
+    # frame): within 30%; negative = stiffening
+    assert cmp.cubic_coefficient == pytest.approx(-k3, rel=0.3)
+
+
+def test_errors():
+    with pytest.raises(NotFittedError):
+        LipDynamicsIdentifier().xi_
+    with pytest.raises(ParameterError):
+        LipDynamicsIdentifier(method="magic").fit([(np.arange(5.0), np.zeros(5))])
+    with pytest.raises(ParameterError):
+        LipDynamicsIdentifier(library="cubic").fit([(np.arange(5.0), np.zeros(5))])
+    with pytest.raises(NotEnoughDataError):
+        LipDynamicsIdentifier().fit([(np.arange(4.0), np.zeros(4))])
+    with pytest.raises(NotEnoughDataError):
+        LipDynamicsIdentifier().fit([])
+    with pytest.raises(ParameterError):
+        Trajectory([0, 1, 1], [0, 0, 0])
+    with pytest.raises(ParameterError):
+        Trajectory([0, 1, 2], [0, np.nan, 0])

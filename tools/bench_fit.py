@@ -1,0 +1,103 @@
+"""Benchmarks of ``lipcal fit``.
+
+``python tools/bench_fit.py``            wall time of the fit on the bundled 3-rate sample videos,
+                                          as a ratio to their duration, split by stage.
+``python tools/bench_fit.py --methods``  accuracy of the four identification methods of
+                                          :mod:`lipcal.identify` at 30 and 60 fps (the numbers in
+                                          its docstring).
+
+Run from the repository root. Prints one table; nothing is asserted (speed goals are
+read here, not in the tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gestures(rng, fps, *, n=40, dur=0.3, xi=0.35, wn=40.0, noise=0.05):
+    from lipcal.identify import Trajectory, piecewise_response
+
+    out = []
+    for _ in range(n):
+        t = np.arange(int(round(dur * fps))) / fps
+        x0 = rng.uniform(-1.0, 1.0)
+        v0 = rng.uniform(-20.0, 20.0)
+        u = rng.uniform(2.0, 8.0)
+        x = piecewise_response(t, xi=xi, wn=wn, switch_times=[0.0], targets=[u], x0=x0, v0=v0)
+        out.append(Trajectory(t, x + rng.normal(0.0, noise, t.size)))
+    return out
+
+
+def bench_methods(reps=20, noise=0.05, seed=0):
+    from lipcal.identify import METHODS, LipDynamicsIdentifier
+
+    rng = np.random.default_rng(seed)
+    xi, wn = 0.35, 40.0
+    rows = {}
+    for fps in (30.0, 60.0):
+        errs = {m: ([], []) for m in METHODS}
+        for _ in range(reps):
+            trajs = _gestures(rng, fps, xi=xi, wn=wn, noise=noise)
+            for m in METHODS:
+                ident = LipDynamicsIdentifier(method=m).fit(trajs)
+                errs[m][0].append(ident.wn_ / wn - 1.0)
+                errs[m][1].append(abs(ident.xi_ - xi))
+        for m in METHODS:
+            e = np.asarray(errs[m][0])
+            rows.setdefault(m, {})[fps] = (float(np.nanmedian(e)), float(np.nanmedian(errs[m][1])),
+                                           float(np.sqrt(np.nanmean(e**2))))
+    print(f"identification, xi = {xi}, wn = {wn} rad/s, 40 gestures x {reps} repetitions, noise {noise} mm")
+    print("median relative error of wn (rms in brackets), median absolute error of xi")
+    print(f"{'method':<20}{'wn 30fps':>18}{'xi 30fps':>10}{'wn 60fps':>18}{'xi 60fps':>10}")
+    for m, r in rows.items():
+        w30 = f"{r[30.0][0]:+.1%} ({r[30.0][2]:.1%})"
+        w60 = f"{r[60.0][0]:+.1%} ({r[60.0][2]:.1%})"
+        print(f"{m:<20}{w30:>18}{r[30.0][1]:>10.3f}{w60:>18}{r[60.0][1]:>10.3f}")
+    return rows
+
+
+def bench_videos(folder=ROOT / "sample_videos"):
+    from lipcal.fit import fit_videos
+    from lipcal.video import probe
+
+    labels = ("slow", "habitual", "fast")
+    paths = [folder / lab / "video.mp4" for lab in labels]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        print(f"sample videos missing: {', '.join(missing)}", file=sys.stderr)
+        return None
+    truth = json.loads((folder / "slow" / "truth.json").read_text())
+    duration = sum(probe(p).duration for p in paths)
+    t0 = time.perf_counter()
+    result = fit_videos(paths, mm_per_px=truth["mm_per_px"], seed=0)
+    wall = time.perf_counter() - t0
+    print(f"lipcal fit on {len(paths)} sample videos, {duration:.1f} s of video: "
+          f"{wall:.1f} s wall, {wall / duration:.2f} x real time")
+    for stage, seconds in result.timings.items():
+        print(f"  {stage:<12}{seconds:>8.2f} s   {seconds / duration:>6.2f} x real time")
+    return wall / duration
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--methods", action="store_true", help="compare the identification methods")
+    parser.add_argument("--reps", type=int, default=20)
+    parser.add_argument("--noise", type=float, default=0.05)
+    args = parser.parse_args(argv)
+    if args.methods:
+        bench_methods(reps=args.reps, noise=args.noise)
+    else:
+        bench_videos()
+
+
+if __name__ == "__main__":
+    main()
