@@ -253,8 +253,8 @@ def animate(text, *, profile=None, rate=None, fps=30.0, lead_in=0.4, lead_out=0.
                              f"got {type(profile).__name__}")
     rate = profile.reference_rate if rate is None else _check("rate (syllables/min)", rate)
     fps = _check("fps", fps)
-    if fps > 1000:
-        raise ParameterError(f"fps must be at most 1000, got {fps:g}")
+    if fps > 10000:
+        raise ParameterError(f"fps must be at most 10000, got {fps:g}")
     lead_in = _check("lead_in (s)", lead_in, positive=False)
     lead_out = _check("lead_out (s)", lead_out, positive=False)
     units = syllabify(text)
