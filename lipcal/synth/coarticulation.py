@@ -29,6 +29,14 @@ transition shapes. Rules (and why):
    and protrusion when no pause separates them (perseveratory rounding is weaker
    than anticipatory; Perkell & Matthies 1992).
 6. **Pauses and lead-in/out are rest** (lips lightly closed, all targets 0).
+7. **Bilabial closing gestures lead the acoustic closure.** The target of
+   ``b p m`` takes over ``closure_lead`` seconds before the consonant's acoustic
+   onset (at most half of the preceding segment), so that the lips meet about
+   when the closure starts instead of a movement time later: the closing
+   movement of a bilabial begins during the preceding vowel (Löfqvist & Gracco
+   1997; Gracco 1988). The dynamics passes the lower lip's contraction time
+   ``T/4`` at the rate. The segment's ``start``/``end`` (and its viseme) stay
+   the acoustic ones; ``onset`` is the earlier target onset.
 
 Examples
 --------
@@ -45,6 +53,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from ..errors import ParameterError
 from . import visemes as vz
 
 __all__ = ["Segment", "coarticulate", "CARRYOVER", "ANTICIPATION_SPREAD_OWN"]
@@ -71,6 +80,9 @@ class Segment:
     viseme : int
         Viseme id (:data:`lipcal.synth.visemes.VISEMES`).
     targets : lipcal.synth.visemes.RegionTargets
+    onset : float or None
+        When the targets take over, if earlier than ``start`` (a led bilabial
+        closure, rule 7); None means ``start``.
     """
 
     start: float
@@ -79,6 +91,12 @@ class Segment:
     syllable: int
     viseme: int
     targets: vz.RegionTargets
+    onset: float | None = None
+
+    @property
+    def target_onset(self):
+        """When the segment's targets take over (s): ``onset``, or ``start`` when not led."""
+        return self.start if self.onset is None else self.onset
 
 
 def _consonant(initial, nxt):
@@ -100,12 +118,15 @@ def _consonant(initial, nxt):
     return vz.targets(feat)
 
 
-def coarticulate(tl):
+def coarticulate(tl, *, closure_lead=0.0):
     """Context-dependent targets of a timeline's segments.
 
     Parameters
     ----------
     tl : lipcal.synth.timing.Timeline
+    closure_lead : float
+        How long (s) a bilabial closure's targets lead its acoustic onset
+        (rule 7); capped at half the preceding segment.
 
     Returns
     -------
@@ -113,6 +134,9 @@ def coarticulate(tl):
         Covering ``[0, tl.duration]`` without gaps, in time order; rest at the
         start, at pauses and at the end.
     """
+    if isinstance(closure_lead, bool) or not isinstance(closure_lead, (int, float)) \
+            or not 0 <= closure_lead < float("inf"):
+        raise ParameterError(f"closure_lead must be a finite number of seconds >= 0, got {closure_lead!r}")
     segs = []
     t = 0.0
     prev_final = None  # targets of the previous final, None after rest
@@ -128,8 +152,12 @@ def coarticulate(tl):
                           protrusion_mm=(1 - CARRYOVER) * fin.protrusion_mm
                           + CARRYOVER * prev_final.protrusion_mm)
         if syl.initial_end > syl.start:
+            onset = None
+            if closure_lead > 0 and vz.initial_class(syl.initial) == "bilabial" and segs:
+                prev = segs[-1]
+                onset = max(syl.start - closure_lead, prev.start + 0.5 * (prev.end - prev.start))
             segs.append(Segment(syl.start, syl.initial_end, "initial", syl.index,
-                                vz.initial_viseme(syl.initial), _consonant(syl.initial, feat)))
+                                vz.initial_viseme(syl.initial), _consonant(syl.initial, feat), onset))
         segs.append(Segment(syl.initial_end, syl.end, "final", syl.index,
                             vz.final_viseme(syl.final, syl.initial), fin))
         prev_final = fin

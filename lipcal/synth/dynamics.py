@@ -31,14 +31,26 @@ the lower lip's ``(xi, wn(R))`` and their targets are scaled by the lower lip's
 amplitude ratio ``s(R) / s_ref``, so the horizontal gestures shrink with rate
 exactly as the vertical ones do.
 
-**Bilabial closure is always reached.** After the run, the raw aperture
-(``upper_raw + lower_raw``) at each bilabial's closure frame (its last frame
-before the release) must be at or below contact; where it is not (a very fast
-rate, a long opening before it), that closure's compression target is deepened
-and the run repeated (a few iterations; the system is linear, so each step is
-a Newton step). The visible curves stop at contact: where the raw lips would
-overlap, each is moved back by half the overlap, so ``upper_lip + lower_lip >=
-0``; ``upper_raw``/``lower_raw`` keep the unclamped state.
+**Bilabial closure is always reached.** A bilabial's closing target leads
+its acoustic onset by the lower lip's contraction time ``T/4`` at the rate
+(:mod:`lipcal.synth.coarticulation`, rule 7), so the lips meet about when the
+closure starts. The raw aperture (``upper_raw + lower_raw``) is then checked,
+in continuous time, over the last two thirds of every bilabial closure (up to
+the release); where it is above contact (a very fast rate, a long opening
+before it), that closure's compression target is deepened and the run repeated
+(the system is linear, so each step is a Newton step; with the default profile
+no deepening is needed at 100-320 syllables/min). Nothing depends on ``fps``
+but the sampling: the targets and gestures are the same at 30 and 1000 fps.
+The visible curves stop at contact: where the raw lips would overlap, each is
+moved back by half the overlap, so ``upper_lip + lower_lip >= 0``;
+``upper_raw``/``lower_raw`` keep the unclamped state.
+
+**Gestures.** Every target change of every region is a
+:class:`~lipcal.synth.animation.GestureTruth` with the time the target changes
+(for a led bilabial closure, before its syllable's acoustic onset), the targets
+before and after, its kind (vertical: ``opening`` when the target rises;
+width and protrusion: ``opening`` when it moves away from rest) and the
+syllable whose segment it starts (-1 for rest).
 
 Examples
 --------
@@ -56,6 +68,7 @@ import math
 import numpy as np
 
 from ..errors import ParameterError
+from ..viscoelastic import contraction_time
 from . import visemes as vz
 from .animation import Animation, GestureTruth, RegionTruth
 from .coarticulation import coarticulate
@@ -67,8 +80,8 @@ __all__ = ["animate", "second_order_response", "CLOSURE_MARGIN_MM", "REGIONS"]
 REGIONS = ("upper_lip", "lower_lip", "width", "protrusion")
 
 CLOSURE_MARGIN_MM = 0.05
-"""Raw aperture (mm) at or below which a bilabial counts as closed when the
-compression is deepened (a little past contact, so clamping shows contact)."""
+"""When a closure must be deepened, the Newton step aims this far (mm) past
+contact, so that clamping shows contact."""
 
 _MAX_CLOSURE_ITER = 25
 
@@ -194,15 +207,18 @@ def _vertical_scale(segs, lip, s_target, extra):
     return scale, rel * scale + mm
 
 
-def _closure_frames(segs, fps, n):
-    """(segment index, closure frame) of each bilabial initial."""
+CLOSURE_CHECK_FROM = 1.0 / 3.0
+"""The lips must touch from this fraction of a bilabial's closure to its release."""
+
+
+def _closure_checks(segs):
+    """(segment index, check times) of each bilabial initial: 7 times spanning the
+    last two thirds of its acoustic closure, up to the release."""
     out = []
     for j, sg in enumerate(segs):
         if sg.part == "initial" and sg.viseme == vz.viseme_id("bilabial"):
-            last = math.ceil(sg.end * fps - 1e-9) - 1  # last frame strictly before the release
-            if last * 1.0 / fps < sg.start - 1e-12:
-                last = int(round(0.5 * (sg.start + sg.end) * fps))
-            out.append((j, min(max(last, 0), n - 1)))
+            a = sg.start + CLOSURE_CHECK_FROM * (sg.end - sg.start)
+            out.append((j, np.linspace(a, sg.end, 7)))
     return out
 
 
@@ -260,14 +276,15 @@ def animate(text, *, profile=None, rate=None, fps=30.0, lead_in=0.4, lead_out=0.
     units = syllabify(text)
     kin = {name: profile.kinematics(name, rate) for name in ("upper_lip", "lower_lip")}
     tl = timeline(units, rate=rate, lead_in=lead_in, lead_out=lead_out)
-    segs = coarticulate(tl)
+    lead = contraction_time(xi=kin["lower_lip"].xi, wn=kin["lower_lip"].wn)
+    segs = coarticulate(tl, closure_lead=lead)
     return _animate(text, profile, rate, fps, tl, segs, kin)
 
 
 def _animate(text, profile, rate, fps, tl, segs, kin):
     n = n_frames(tl.duration, fps)
     t = np.arange(n) / fps
-    onsets = np.array([sg.start for sg in segs])
+    onsets = np.array([sg.target_onset for sg in segs])
     dyn = {
         "upper_lip": (kin["upper_lip"].xi, kin["upper_lip"].wn),
         "lower_lip": (kin["lower_lip"].xi, kin["lower_lip"].wn),
@@ -275,25 +292,33 @@ def _animate(text, profile, rate, fps, tl, segs, kin):
     dyn["width"] = dyn["protrusion"] = dyn["lower_lip"]
     h_ratio = kin["lower_lip"].s / profile.region("lower_lip").s_ref.mean
 
-    closures = _closure_frames(segs, fps, n)
+    checks = _closure_checks(segs)
+    check_t = np.sort(np.concatenate([c for _, c in checks])) if checks else np.zeros(0)
     extra = np.zeros(len(segs))  # deepened compression (mm, per lip) of each segment
     for _ in range(_MAX_CLOSURE_ITER):
         _, up_t = _vertical_scale(segs, "upper", kin["upper_lip"].s, -extra)
         _, lo_t = _vertical_scale(segs, "lower", kin["lower_lip"].s, -extra)
-        up = _response(t, onsets, up_t, *dyn["upper_lip"], 0.0, 0.0)
-        lo = _response(t, onsets, lo_t, *dyn["lower_lip"], 0.0, 0.0)
-        open_ = [(j, f, up[f] + lo[f]) for j, f in closures if up[f] + lo[f] > 0.0]
-        if not open_:
+        ap = (_response(check_t, onsets, up_t, *dyn["upper_lip"], 0.0, 0.0)
+              + _response(check_t, onsets, lo_t, *dyn["lower_lip"], 0.0, 0.0))
+        unclosed = []
+        for j, times in checks:
+            vals = ap[np.searchsorted(check_t, times)]
+            k = int(np.argmax(vals))
+            if vals[k] > 0.0:
+                unclosed.append((j, times[k], vals[k]))
+        if not unclosed:
             break
-        for j, f, ap in open_:
-            # Aperture at the closure frame falls by about 2 h(tau) per mm of extra compression,
-            # h the unit-step response after the closure's onset; overshoot the margin a little.
-            tau = max(t[f] - segs[j].start, 1.0 / fps)
-            h = (_response(np.array([tau]), np.array([0.0]), np.array([1.0]), *dyn["upper_lip"], 0.0, 0.0)[0]
-                 + _response(np.array([tau]), np.array([0.0]), np.array([1.0]), *dyn["lower_lip"], 0.0, 0.0)[0])
-            extra[j] += (ap + CLOSURE_MARGIN_MM) / max(h, 0.2)
+        for j, tk, apk in unclosed:
+            # The aperture at tk falls by h_u + h_l per mm of extra compression (per lip), h the
+            # unit-step responses since the closure's target onset: a Newton step past the margin.
+            tau = np.array([tk - onsets[j]])
+            h = (_response(tau, np.zeros(1), np.ones(1), *dyn["upper_lip"], 0.0, 0.0)[0]
+                 + _response(tau, np.zeros(1), np.ones(1), *dyn["lower_lip"], 0.0, 0.0)[0])
+            extra[j] += (apk + CLOSURE_MARGIN_MM) / max(h, 0.2)
     else:  # pragma: no cover - the Newton steps converge in a few iterations
         raise ParameterError("could not reach bilabial closure; lower the rate")
+    up = _response(t, onsets, up_t, *dyn["upper_lip"], 0.0, 0.0)
+    lo = _response(t, onsets, lo_t, *dyn["lower_lip"], 0.0, 0.0)
 
     targets = {"upper_lip": up_t, "lower_lip": lo_t,
                "width": np.array([sg.targets.width_mm for sg in segs]) * h_ratio,
@@ -315,9 +340,10 @@ def _animate(text, profile, rate, fps, tl, segs, kin):
                 kind = "opening" if b > a else "closing"
             else:
                 kind = "opening" if abs(b) > abs(a) else "closing"
-            gestures.append(GestureTruth(region=name, onset=float(segs[j].start), start_target=a,
+            gestures.append(GestureTruth(region=name, onset=float(onsets[j]), start_target=a,
                                          target=b, kind=kind, syllable=int(segs[j].syllable)))
-    seg_index = np.searchsorted(onsets, t, side="right") - 1
+    starts = np.array([sg.start for sg in segs])  # acoustic segments: the viseme shown
+    seg_index = np.searchsorted(starts, t, side="right") - 1
     viseme = np.array([segs[k].viseme for k in seg_index], dtype=np.int64)
     regions = {name: RegionTruth(xi=float(k.xi), wn=float(k.wn), s=float(k.s), v=float(k.v),
                                  force_per_mass=float(k.force_per_mass)) for name, k in kin.items()}

@@ -264,7 +264,8 @@ def _pinyin_piece(piece, token, toned):
             raise TextError(f"{token!r} is not a pinyin syllable; separate toneless syllables with spaces "
                             "or apostrophes (zhong guo, xi'an) or add tone digits (zhong1guo2)")
         else:
-            raise TextError(f"{piece!r} in {token!r} is not a Mandarin syllable; check the spelling "
+            where = repr(piece) if piece == token else f"{piece!r} in {token!r}"
+            raise TextError(f"{where} is not a Mandarin syllable; check the spelling "
                             "(tone digits follow each syllable: zhong1guo2)")
     tone = None if digit == "" else (5 if digit in ("0", "5") else int(digit))
     if tone is None and toned:
