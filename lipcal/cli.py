@@ -170,8 +170,61 @@ def _run_model(args):
     return 0
 
 
+# ------------------------------------------------------------------ rate
+def _floats(text, what):
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"{what} must be comma-separated numbers, got {text!r}") from None
+
+
+def _add_rate(sub):
+    p = sub.add_parser(
+        "rate", help="speech rate per utterance of a video or audio file",
+        description=("Split the speech into utterances at pauses and print each one's rate (syllables/min, "
+                     "from the first syllable's onset to the last one's end, short pauses included). "
+                     "Syllables are counted in the audio, or from --text. A file without audio needs "
+                     "--text or --rates; utterance times then come from --boundaries or the file's duration."))
+    p.add_argument("file", help="video or audio file")
+    p.add_argument("--text", help="transcript (Chinese characters or pinyin); punctuation splits utterances")
+    p.add_argument("--rates", metavar="R1,R2,...", help="rate of each utterance (syllables/min), given")
+    p.add_argument("--boundaries", metavar="T0,T1,...",
+                   help="utterance boundaries in s (n+1 times for n utterances) for --rates or --text")
+    p.add_argument("--min-pause", type=float, default=0.8, metavar="S",
+                   help="a silence at least this long ends an utterance (default 0.8 s)")
+    p.add_argument("--counter", choices=("adaptive", "dejong"), default="adaptive",
+                   help="syllable counter: lipcal's adaptive one (default) or plain de Jong & Wempe 2009")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def _run_rate(args):
+    from .rate import measure_rate
+
+    rep = measure_rate(
+        args.file, text=args.text,
+        rates=None if args.rates is None else _floats(args.rates, "--rates"),
+        boundaries=None if args.boundaries is None else _floats(args.boundaries, "--boundaries"),
+        min_pause=args.min_pause, method=args.counter)
+    if args.json:
+        print(json.dumps(rep.to_dict(), indent=2, ensure_ascii=False))
+        return 0
+    from rich.table import Table
+
+    table = Table(title=f"speech rate of {args.file} (utterance times from {rep.timing})")
+    for col in ("#", "start (s)", "end (s)", "syllables", "rate (syl/min)", "source", "text"):
+        table.add_column(col)
+    for i, u in enumerate(rep.utterances):
+        table.add_row(str(i), f"{u.start:.3f}", f"{u.end:.3f}", str(u.syllables), f"{u.rate:.1f}", u.source, u.text)
+    con = _console()
+    con.print(table)
+    if rep.text_utterances and rep.audio_utterances:
+        counted = ", ".join(f"{u.syllables} ({u.rate:.0f}/min)" for u in rep.audio_utterances)
+        con.print(f"counted in the audio: {counted}")
+    return 0
+
+
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model")
+_COMMANDS = ("profile", "model", "rate")
 
 
 def build_parser():
