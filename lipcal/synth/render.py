@@ -1,0 +1,697 @@
+"""Render an :class:`~lipcal.synth.animation.Animation` as video of a real face.
+
+The face is scikit-image's ``astronaut`` photograph (a real frontal face that
+scikit-image ships), cropped around the face and scaled to the output size. Its
+own mouth (a smile with teeth) is painted out once, and closed lips at the rest
+shape of the :mod:`~lipcal.synth.muscles` mesh are painted in. Each frame:
+
+1. the muscle contractions for the frame's region displacements are solved
+   (:meth:`~lipcal.synth.muscles.MuscleModel.contractions`);
+2. the perioral skin and the lips are warped by the muscle model: the forward
+   displacement of a 1 mm grid of mesh nodes (one field for the upper side of the
+   mouth line, one for the lower) is inverted by fixed-point iteration and
+   applied as a dense ``cv2.remap`` of the mouth region; the two sides meet
+   along the deformed mouth line, and the displacement fades to zero over the
+   last 8 mm of the region (skin bound to the skull);
+3. where the lips part, the oral cavity is drawn between the deformed inner
+   contours, with the upper teeth (fixed to the skull) and the lower teeth
+   (moving with the jaw, 0.7 of the lower lip's displacement);
+4. the head is translated by a smooth random offset of a few pixels and
+   Gaussian sensor noise is added; frames are encoded as H.264 with PyAV.
+
+Image coordinates are pixels, ``x`` right and ``y`` down, with the centre of
+pixel ``(row i, column j)`` at ``(x, y) = (j, i)`` (OpenCV's convention). The
+six named points of :class:`RenderResult` are the mesh's deformed control points
+projected exactly as the warp draws them, plus the head offset.
+
+Frames are streamed: neither :func:`render_frames` nor :func:`render_video`
+holds more than one frame.
+
+Examples
+--------
+>>> import numpy as np
+>>> from lipcal.synth.render import render_frames, demo_animation
+>>> anim = demo_animation(duration=0.2)
+>>> frames = list(render_frames(anim, size=(160, 120)))
+>>> len(frames), frames[0].image.shape, frames[0].image.dtype
+(6, (120, 160, 3), dtype('uint8'))
+>>> bool(frames[3].points[4, 1] > frames[3].points[3, 1])       # lips parted: lower inner below upper inner
+True
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from fractions import Fraction
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, VideoError
+from .animation import Animation
+from .muscles import POINT_NAMES, FaceGeometry, MuscleModel
+
+__all__ = ["POINT_NAMES", "RenderResult", "Frame", "render_frames", "render_video", "face_layout",
+           "head_motion", "demo_animation", "write_gif"]
+
+# The astronaut photograph: her mouth centre and corner-to-corner width (source px)
+_SRC_MOUTH = (224.5, 145.0)
+_SRC_MOUTH_WIDTH_PX = 43.0
+_SRC_CROP_HEIGHT = 150.0
+_SRC_CROP_CENTRE_Y = 115.0
+_GRID_TAPER_MM = 8.0
+_LIP_RGB = np.array([186.0, 100.0, 102.0])
+_CAVITY_RGB = np.array([52.0, 14.0, 18.0])
+_TEETH_RGB = np.array([228.0, 224.0, 210.0])
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """What :func:`render_video` wrote.
+
+    Attributes
+    ----------
+    path : Path
+    n_frames : int
+    fps : float
+    size : tuple of int
+        ``(width, height)`` px.
+    mm_per_px : float
+        Scale at the mouth (face frame mm per image px).
+    points : ndarray, shape (n, 6, 2)
+        Image position (px) of the POINT_NAMES points in every frame.
+    head : ndarray, shape (n, 2)
+        Head offset (px) of every frame (``dx, dy``); the points include it.
+    """
+
+    path: Path
+    n_frames: int
+    fps: float
+    size: tuple
+    mm_per_px: float
+    points: np.ndarray
+    head: np.ndarray
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered frame: ``image`` (h, w, 3) uint8 RGB, the 6 points (px), the head offset (px)."""
+
+    index: int
+    t: float
+    image: np.ndarray
+    points: np.ndarray
+    head: np.ndarray
+
+
+# ------------------------------------------------------------------ layout
+@dataclass(frozen=True)
+class FaceLayout:
+    """Where the face frame lies in the output image.
+
+    ``origin`` is the image position (px) of the rest mouth centre, ``px_per_mm``
+    the scale; ``roi`` is ``(x0, y0, x1, y1)`` px of the warped mouth region.
+    """
+
+    size: tuple
+    origin: tuple
+    px_per_mm: float
+    roi: tuple
+    crop: tuple
+
+    @property
+    def mm_per_px(self):
+        return 1.0 / self.px_per_mm
+
+    def to_px(self, xy_mm):
+        xy = np.asarray(xy_mm, dtype=float)
+        return np.stack([self.origin[0] + self.px_per_mm * xy[..., 0],
+                         self.origin[1] + self.px_per_mm * xy[..., 1]], axis=-1)
+
+
+def _check_size(size):
+    try:
+        w, h = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise ParameterError(f"size must be (width, height) in px, got {size!r}") from None
+    if (w, h) != tuple(size) or w < 96 or h < 72 or w > 3840 or h > 2160:
+        raise ParameterError(f"size must be whole px within 96x72 to 3840x2160, got {size!r}")
+    if w % 2 or h % 2:
+        raise ParameterError(f"size must be even in both directions for H.264 (yuv420p), got {w}x{h}")
+    if not 0.6 <= w / h <= 2.5:
+        raise ParameterError(f"size's aspect ratio must be within 0.6-2.5 (the face photo's crop), got {w}x{h}")
+    return w, h
+
+
+def face_layout(size=(640, 480), geometry=None):
+    """The :class:`FaceLayout` of an output size (pure geometry, no image work).
+
+    Examples
+    --------
+    >>> lay = face_layout((640, 480))
+    >>> round(lay.mm_per_px, 4), lay.origin
+    (0.3634, (320.0, 336.0))
+    """
+    w, h = _check_size(size)
+    geometry = geometry if geometry is not None else FaceGeometry()
+    scale = h / _SRC_CROP_HEIGHT
+    crop_w = w / scale
+    x0 = _SRC_MOUTH[0] - crop_w / 2.0
+    y0 = _SRC_CROP_CENTRE_Y - _SRC_CROP_HEIGHT / 2.0
+    origin = ((_SRC_MOUTH[0] - x0) * scale, (_SRC_MOUTH[1] - y0) * scale)
+    px_per_mm = _SRC_MOUTH_WIDTH_PX * scale / geometry.mouth_width_mm
+    return FaceLayout((w, h), (float(origin[0]), float(origin[1])), float(px_per_mm), None,
+                      (float(x0), float(y0), float(crop_w), _SRC_CROP_HEIGHT))
+
+
+# --------------------------------------------------------------- the face
+def _smooth_noise(rng, shape, sigma, amp):
+    import cv2
+
+    n = rng.standard_normal(shape).astype(np.float32)
+    n = cv2.GaussianBlur(n, (0, 0), sigma)
+    return n / (n.std() + 1e-9) * amp
+
+
+class _Face:
+    """Everything that does not change between frames of one size."""
+
+    def __init__(self, size, geometry):
+        import cv2
+        from skimage import data as skdata
+
+        self.model = MuscleModel(geometry)
+        lay = face_layout(size, geometry)
+        w, h = lay.size
+        k = lay.px_per_mm
+        mesh = self.model.mesh
+        gx, gy = mesh.grid_x, mesh.grid_y
+        x0 = max(0, int(np.floor(lay.origin[0] + k * gx[0])))
+        x1 = min(w, int(np.ceil(lay.origin[0] + k * gx[-1])) + 1)
+        y0 = max(0, int(np.floor(lay.origin[1] + k * gy[0])))
+        y1 = min(h, int(np.ceil(lay.origin[1] + k * gy[-1])) + 1)
+        self.layout = FaceLayout(lay.size, lay.origin, lay.px_per_mm, (x0, y0, x1, y1), lay.crop)
+        # the photograph, cropped and scaled (inter-area down, cubic up)
+        photo = skdata.astronaut()
+        cx0, cy0, cw, ch = lay.crop
+        scale = h / ch
+        M = np.array([[scale, 0.0, -cx0 * scale], [0.0, scale, -cy0 * scale]])
+        base = cv2.warpAffine(photo, M, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+        rng = np.random.default_rng(1987)
+        # paint out the photo's own mouth, then paint closed lips at the mesh's rest shape
+        mask = np.zeros((h, w), np.uint8)
+        cv2.ellipse(mask, (int(round(lay.origin[0])), int(round(lay.origin[1] - 1.0 * k))),
+                    (int(round(29 * k)), int(round(12.5 * k))), 0, 0, 360, 255, -1)
+        base = cv2.inpaint(base, mask, max(3, int(round(3 * k))), cv2.INPAINT_TELEA)
+        base = self._paint_lips(base, rng)
+        self.base = np.ascontiguousarray(base)
+        # grid: index maps from ROI pixels to grid coordinates, taper window
+        X, Y = np.meshgrid(np.arange(x0, x1, dtype=np.float64), np.arange(y0, y1, dtype=np.float64))
+        self.roi_xmm = ((X - lay.origin[0]) / k).astype(np.float32)
+        self.roi_ymm = ((Y - lay.origin[1]) / k).astype(np.float32)
+        h_grid = gx[1] - gx[0]
+        self.pix2grid_x = ((self.roi_xmm - gx[0]) / h_grid).astype(np.float32)
+        self.pix2grid_y = ((self.roi_ymm - gy[0]) / h_grid).astype(np.float32)
+        GX, GY = np.meshgrid(gx, gy)
+        self.grid_q = np.stack([GX, GY], axis=-1).astype(np.float32)        # (ny, nx, 2) mm
+        self.grid_h = float(h_grid)
+        self.grid_origin = (float(gx[0]), float(gy[0]))
+        edge = np.minimum.reduce([GX - gx[0], gx[-1] - GX, GY - gy[0], gy[-1] - GY])
+        taper = np.clip(edge / _GRID_TAPER_MM, 0.0, 1.0)
+        taper = taper * taper * (3 - 2 * taper)                               # smoothstep
+        pts = np.column_stack([GX.ravel(), GY.ravel()])
+        ny, nx = GX.shape
+        self.grid_basis = {}
+        for side in (1, -1):
+            B = self.model.basis(pts, np.full(len(pts), side))[:, :2, :]     # (n, 2, g)
+            B = B * taper.ravel()[:, None, None]
+            self.grid_basis[side] = B.reshape(ny, nx, 2, -1).astype(np.float32)
+        self.roi_x_mm_cols = self.roi_xmm[0].astype(np.float64)
+        # teeth shading per ROI column, noise texture for the cavity
+        xm = self.roi_xmm[0]
+        gaps = np.zeros_like(xm)
+        for edge_mm in (0.0, 4.3, 8.4, 12.0, 15.2, 18.0, 20.5):
+            gaps = np.maximum(gaps, np.exp(-((np.abs(xm) - edge_mm) / 0.35) ** 2))
+        side_dark = np.clip(1.0 - ((np.abs(xm) - 9.0) / 14.0).clip(0) ** 1.5, 0.15, 1.0)
+        self.teeth_col = (side_dark * (1.0 - 0.45 * gaps)).astype(np.float32)
+
+    def _paint_lips(self, base, rng):
+        import cv2
+
+        h, w = base.shape[:2]
+        mesh = self.model.mesh
+        layout = face_layout((w, h), self.model.geometry)
+        k = layout.px_per_mm
+        ct = mesh.contours
+        shift = 4
+        scale = float(1 << shift)
+
+        def poly(a, b):
+            p = np.vstack([layout.to_px(a), layout.to_px(b[::-1])])
+            return np.round(p * scale).astype(np.int32)
+
+        masks = []
+        for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner")):
+            m = np.zeros((h, w), np.uint8)
+            cv2.fillPoly(m, [poly(ct[outer], ct[inner])], 255, cv2.LINE_AA, shift)
+            masks.append(m)
+        Y, X = np.mgrid[0:h, 0:w].astype(np.float32)
+        xmm = (X - layout.origin[0]) / k
+        ymm = (Y - layout.origin[1]) / k
+        phase = _smooth_noise(rng, (h, w), 2.0 * k, 1.2)
+        wrinkles = 0.5 + 0.5 * np.sin(2 * np.pi * xmm / 1.7 + phase)
+        tex = _smooth_noise(rng, (h, w), 0.6 * k, 7.0)
+        hu, hl = self.model.geometry.upper_lip_height_mm, self.model.geometry.lower_lip_height_mm
+        shade = np.where(ymm < 0, 0.86 + 0.10 * np.clip(-ymm / hu, 0, 1),
+                         0.84 + 0.30 * np.exp(-((ymm - 0.45 * hl) / (0.3 * hl)) ** 2))
+        shade = shade * (1.0 - 0.35 * np.exp(-(ymm / 1.3) ** 2))            # darker at the contact line
+        shade = shade * (1.0 - 0.10 * wrinkles)
+        lips = _LIP_RGB[None, None, :] * shade[..., None] + tex[..., None]
+        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]).astype(np.float32) / 255.0, (0, 0), 0.35 * k)
+        out = base.astype(np.float32) * (1 - alpha[..., None]) + lips * alpha[..., None]
+        # the contact line of the closed lips
+        line = np.zeros((h, w), np.uint8)
+        pl = np.round(layout.to_px(ct["upper_inner"]) * scale).astype(np.int32)
+        cv2.polylines(line, [pl], False, 255, max(1, int(round(0.45 * k))), cv2.LINE_AA, shift)
+        la = line.astype(np.float32)[..., None] / 255.0 * 0.7
+        out = out * (1 - la) + np.array([88.0, 36.0, 40.0]) * la
+        return np.clip(out, 0, 255).astype(np.uint8)
+
+    # ---------------------------------------------------------- per frame
+    def _inverse_source(self, c, side):
+        """Source px (ny, nx, 2) for each output grid node: p with p + d(p) = q."""
+        import cv2
+
+        D = (self.grid_basis[side] @ c.astype(np.float32)).astype(np.float32)   # (ny, nx, 2) mm
+        q = self.grid_q
+        p = q - D
+        g0x, g0y = self.grid_origin
+        for _ in range(3):
+            mx = (p[..., 0] - g0x) / self.grid_h
+            my = (p[..., 1] - g0y) / self.grid_h
+            d = cv2.remap(D, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            p = q - d
+        lay = self.layout
+        src = np.empty_like(p)
+        src[..., 0] = lay.origin[0] + lay.px_per_mm * p[..., 0]
+        src[..., 1] = lay.origin[1] + lay.px_per_mm * p[..., 1]
+        return src
+
+    def draw(self, c, jaw_mm):
+        """The face (h, w, 3) for contraction vector ``c``; returns (image, contours mm)."""
+        import cv2
+
+        src_up = self._inverse_source(c, 1)
+        src_lo = self._inverse_source(c, -1)
+        map_up = cv2.remap(src_up, self.pix2grid_x, self.pix2grid_y, cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)
+        map_lo = cv2.remap(src_lo, self.pix2grid_x, self.pix2grid_y, cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)
+        contours = self.model.deform_contours(c)
+        ui, li = contours["upper_inner"], contours["lower_inner"]
+        slit_x = 0.5 * (ui[:, 0] + li[:, 0])
+        slit_y = 0.5 * (ui[:, 1] + li[:, 1])
+        slit = np.interp(self.roi_x_mm_cols, slit_x, slit_y).astype(np.float32)
+        wgt = np.clip(0.5 - (self.roi_ymm - slit[None, :]) / 1.5, 0.0, 1.0)
+        mp = map_lo + (map_up - map_lo) * wgt[..., None]
+        x0, y0, x1, y1 = self.layout.roi
+        face = self.base.copy()
+        roi = cv2.remap(self.base, mp, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        self._draw_cavity(roi, ui, li, jaw_mm)
+        face[y0:y1, x0:x1] = roi
+        return face, contours
+
+    def _draw_cavity(self, roi, ui, li, jaw_mm):
+        import cv2
+
+        gap = li[:, 1] - ui[:, 1]
+        if gap.max() <= 0.02:
+            return
+        lay = self.layout
+        x0, y0 = lay.roi[0], lay.roi[1]
+        pts = np.vstack([lay.to_px(ui), lay.to_px(li[::-1])]) - np.array([x0, y0])
+        bx0 = max(0, int(np.floor(pts[:, 0].min())) - 1)
+        bx1 = min(roi.shape[1], int(np.ceil(pts[:, 0].max())) + 2)
+        by0 = max(0, int(np.floor(pts[:, 1].min())) - 1)
+        by1 = min(roi.shape[0], int(np.ceil(pts[:, 1].max())) + 2)
+        if bx1 <= bx0 or by1 <= by0:
+            return
+        shift = 4
+        mask = np.zeros((by1 - by0, bx1 - bx0), np.uint8)
+        poly = np.round((pts - np.array([bx0, by0])) * (1 << shift)).astype(np.int32)
+        cv2.fillPoly(mask, [poly], 255, cv2.LINE_AA, shift)
+        a = mask.astype(np.float32)[..., None] / 255.0
+        xm = self.roi_xmm[by0:by1, bx0:bx1]
+        ym = self.roi_ymm[by0:by1, bx0:bx1]
+        shade_col = self.teeth_col[bx0:bx1][None, :]
+        # upper teeth: incisal edge 1.2 mm below the rest mouth line, rising toward the sides
+        up_edge = 1.2 - 2.4 * (xm / 22.0) ** 2
+        lo_edge = 0.7 * jaw_mm - 1.2 + 2.4 * (xm / 22.0) ** 2
+        up_t = np.clip((up_edge - ym) * lay.px_per_mm * 0.8 + 0.5, 0, 1)
+        lo_t = np.clip((ym - lo_edge) * lay.px_per_mm * 0.8 + 0.5, 0, 1) * 0.85
+        teeth = np.clip(up_t + lo_t, 0, 1) * shade_col
+        depth = np.clip(1.0 - np.abs(xm) / 30.0, 0.3, 1.0)
+        cav = _CAVITY_RGB[None, None, :] * (1.3 - 0.5 * depth[..., None])
+        col = cav * (1 - teeth[..., None]) + _TEETH_RGB[None, None, :] * (teeth * shade_col)[..., None]
+        patch = roi[by0:by1, bx0:bx1].astype(np.float32)
+        roi[by0:by1, bx0:bx1] = np.clip(patch * (1 - a) + col * a, 0, 255).astype(np.uint8)
+
+
+@lru_cache(maxsize=4)
+def _face(size, geometry):
+    return _Face(size, geometry)
+
+
+# ------------------------------------------------------------ head, noise
+def head_motion(n, *, fps, amplitude_px, seed=0):
+    """Smooth random head offsets (n, 2) px, at most ``amplitude_px`` in each direction.
+
+    Low-pass filtered noise (Gaussian, sd 0.6 s), scaled so that its largest
+    excursion per axis is ``amplitude_px``.
+
+    Examples
+    --------
+    >>> h = head_motion(300, fps=30.0, amplitude_px=3.0, seed=1)
+    >>> h.shape, round(float(abs(h).max()), 6)
+    ((300, 2), 3.0)
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    if not np.isfinite(amplitude_px) or amplitude_px < 0 or amplitude_px > 50:
+        raise ParameterError(f"head_motion_px must be within 0-50 px, got {amplitude_px!r}")
+    if amplitude_px == 0 or n == 0:
+        return np.zeros((n, 2))
+    rng = np.random.default_rng([int(seed), 7])
+    pad = int(3 * fps)
+    raw = rng.standard_normal((n + 2 * pad, 2))
+    sm = gaussian_filter1d(raw, sigma=0.6 * fps, axis=0, mode="wrap")[pad:pad + n]
+    sm = sm - sm.mean(axis=0)
+    peak = np.abs(sm).max(axis=0)
+    return sm / np.where(peak > 0, peak, 1.0) * amplitude_px
+
+
+class _NoiseBank:
+    def __init__(self, shape, sd, seed, n=12):
+        self.sd = float(sd)
+        if self.sd <= 0:
+            self.pos = None
+            return
+        rng = np.random.default_rng([int(seed), 11])
+        self.pos, self.neg = [], []
+        for _ in range(n):
+            z = np.rint(rng.standard_normal(shape) * self.sd)
+            self.pos.append(np.clip(z, 0, 255).astype(np.uint8))
+            self.neg.append(np.clip(-z, 0, 255).astype(np.uint8))
+        self.rng = np.random.default_rng([int(seed), 13])
+
+    def apply(self, img):
+        import cv2
+
+        if self.pos is None:
+            return img
+        i = int(self.rng.integers(len(self.pos)))
+        cv2.add(img, self.pos[i], dst=img)
+        cv2.subtract(img, self.neg[i], dst=img)
+        return img
+
+
+# ------------------------------------------------------------ the frames
+def _resample(animation, fps):
+    """Region curves (n, 4) and frame times at ``fps`` (the animation's own when equal)."""
+    curves = np.column_stack([animation.upper_lip, animation.lower_lip, animation.width, animation.protrusion])
+    if fps is None or abs(fps - animation.fps) < 1e-9:
+        return np.asarray(animation.t, dtype=float), curves, float(animation.fps)
+    n = max(1, int(round(animation.duration * fps)))
+    t = np.arange(n) / fps
+    out = np.column_stack([np.interp(t, animation.t, curves[:, j]) for j in range(4)])
+    return t, out, float(fps)
+
+
+def _check_animation(animation):
+    if not isinstance(animation, Animation):
+        raise ParameterError("animation must be a lipcal.synth.Animation (from lipcal.synth.animate)")
+    if animation.n_frames == 0:
+        raise ParameterError("the animation has no frames; give text with at least one syllable")
+    for name in ("upper_lip", "lower_lip", "width", "protrusion"):
+        arr = np.asarray(getattr(animation, name), dtype=float)
+        if arr.shape != (animation.n_frames,) or not np.all(np.isfinite(arr)):
+            raise ParameterError(f"animation.{name} must be {animation.n_frames} finite numbers (mm)")
+
+
+def _check_common(fps, noise_sd, seed):
+    if fps is not None and (not np.isfinite(fps) or not 1.0 <= fps <= 240.0):
+        raise ParameterError(f"fps must be within 1-240, got {fps!r}")
+    if not np.isfinite(noise_sd) or noise_sd < 0 or noise_sd > 50:
+        raise ParameterError(f"noise_sd must be within 0-50 (8-bit levels), got {noise_sd!r}")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+
+
+def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
+    import cv2
+
+    face = _face(tuple(size), geometry)
+    t, curves, fps = _resample(animation, fps)
+    model = face.model
+    contr = model.contractions(curves[:, 0], curves[:, 1], curves[:, 2], curves[:, 3])
+    ctrl = model.control_points(contr)[:, :, :2]
+    head = head_motion(len(t), fps=fps, amplitude_px=float(head_motion_px), seed=seed)
+    noise = _NoiseBank(face.base.shape, noise_sd, seed)
+    w, h = face.layout.size
+    points = face.layout.to_px(ctrl) + head[:, None, :]
+
+    def gen():
+        for i in range(len(t)):
+            img, _ = face.draw(contr[i], curves[i, 1])
+            if head[i, 0] != 0.0 or head[i, 1] != 0.0:
+                M = np.array([[1.0, 0.0, head[i, 0]], [0.0, 1.0, head[i, 1]]])
+                img = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            img = noise.apply(img)
+            yield Frame(i, float(t[i]), img, points[i], head[i])
+
+    return gen(), points, head, fps, face.layout
+
+
+def render_frames(animation, *, size=(640, 480), fps=None, head_motion_px=0.0, noise_sd=0.0, seed=0,
+                  geometry=None):
+    """Rendered frames of an animation, one at a time (for GIF/PNG and tests).
+
+    Parameters
+    ----------
+    animation : Animation
+    size : tuple of int
+        ``(width, height)`` px, even numbers.
+    fps : float, optional
+        Output frame rate (default: the animation's); curves are interpolated.
+    head_motion_px : float
+        Peak head translation per axis (px).
+    noise_sd : float
+        Sensor noise standard deviation (8-bit levels).
+    seed : int
+        Seeds head motion and noise.
+    geometry : FaceGeometry, optional
+        Rest mouth (default 50 mm wide).
+
+    Yields
+    ------
+    Frame
+    """
+    _check_animation(animation)
+    _check_common(fps, noise_sd, seed)
+    size = _check_size(size)
+    geometry = geometry if geometry is not None else FaceGeometry()
+    gen, *_ = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry)
+    return gen
+
+
+def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, head_motion_px=0.0, noise_sd=0.0,
+                 crf=23, seed=0, progress=None, geometry=None, preset="medium", threads=0):
+    """Render an animation to an H.264 MP4 (atomically: a temp file beside ``path``, renamed at the end).
+
+    Parameters
+    ----------
+    animation : Animation
+    path : str or Path
+        Output ``.mp4``.
+    size, fps, head_motion_px, noise_sd, seed, geometry
+        As :func:`render_frames`.
+    audio : bool
+        Add the Mandarin speech track (espeak-ng, :mod:`lipcal.synth.audio`) as AAC.
+    crf : int
+        x264 constant rate factor, 0-51 (lower: better quality, bigger file).
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
+    preset : str
+        x264 preset (``ultrafast`` ... ``veryslow``).
+    threads : int
+        Encoder threads (0: x264 decides).
+
+    Returns
+    -------
+    RenderResult
+    """
+    import av
+
+    _check_animation(animation)
+    _check_common(fps, noise_sd, seed)
+    size = _check_size(size)
+    if not isinstance(crf, (int, np.integer)) or not 0 <= crf <= 51:
+        raise ParameterError(f"crf must be an integer within 0-51, got {crf!r}")
+    presets = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
+    if preset not in presets:
+        raise ParameterError(f"preset must be one of {', '.join(presets)}, got {preset!r}")
+    path = Path(path)
+    if path.suffix.lower() not in (".mp4", ".m4v", ".mov"):
+        raise ParameterError(f"output must be an .mp4 (or .mov) file, got {path.name}")
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise ParameterError(f"cannot write {path}: folder {directory} does not exist")
+    geometry = geometry if geometry is not None else FaceGeometry()
+    speech = None
+    if audio:
+        from .audio import synthesize_speech
+
+        speech = synthesize_speech(animation)          # raises if espeak-ng is missing
+    gen, points, head, fps_out, layout = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry)
+    n = len(points)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=directory)
+    os.close(fd)
+    try:
+        rate = Fraction(fps_out).limit_denominator(1001)
+        with av.open(tmp, "w", format="mp4") as container:
+            vs = container.add_stream("libx264", rate=rate)
+            vs.width, vs.height = size
+            vs.pix_fmt = "yuv420p"
+            vs.time_base = Fraction(1, 1) / rate
+            vs.options = {"crf": str(int(crf)), "preset": preset}
+            vs.codec_context.thread_count = int(threads)
+            audio_chunks = None
+            if speech is not None:
+                samples, sr = speech
+                ast = container.add_stream("aac", rate=sr)
+                ast.layout = "mono"
+                audio_chunks = _audio_frames(samples, sr)
+            a_next = None
+            for frame in gen:
+                vf = av.VideoFrame.from_ndarray(frame.image, format="rgb24")
+                vf.pts = frame.index
+                container.mux(vs.encode(vf))
+                if audio_chunks is not None:
+                    t_video = (frame.index + 1) / fps_out
+                    while True:
+                        if a_next is None:
+                            a_next = next(audio_chunks, False)
+                        if a_next is False or a_next.pts / sr > t_video:
+                            break
+                        container.mux(ast.encode(a_next))
+                        a_next = None
+                if progress is not None:
+                    progress(frame.index + 1, n)
+            container.mux(vs.encode(None))
+            if audio_chunks is not None:
+                if a_next not in (None, False):
+                    container.mux(ast.encode(a_next))
+                for af in audio_chunks:
+                    container.mux(ast.encode(af))
+                container.mux(ast.encode(None))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        if isinstance(exc, av.error.FFmpegError):
+            raise VideoError(f"cannot encode {path}: {exc}") from None
+        raise
+    return RenderResult(path, n, fps_out, tuple(size), layout.mm_per_px, points, head)
+
+
+def _audio_frames(samples, sr, chunk=1024):
+    import av
+
+    x = np.asarray(samples, dtype=np.float32)
+    for start in range(0, len(x), chunk):
+        block = x[start:start + chunk]
+        if len(block) < chunk:
+            block = np.concatenate([block, np.zeros(chunk - len(block), np.float32)])
+        af = av.AudioFrame.from_ndarray(block[None, :], format="fltp", layout="mono")
+        af.sample_rate = sr
+        af.pts = start
+        af.time_base = Fraction(1, sr)
+        yield af
+
+
+def write_gif(frames, path, *, fps=15.0, every=2, width=320):
+    """Write frames (an iterable of :class:`Frame`) as an animated GIF via PyAV, atomically.
+
+    Every ``every``-th frame is kept and scaled to ``width`` px.
+    """
+    import av
+    import cv2
+
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise ParameterError(f"cannot write {path}: folder {directory} does not exist")
+    if not isinstance(every, int) or every < 1:
+        raise ParameterError(f"every must be an integer >= 1, got {every!r}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".gif", dir=directory)
+    os.close(fd)
+    try:
+        with av.open(tmp, "w", format="gif") as container:
+            st = None
+            k = 0
+            for fr in frames:
+                if fr.index % every:
+                    continue
+                h0, w0 = fr.image.shape[:2]
+                hh = int(round(h0 * width / w0)) // 2 * 2
+                img = cv2.resize(fr.image, (width, hh), interpolation=cv2.INTER_AREA)
+                if st is None:
+                    st = container.add_stream("gif", rate=Fraction(fps).limit_denominator(1001))
+                    st.width, st.height = width, hh
+                    st.pix_fmt = "pal8"
+                vf = av.VideoFrame.from_ndarray(img, format="rgb24").reformat(format="pal8")
+                vf.pts = k
+                k += 1
+                container.mux(st.encode(vf))
+            if st is None:
+                raise ParameterError("no frames to write")
+            container.mux(st.encode(None))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def demo_animation(duration=1.0, *, fps=30.0, rate=190.0):
+    """A small hand-made :class:`Animation` (sinusoidal opening and rounding) for examples and tests.
+
+    Not speech: the real front end is :func:`lipcal.synth.animate`.
+
+    Examples
+    --------
+    >>> a = demo_animation(0.5)
+    >>> a.n_frames, bool(a.aperture.min() >= 0)
+    (15, True)
+    """
+    n = max(1, int(round(duration * fps)))
+    t = np.arange(n) / fps
+    ph = 2 * np.pi * 2.5 * t
+    open_ = 0.5 - 0.5 * np.cos(ph)
+    upper = 3.0 * open_
+    lower = 7.0 * open_
+    width = -6.0 * np.sin(0.5 * ph) ** 2 + 2.0 * open_
+    prot = 3.0 * np.sin(0.5 * ph) ** 2
+    return Animation(fps=float(fps), t=t, upper_lip=upper, lower_lip=lower, width=width, protrusion=prot,
+                     upper_raw=upper, lower_raw=lower, viseme=np.zeros(n, dtype=int), rate=float(rate),
+                     text="demo")
