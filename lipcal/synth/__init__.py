@@ -20,4 +20,14 @@ Examples
 from .animation import Animation, GestureTruth, RegionTruth, SyllableTiming
 from .dynamics import animate
 
-__all__ = ["animate", "Animation", "GestureTruth", "RegionTruth", "SyllableTiming"]
+__all__ = ["animate", "render_video", "render_frames", "Animation", "GestureTruth", "RegionTruth",
+           "SyllableTiming"]
+
+
+def __getattr__(name):
+    # The renderer (OpenCV, scikit-image, PyAV) is imported only when asked for.
+    if name in ("render_video", "render_frames", "RenderResult"):
+        from . import render
+
+        return getattr(render, name)
+    raise AttributeError(f"module 'lipcal.synth' has no attribute {name!r}")
