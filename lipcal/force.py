@@ -71,8 +71,8 @@ class _Base:
                 bad = r[outside].ravel()[0] if r.ndim else float(r)
                 raise OutOfRangeError(
                     f"rate {bad:g} syllables/min is outside the force-rate fit's valid range "
-                    f"[{lo:g}, {hi:g}]; ask for a rate inside it or pass extrapolate=True "
-                    "(the model was not fitted there)",
+                    f"[{lo:g}, {hi:g}]; ask for a rate inside it, or allow extrapolation "
+                    "(--extrapolate; extrapolate=True) knowing the model was not fitted there",
                     rate=float(bad),
                     valid_range=(lo, hi),
                 )
