@@ -1,0 +1,649 @@
+"""The improved optical flow: lip points followed robustly, drift-free and in the face's frame.
+
+Plain pyramidal Lucas-Kanade (LK) on six lip points fails in known ways: a point
+on a weak edge slides along it, an occluded point (a hand, the tongue) is
+dragged away, errors add up frame after frame (drift), head motion is mixed into
+lip motion, and frame-to-frame jitter makes speeds noisy. :class:`LipFlow` fixes
+each of these, each in a way that can be measured (``tools/bench_track.py``):
+
+* **forward-backward check** (Kalal, Mikolajczyk & Matas 2010): every tracked
+  point is tracked back to the previous frame; points that do not come back to
+  within ``fb_max`` pixels are rejected (:func:`track_points`);
+* **median flow**: each lip point carries a dense grid of helper points on the
+  lip tissue beside it; its motion is the median of the helpers' motions that
+  pass the check (:func:`robust_displacement`), and the share that passed and
+  their spread give the point's confidence;
+* **drift correction**: every frame the helpers are also registered directly to
+  the reference appearance (frame 0), starting from the frame-to-frame estimate;
+  where that registration is consistent (forward-backward) it replaces the
+  chained estimate, so errors do not accumulate;
+* **head-motion compensation**: rigid skin points away from the mouth (nose and
+  upper cheeks) are tracked the same way and a similarity transform (rotation,
+  scale, translation; RANSAC) maps the reference face to the current one
+  (:func:`fit_similarity`); lip motion is expressed in the reference face's frame;
+* **temporal smoothing that keeps peaks**: a constant-velocity Kalman filter with
+  a Rauch-Tung-Striebel smoother (:func:`rts_smooth`), weighting each frame by its
+  confidence and bridging rejected frames.
+
+DIS (``cv2.DISOpticalFlow``) and RLOF (``cv2.optflow``) were measured against
+LK on the same clips before LK was chosen as the core (see ``tools/bench_track.py``
+and the issue's closing note).
+
+Examples
+--------
+>>> import numpy as np, cv2
+>>> from lipcal.flow import track_points
+>>> rng = np.random.default_rng(0)
+>>> a = cv2.GaussianBlur((rng.random((80, 80)) * 255).astype(np.uint8), (0, 0), 1.5)
+>>> b = np.roll(a, (1, 2), axis=(0, 1))            # content moves 2 px right, 1 px down
+>>> res = track_points(a, b, np.array([[40.0, 40.0], [30.0, 50.0]]))
+>>> np.round(res.points - [[40.0, 40.0], [30.0, 50.0]], 1).tolist(), res.ok.tolist()
+([[2.0, 1.0], [2.0, 1.0]], [True, True])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = [
+    "PointTrack",
+    "FlowStep",
+    "track_points",
+    "robust_displacement",
+    "fit_similarity",
+    "apply_similarity",
+    "invert_similarity",
+    "rts_smooth",
+    "refine_inner_edges",
+    "LipFlow",
+]
+
+
+@dataclass(frozen=True)
+class PointTrack:
+    """Points tracked from one image to another.
+
+    Attributes
+    ----------
+    points : ndarray, (n, 2)
+        Positions in the second image.
+    fb_error : ndarray, (n,)
+        Forward-backward error (px): distance between the start and the point
+        tracked forward and back again (inf where LK failed).
+    residual : ndarray, (n,)
+        LK's mean absolute intensity difference over the window (grey levels).
+    ok : ndarray of bool, (n,)
+        Tracked, inside the image, and ``fb_error <= fb_max``.
+    """
+
+    points: np.ndarray
+    fb_error: np.ndarray
+    residual: np.ndarray
+    ok: np.ndarray
+
+
+@dataclass(frozen=True)
+class FlowStep:
+    """What :meth:`LipFlow.update` found in one frame.
+
+    Attributes
+    ----------
+    points : ndarray, (6, 2)
+        Lip points in image pixels (not smoothed).
+    conf : ndarray, (6,)
+        Confidence of each point in [0, 1].
+    head : ndarray, (2, 3)
+        Similarity transform from the reference face to this frame's face.
+    head_conf : float
+        Share of the skin points that agree with ``head`` (0 when there were too few).
+    drift_corrected : ndarray of bool, (6,)
+        Whether the point was re-registered to the reference appearance.
+    """
+
+    points: np.ndarray
+    conf: np.ndarray
+    head: np.ndarray
+    head_conf: float
+    drift_corrected: np.ndarray
+
+
+def _as_gray(image, name):
+    img = np.asarray(image)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise ParameterError(f"{name} must be a 2-D uint8 gray image, got shape {img.shape} {img.dtype}")
+    return img
+
+
+def _lk_params(win, levels):
+    import cv2
+
+    return dict(winSize=(int(win), int(win)), maxLevel=int(levels),
+                criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+
+
+def track_points(prev, nxt, points, *, init=None, win=15, levels=3, fb_max=1.0, back_init=None):
+    """Pyramidal LK from ``prev`` to ``nxt`` with a forward-backward check.
+
+    Parameters
+    ----------
+    prev, nxt : ndarray (h, w) uint8
+        Gray images (or pyramids from ``cv2.buildOpticalFlowPyramid`` as lists).
+    points : ndarray, (n, 2)
+        Positions in ``prev``.
+    init : ndarray, (n, 2), optional
+        Initial guess of the positions in ``nxt`` (default: the same positions).
+    win : int, optional
+        LK window side (px).
+    levels : int, optional
+        Pyramid levels above the full image.
+    fb_max : float, optional
+        Largest forward-backward error accepted (px).
+    back_init : ndarray, optional
+        Initial guess for the backward pass (default ``points``).
+
+    Returns
+    -------
+    PointTrack
+    """
+    import cv2
+
+    if not isinstance(prev, (list, tuple)):
+        prev = _as_gray(prev, "prev")
+        nxt = _as_gray(nxt, "nxt")
+        shape = prev.shape
+    else:
+        shape = prev[0].shape[:2]
+    p0 = np.ascontiguousarray(np.asarray(points, np.float32).reshape(-1, 1, 2))
+    n = p0.shape[0]
+    if n == 0:
+        empty = np.zeros((0, 2))
+        return PointTrack(empty, np.zeros(0), np.zeros(0), np.zeros(0, bool))
+    params = _lk_params(win, levels)
+    flags = 0
+    p1 = None
+    if init is not None:
+        p1 = np.ascontiguousarray(np.asarray(init, np.float32).reshape(-1, 1, 2))
+        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+    p1, st1, err1 = cv2.calcOpticalFlowPyrLK(prev, nxt, p0, p1, flags=flags, **params)
+    pb = np.ascontiguousarray((np.asarray(back_init, np.float32).reshape(-1, 1, 2)
+                               if back_init is not None else p0.copy()))
+    pb, st2, _ = cv2.calcOpticalFlowPyrLK(nxt, prev, p1, pb, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **params)
+    p1 = p1.reshape(-1, 2).astype(np.float64)
+    fb = np.linalg.norm(pb.reshape(-1, 2) - p0.reshape(-1, 2), axis=1).astype(np.float64)
+    good = (st1.ravel() == 1) & (st2.ravel() == 1) & np.all(np.isfinite(p1), axis=1)
+    fb = np.where(good, fb, np.inf)
+    h, w = shape
+    inside = (p1[:, 0] >= 0) & (p1[:, 1] >= 0) & (p1[:, 0] <= w - 1) & (p1[:, 1] <= h - 1)
+    ok = good & inside & (fb <= fb_max)
+    return PointTrack(points=p1, fb_error=fb, residual=err1.ravel().astype(np.float64), ok=ok)
+
+
+def robust_displacement(displacements, ok, *, spread_scale=0.5):
+    """Median displacement of the accepted helper points, with a confidence.
+
+    Parameters
+    ----------
+    displacements : ndarray, (m, 2)
+    ok : ndarray of bool, (m,)
+    spread_scale : float, optional
+        Spread (median absolute deviation, px) at which the confidence falls to 1/e.
+
+    Returns
+    -------
+    median : ndarray, (2,)
+        NaN when no helper was accepted.
+    conf : float
+        ``share accepted * exp(-(spread / spread_scale)^2)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.array([[1.0, 0.0], [1.1, 0.0], [0.9, 0.1], [9.0, 9.0]])
+    >>> med, conf = robust_displacement(d, np.array([True, True, True, False]))
+    >>> np.round(med, 2).tolist(), round(conf, 2)
+    ([1.0, 0.0], 0.72)
+    """
+    d = np.asarray(displacements, np.float64).reshape(-1, 2)
+    ok = np.asarray(ok, bool).ravel()
+    if d.shape[0] == 0 or not ok.any():
+        return np.full(2, np.nan), 0.0
+    good = d[ok]
+    med = np.median(good, axis=0)
+    spread = float(np.median(np.linalg.norm(good - med, axis=1)))
+    conf = ok.mean() * np.exp(-(spread / spread_scale) ** 2)
+    return med, float(conf)
+
+
+def fit_similarity(src, dst, *, threshold=1.0):
+    """Similarity transform (rotation, uniform scale, translation) from ``src`` to ``dst``, RANSAC.
+
+    Returns
+    -------
+    M : ndarray, (2, 3)
+        ``dst ~ M @ [x, y, 1]``; the identity when fewer than 3 point pairs are given
+        or no transform is found.
+    inliers : ndarray of bool, (n,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> src = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0], [5.0, 3.0]])
+    >>> M, inl = fit_similarity(src, src + [2.0, -1.0])
+    >>> np.round(M, 3).tolist()
+    [[1.0, 0.0, 2.0], [0.0, 1.0, -1.0]]
+    """
+    import cv2
+
+    src = np.asarray(src, np.float64).reshape(-1, 2)
+    dst = np.asarray(dst, np.float64).reshape(-1, 2)
+    eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    if src.shape[0] < 3:
+        return eye, np.zeros(src.shape[0], bool)
+    M, inl = cv2.estimateAffinePartial2D(src.astype(np.float32), dst.astype(np.float32), method=cv2.RANSAC,
+                                         ransacReprojThreshold=float(threshold), maxIters=200,
+                                         confidence=0.995, refineIters=10)
+    if M is None:
+        return eye, np.zeros(src.shape[0], bool)
+    inl = inl.ravel().astype(bool)
+    if inl.sum() >= 3:  # least-squares refit on the inliers (float64)
+        M = _similarity_lsq(src[inl], dst[inl])
+    return M, inl
+
+
+def _similarity_lsq(src, dst):
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - ms, dst - md
+    den = (a ** 2).sum()
+    if den <= 1e-12:
+        return np.array([[1.0, 0.0, md[0] - ms[0]], [0.0, 1.0, md[1] - ms[1]]])
+    p = (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]).sum() / den
+    q = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum() / den
+    R = np.array([[p, -q], [q, p]])
+    t = md - R @ ms
+    return np.hstack([R, t[:, None]])
+
+
+def apply_similarity(M, points):
+    """Map ``(n, 2)`` points by a ``(2, 3)`` transform."""
+    p = np.asarray(points, np.float64).reshape(-1, 2)
+    return p @ np.asarray(M)[:, :2].T + np.asarray(M)[:, 2]
+
+
+def invert_similarity(M):
+    """Inverse of a ``(2, 3)`` similarity (or affine) transform."""
+    M = np.asarray(M, np.float64)
+    A = np.linalg.inv(M[:, :2])
+    return np.hstack([A, (-A @ M[:, 2])[:, None]])
+
+
+# ------------------------------------------------------------- smoothing
+def rts_smooth(z, *, dt=1.0, meas_sd=0.15, accel_sd=None, weights=None):
+    """Constant-velocity Kalman filter and Rauch-Tung-Striebel smoother, column by column.
+
+    The state of each column is (position, velocity), driven by white acceleration
+    noise of spectral density ``accel_sd**2``; a measurement's standard deviation is
+    ``meas_sd / sqrt(weight)``, and a frame of weight 0 (or NaN) is bridged.
+
+    Parameters
+    ----------
+    z : ndarray, (n,) or (n, k)
+        Measurements.
+    dt : float, optional
+        Time step (s, or 1 for frames).
+    meas_sd : float, optional
+        Standard deviation of a full-weight measurement.
+    accel_sd : float, optional
+        Acceleration noise, in units of ``z`` per ``dt**1.5``. The default,
+        ``20 * meas_sd / dt**1.5``, is set by the lip model: a gesture of s = 10 px
+        at wn = 31 rad/s (the default profile) accelerates by s wn^2, about 10 px per
+        frame^2 at 30 fps, so the process noise must allow accelerations of that
+        order. The smoother then removes jitter and bridges rejected frames but
+        leaves the peaks of real gestures (tests: a step response keeps its peak
+        within 3%).
+    weights : ndarray, (n,) or (n, k), optional
+        Per-measurement weights in [0, 1] (confidence); default all 1.
+
+    Returns
+    -------
+    ndarray, the shape of ``z``
+        Smoothed positions (NaN only where a column has no measurement at all).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.r_[np.zeros(10), np.ones(10)] + np.random.default_rng(0).normal(0, 0.05, 20)
+    >>> s = rts_smooth(z, meas_sd=0.05)
+    >>> round(float(s[:8].mean()), 1), round(float(s[12:].mean()), 1)
+    (0.0, 1.0)
+    """
+    z = np.asarray(z, np.float64)
+    one = z.ndim == 1
+    Z = z.reshape(len(z), -1)
+    n, k = Z.shape
+    if n == 0:
+        return z.copy()
+    if not (np.isfinite(meas_sd) and meas_sd > 0):
+        raise ParameterError(f"meas_sd must be positive, got {meas_sd!r}")
+    q = (20.0 * meas_sd / dt ** 1.5) if accel_sd is None else float(accel_sd)
+    W = np.ones_like(Z) if weights is None else np.broadcast_to(np.asarray(weights, np.float64).reshape(n, -1),
+                                                                Z.shape).copy()
+    W = np.where(np.isfinite(Z) & np.isfinite(W), np.clip(W, 0.0, 1.0), 0.0)
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = q * q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+    out = np.full_like(Z, np.nan)
+    for j in range(k):
+        w = W[:, j]
+        if not (w > 1e-6).any():
+            continue
+        zj = np.where(w > 1e-6, Z[:, j], 0.0)
+        first = int(np.argmax(w > 1e-6))
+        x = np.array([zj[first], 0.0])
+        P = np.diag([meas_sd ** 2 / max(w[first], 1e-6), (10 * meas_sd / dt) ** 2 + 1e6])
+        xs_f = np.zeros((n, 2))
+        Ps_f = np.zeros((n, 2, 2))
+        xs_p = np.zeros((n, 2))
+        Ps_p = np.zeros((n, 2, 2))
+        for i in range(n):
+            if i > 0:
+                x = F @ x
+                P = F @ P @ F.T + Q
+            xs_p[i], Ps_p[i] = x, P
+            if w[i] > 1e-6:
+                r = meas_sd ** 2 / w[i]
+                s = P[0, 0] + r
+                K = P[:, 0] / s
+                x = x + K * (zj[i] - x[0])
+                P = P - np.outer(K, P[0, :])
+            xs_f[i], Ps_f[i] = x, P
+        xs = xs_f.copy()
+        for i in range(n - 2, -1, -1):
+            C = Ps_f[i] @ F.T @ np.linalg.inv(Ps_p[i + 1])
+            xs[i] = xs_f[i] + C @ (xs[i + 1] - xs_p[i + 1])
+        out[:, j] = xs[:, 0]
+    return out.reshape(z.shape) if not one else out[:, 0]
+
+
+# ------------------------------------------------------------ inner edges
+def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
+    """Inner lip edges on the mouth's middle column, to sub-pixel precision.
+
+    Along the column through the inner points (averaged over ``2 * half_width + 1``
+    columns), between the outer points, the intensity profile is searched within
+    ``radius`` px of each inner point: the upper inner edge is where the profile
+    steps from the lip into the opening, the lower where it steps back (a dark
+    opening or bright teeth, whichever is stronger). An edge's position is the
+    centroid of the profile's forward differences over the step, which is exact for
+    an edge blurred over a pixel (a camera's pixel integrates the light falling on
+    it) and keeps the two edges of a one-pixel dark seam apart.
+
+    Parameters
+    ----------
+    gray : ndarray (h, w) uint8
+    points : ndarray (6, 2)
+        Current estimate of the six points.
+    radius : float
+        Search half-range around each inner point (px).
+    min_step : float
+        Smallest step (grey levels) taken as an edge.
+
+    Returns
+    -------
+    upper_y, lower_y : float
+        Refined rows of the inner points (the inputs where not ok).
+    ok : bool
+        Whether both edges were found.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.full((40, 40), 150, np.uint8)
+    >>> img[18:23] = 40                          # a dark opening, rows 18-22
+    >>> img[17] = 95                             # the upper edge covers half of row 17
+    >>> pts = np.array([[10, 20], [30, 20], [20, 10], [20, 17.0], [20, 24.0], [20, 30]], float)
+    >>> [round(v, 2) if isinstance(v, float) else v for v in refine_inner_edges(img, pts)]
+    [17.0, 22.5, True]
+    """
+    img = np.asarray(gray)
+    p = np.asarray(points, np.float64)
+    xm = int(round(0.5 * (p[3, 0] + p[4, 0])))
+    top = int(np.floor(p[2, 1])) + 1
+    bot = int(np.ceil(p[5, 1])) - 1
+    h, w = img.shape
+    x0, x1 = max(0, xm - half_width), min(w, xm + half_width + 1)
+    top, bot = max(0, top), min(h - 1, bot)
+    if bot - top < 3 or x1 <= x0:
+        return p[3, 1], p[4, 1], False
+    prof = img[top:bot + 1, x0:x1].astype(np.float64).mean(axis=1)
+    d = np.diff(prof)                        # d[j] sits at row top + j + 0.5
+    pos = top + np.arange(d.size) + 0.5
+
+    def edge(y, sign):
+        """Centroid of the lobe of sign*d (>0) nearest its maximum within radius of y."""
+        idx = np.nonzero(np.abs(pos - y) <= radius)[0]
+        if idx.size == 0:
+            return None, 0.0
+        v = sign * d
+        j = idx[np.argmax(v[idx])]
+        if v[j] <= 0:
+            return None, 0.0
+        lo = j
+        while lo - 1 >= 0 and v[lo - 1] > 0 and j - lo < 2:
+            lo -= 1
+        hi = j
+        while hi + 1 < v.size and v[hi + 1] > 0 and hi - j < 2:
+            hi += 1
+        seg = v[lo:hi + 1]
+        return float((pos[lo:hi + 1] * seg).sum() / seg.sum()), float(seg.sum())
+
+    best = None
+    for sign in (1.0, -1.0):                  # +1: a dark opening, -1: bright teeth
+        yu, su = edge(p[3, 1], -sign)
+        yl, sl = edge(p[4, 1], sign)
+        if yu is None or yl is None:
+            continue
+        if best is None or su + sl > best[0]:
+            best = (su + sl, yu, yl, min(su, sl))
+    if best is None or best[3] < min_step:
+        return p[3, 1], p[4, 1], False
+    _, yu, yl, _ = best
+    if yl < yu:  # crossed: the lips touch, with no visible seam
+        yu = yl = 0.5 * (yu + yl)
+    return yu, yl, True
+
+
+# ---------------------------------------------------------------- tracker
+# Which side of each lip point its helper grid lies on (vertical offsets allowed):
+# +1 only below, -1 only above, 0 both. The inner points take helpers on their own
+# lip only, so the mouth opening never drags them.
+_SIDES = (0, 0, 0, -1, 1, 0)
+
+
+def _helper_offsets(radius, step, side, narrow):
+    r = float(radius)
+    xs = np.arange(-r, r + 1e-9, step)
+    if narrow:
+        xs = xs[np.abs(xs) <= r / 2 + 1e-9]
+    if side < 0:
+        ys = np.arange(-r, -0.99 * step + 1e-9, step)
+    elif side > 0:
+        ys = np.arange(step, r + 1e-9, step)
+    else:
+        ys = np.arange(-r, r + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+class LipFlow:
+    """Frame-by-frame tracker of the six lip points (the improved optical flow).
+
+    Parameters
+    ----------
+    win : int, optional
+        LK window (px); default: a fifth of the mouth width, odd, at least 9.
+    levels : int, optional
+        Pyramid levels (default 3).
+    fb_max : float, optional
+        Forward-backward threshold (px, default 0.7).
+    drift_correction : bool, optional
+        Re-register to the reference appearance every frame (default True).
+    head_compensation : bool, optional
+        Track rigid skin points and estimate the head's similarity transform (default True).
+    edge_refine : bool, optional
+        Snap the two inner points to the inner lip edges on the mouth's middle
+        column (default True); see :func:`refine_inner_edges`.
+
+    Notes
+    -----
+    Call :meth:`start` with the first frame and its six points, then :meth:`update`
+    with each following frame. All images are 2-D uint8 gray.
+    """
+
+    def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
+                 edge_refine=True):
+        self.win = win
+        self.edge_refine = bool(edge_refine)
+        self.levels = int(levels)
+        self.fb_max = float(fb_max)
+        self.drift_correction = bool(drift_correction)
+        self.head_compensation = bool(head_compensation)
+
+    # -- set up
+    def start(self, gray, points, *, skin_points=None):
+        """Take ``gray`` as the reference frame with lip ``points`` (6, 2); returns self."""
+        import cv2
+
+        gray = _as_gray(gray, "gray")
+        from .face import validate_points
+
+        p = validate_points(points, shape=gray.shape)
+        width = float(np.linalg.norm(p[1] - p[0]))
+        self.mouth_width_ = width
+        win = self.win if self.win is not None else max(9, int(round(width / 5.0)) | 1)
+        self.win_ = int(win)
+        radius = max(2.0, width / 12.0)
+        step = max(1.0, radius / 2.0)
+        self.offsets_ = [_helper_offsets(radius, step, side, narrow=k in (2, 3, 4, 5))
+                         for k, side in enumerate(_SIDES)]
+        self.ref_ = gray
+        self.ref_points_ = p.copy()
+        self.prev_ = gray
+        self.points_ = p.copy()
+        self.helpers0_ = [p[k] + self.offsets_[k] for k in range(6)]
+        # Rigid skin points: nose and upper cheeks, a band above the mouth.
+        if skin_points is None and self.head_compensation:
+            skin_points = self._find_skin_points(gray, p)
+        self.skin0_ = np.zeros((0, 2)) if skin_points is None else np.asarray(skin_points, np.float64)
+        self.skin_ = self.skin0_.copy()
+        self.head_ = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        self.crop_ = None
+        self.n_ = 1
+        return self
+
+    def _track(self, a, b, points, *, init=None, **kw):
+        """track_points on the smallest crop that holds the points, their guesses and a margin."""
+        pts = np.asarray(points, np.float64).reshape(-1, 2)
+        if pts.shape[0] == 0:
+            return track_points(a, b, pts, **kw)
+        allp = pts if init is None else np.vstack([pts, np.asarray(init, np.float64).reshape(-1, 2)])
+        margin = 2 * self.win_ + 8
+        h, w = a.shape
+        x0 = int(max(0, np.floor(allp[:, 0].min()) - margin))
+        y0 = int(max(0, np.floor(allp[:, 1].min()) - margin))
+        x1 = int(min(w, np.ceil(allp[:, 0].max()) + margin + 1))
+        y1 = int(min(h, np.ceil(allp[:, 1].max()) + margin + 1))
+        off = np.array([x0, y0], np.float64)
+        res = track_points(a[y0:y1, x0:x1], b[y0:y1, x0:x1], pts - off,
+                           init=None if init is None else np.asarray(init, np.float64).reshape(-1, 2) - off, **kw)
+        return PointTrack(points=res.points + off, fb_error=res.fb_error, residual=res.residual, ok=res.ok)
+
+    def _find_skin_points(self, gray, p):
+        import cv2
+
+        w = self.mouth_width_
+        cx = 0.5 * (p[0, 0] + p[1, 0])
+        top = min(p[2, 1], p[0, 1], p[1, 1])
+        x0, x1 = int(max(0, cx - 1.1 * w)), int(min(gray.shape[1], cx + 1.1 * w))
+        y0, y1 = int(max(0, top - 1.3 * w)), int(max(0, top - 0.3 * w))
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return np.zeros((0, 2))
+        mask = np.zeros_like(gray)
+        mask[y0:y1, x0:x1] = 255
+        pts = cv2.goodFeaturesToTrack(gray, maxCorners=40, qualityLevel=0.01,
+                                      minDistance=max(3.0, w / 10.0), mask=mask, blockSize=5)
+        return np.zeros((0, 2)) if pts is None else pts.reshape(-1, 2).astype(np.float64)
+
+    # -- per frame
+    def update(self, gray):
+        """Track into the next frame; returns a :class:`FlowStep`."""
+        gray = _as_gray(gray, "gray")
+        if gray.shape != self.ref_.shape:
+            raise ParameterError(f"frame is {gray.shape}, the reference was {self.ref_.shape}")
+        kw = dict(win=self.win_, levels=self.levels, fb_max=self.fb_max)
+        prev_img, ref_img = self.prev_, self.ref_
+        # Head: chained, then re-registered to the reference.
+        head_conf = 0.0
+        prev_head = self.head_
+        if self.skin0_.shape[0] >= 3:
+            ch = self._track(prev_img, gray, self.skin_, **kw)
+            rf = self._track(ref_img, gray, self.skin0_, init=np.where(ch.ok[:, None], ch.points,
+                                                                           apply_similarity(self.head_, self.skin0_)),
+                              **kw)
+            use = rf.ok
+            skin = np.where(use[:, None], rf.points, ch.points)
+            good = use | ch.ok
+            if good.sum() >= 3:
+                M, inl = fit_similarity(self.skin0_[good], skin[good], threshold=max(0.5, self.fb_max))
+                head_conf = float(inl.sum()) / max(1, self.skin0_.shape[0])
+                if inl.sum() >= 3:
+                    self.head_ = M
+            self.skin_ = np.where(good[:, None], skin, apply_similarity(self.head_, self.skin0_))
+        # Lips: predicted by the head motion, chained LK on helpers, then re-registered to the reference.
+        rel = self.head_ @ np.vstack([invert_similarity(prev_head), [0, 0, 1]])
+        pred = apply_similarity(rel, self.points_)
+        new = np.empty((6, 2))
+        conf = np.zeros(6)
+        corrected = np.zeros(6, bool)
+        all_prev = np.vstack([self.points_[k] + self.offsets_[k] for k in range(6)])
+        all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
+        ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
+        sizes = [len(o) for o in self.offsets_]
+        cuts = np.cumsum([0] + sizes)
+        chain_pos = np.empty((6, 2))
+        chain_conf = np.zeros(6)
+        for k in range(6):
+            sl = slice(cuts[k], cuts[k + 1])
+            d, c = robust_displacement(ch.points[sl] - all_prev[sl], ch.ok[sl])
+            if np.all(np.isfinite(d)):
+                chain_pos[k], chain_conf[k] = self.points_[k] + d, c
+            else:
+                chain_pos[k], chain_conf[k] = pred[k], 0.0
+        new[:], conf[:] = chain_pos, chain_conf
+        if self.drift_correction:
+            ref_h = np.vstack(self.helpers0_)
+            init = np.vstack([chain_pos[k] + self.offsets_[k] for k in range(6)])
+            rf = self._track(ref_img, gray, ref_h, init=init, **kw)
+            for k in range(6):
+                sl = slice(cuts[k], cuts[k + 1])
+                d, c = robust_displacement(rf.points[sl] - ref_h[sl], rf.ok[sl])
+                if not np.all(np.isfinite(d)):
+                    continue
+                pos = self.ref_points_[k] + d
+                # Accept the drift-free registration when it is at least half as
+                # confident as the chained one and lands within a few px of it.
+                if c >= 0.5 * chain_conf[k] and c > 0.2 and np.linalg.norm(pos - chain_pos[k]) < 0.5 * self.win_:
+                    new[k], conf[k], corrected[k] = pos, max(c, chain_conf[k]), True
+        if self.edge_refine:
+            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.12 * self.mouth_width_))
+            if ok:
+                new[3, 1], new[4, 1] = ui, li
+                conf[3] = max(conf[3], 0.8)
+                conf[4] = max(conf[4], 0.8)
+        self.points_ = new
+        self.prev_ = gray
+        self.n_ += 1
+        return FlowStep(points=new.copy(), conf=np.clip(conf, 0.0, 1.0), head=self.head_.copy(),
+                        head_conf=head_conf, drift_corrected=corrected)

@@ -1,0 +1,418 @@
+"""Lip points over a whole video: the :class:`Tracks` result, its CSV, and the overlay video.
+
+:func:`track_video` streams a video (:mod:`lipcal.video`), finds the lips in the
+first frames (:mod:`lipcal.face`) or takes them from ``init``, follows the six
+points with the improved optical flow (:class:`lipcal.flow.LipFlow`), smooths
+them with an RTS smoother that bridges low-confidence frames, and expresses the
+lip motion in the face's frame (head motion removed). Where confidence stays low
+for a few frames the lips are searched again; frames without a trustworthy
+estimate keep a low ``conf`` -- they are flagged, never silently filled in.
+
+CSV columns (one row per frame): ``frame, t``, then ``<name>_x, <name>_y,
+<name>_conf`` for each of :data:`~lipcal.face.POINT_NAMES`, then
+``upper_lip_disp_px, lower_lip_disp_px, width_px``.
+
+Displacements are measured along the mouth's vertical axis (perpendicular to
+the line through the corners at rest, in the face's frame of frame 0), from
+the rest shape of the first frame, positive = opening for both lips (the
+upper lip up, the lower lip down), as :class:`lipcal.synth.animation.Animation`
+has them. A lip's displacement is that of its midpoint: the mean of its outer
+and inner point on the middle column. ``width_px`` is the corner-to-corner
+distance in the face's frame.
+
+Examples
+--------
+>>> import numpy as np, tempfile, os
+>>> from lipcal.track import Tracks
+>>> n = 3
+>>> tr = Tracks(t=np.arange(n) / 30.0, frame=np.arange(n), points=np.zeros((n, 6, 2)) + 5.0,
+...             conf=np.ones((n, 6)), upper_lip_px=np.zeros(n), lower_lip_px=np.array([0.0, 1.5, 3.0]),
+...             width_px=np.full(n, 40.0), fps=30.0)
+>>> path = os.path.join(tempfile.mkdtemp(), "tracks.csv")
+>>> tr.to_csv(path)
+>>> back = Tracks.from_csv(path)
+>>> back.lower_lip_px.tolist(), back.fps
+([0.0, 1.5, 3.0], 30.0)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
+from .face import POINT_NAMES, find_lips, load_points, validate_points
+from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
+
+__all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
+
+CSV_COLUMNS = (("frame", "t")
+               + tuple(f"{n}_{c}" for n in POINT_NAMES for c in ("x", "y", "conf"))
+               + ("upper_lip_disp_px", "lower_lip_disp_px", "width_px"))
+
+# Confidence below which a frame's point is not trusted (smoother weight 0, flagged).
+MIN_CONF = 0.3
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """The six lip points over a video.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Frame times (s, from the frames' timestamps).
+    frame : ndarray of int (n,)
+        Frame indices.
+    points : ndarray (n, 6, 2)
+        Smoothed points in image pixels, :data:`~lipcal.face.POINT_NAMES` order.
+    conf : ndarray (n, 6)
+        Confidence in [0, 1]; below :data:`MIN_CONF` the point is an interpolation
+        across frames that could not be tracked.
+    upper_lip_px, lower_lip_px : ndarray (n,)
+        Head-compensated vertical displacement of each lip from rest (px, positive = opening).
+    width_px : ndarray (n,)
+        Mouth width in the face's frame (px).
+    fps : float
+        Mean frame rate.
+    """
+
+    t: np.ndarray
+    frame: np.ndarray
+    points: np.ndarray
+    conf: np.ndarray
+    upper_lip_px: np.ndarray
+    lower_lip_px: np.ndarray
+    width_px: np.ndarray
+    fps: float
+
+    @property
+    def n_frames(self):
+        return int(self.t.size)
+
+    @property
+    def valid(self):
+        """Frames where every point's confidence is at least :data:`MIN_CONF`."""
+        return np.all(self.conf >= MIN_CONF, axis=1)
+
+    def to_csv(self, path):
+        """Write the CSV (columns in :data:`CSV_COLUMNS`) atomically."""
+        from .profile import atomic_write_bytes
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(CSV_COLUMNS)
+        for i in range(self.n_frames):
+            row = [int(self.frame[i]), f"{self.t[i]:.6f}"]
+            for k in range(6):
+                row += [f"{self.points[i, k, 0]:.3f}", f"{self.points[i, k, 1]:.3f}", f"{self.conf[i, k]:.3f}"]
+            row += [f"{self.upper_lip_px[i]:.3f}", f"{self.lower_lip_px[i]:.3f}", f"{self.width_px[i]:.3f}"]
+            w.writerow(row)
+        atomic_write_bytes(path, buf.getvalue().encode("utf-8"))
+
+    @classmethod
+    def from_csv(cls, path):
+        """Read a CSV written by :meth:`to_csv` (``fps`` from the median frame interval).
+
+        Raises
+        ------
+        ParameterError
+            Missing file, missing columns or non-numeric values.
+        """
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ParameterError(f"{path}: no such tracks file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"{path}: cannot read tracks ({exc})") from None
+        rows = list(csv.reader(io.StringIO(text)))
+        if not rows:
+            raise ParameterError(f"{path}: empty tracks file")
+        head = rows[0]
+        missing = [c for c in CSV_COLUMNS if c not in head]
+        if missing:
+            raise ParameterError(f"{path}: not a lipcal tracks CSV (missing columns {', '.join(missing[:4])})")
+        idx = [head.index(c) for c in CSV_COLUMNS]
+        try:
+            data = np.array([[float(r[i]) for i in idx] for r in rows[1:] if r], dtype=np.float64)
+        except (ValueError, IndexError):
+            raise ParameterError(f"{path}: non-numeric or short rows in the tracks CSV") from None
+        if data.shape[0] == 0:
+            raise ParameterError(f"{path}: the tracks CSV has no rows")
+        if not np.all(np.isfinite(data)):
+            raise ParameterError(f"{path}: the tracks CSV holds non-finite values")
+        t = data[:, 1]
+        pc = data[:, 2:20].reshape(-1, 6, 3)
+        dt = np.diff(t)
+        fps = float(1.0 / np.median(dt)) if dt.size and np.median(dt) > 0 else 0.0
+        return cls(t=t, frame=data[:, 0].astype(int), points=pc[:, :, :2].copy(), conf=pc[:, :, 2].copy(),
+                   upper_lip_px=data[:, 20].copy(), lower_lip_px=data[:, 21].copy(), width_px=data[:, 22].copy(),
+                   fps=round(fps, 6))
+
+
+# ------------------------------------------------------------------ tracking
+def _plausible(points, rest_width):
+    """Whether six points still look like a mouth (ordering and size)."""
+    p = points
+    width = np.linalg.norm(p[1] - p[0])
+    if not np.all(np.isfinite(p)) or p[0, 0] >= p[1, 0]:
+        return False
+    if not 0.5 * rest_width <= width <= 1.8 * rest_width:
+        return False
+    return p[2, 1] <= p[3, 1] + 0.5 and p[3, 1] <= p[4, 1] + 0.5 and p[4, 1] <= p[5, 1] + 0.5
+
+
+def _find_start(frames, search_frames, path):
+    """Find the lips in the first frames; returns (index, frame, points, buffered frames)."""
+    searched, last = [], None
+    buffered = []
+    for fr in frames:
+        buffered.append(fr)
+        searched.append(fr.index)
+        try:
+            det = find_lips(fr.bgr())
+            return fr.index, det.points, buffered
+        except NoFaceFoundError as exc:
+            last = exc
+        if len(searched) >= search_frames:
+            break
+    if not searched:
+        raise VideoError(f"{path}: no frames to track")
+    why = f" ({last})" if last is not None else ""
+    why = why.split("; give")[0] + (")" if "; give" in why else "")
+    raise NoFaceFoundError(f"{path}: no face with clear lips in frames {searched[0]}-{searched[-1]}{why}; "
+                           "give the six lip points of frame 0 with --init points.json "
+                           "(format: see lipcal.face)", frames=tuple(searched))
+
+
+def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True, redetect=True,
+                lost_frames=3, flow=None):
+    """Track the six lip points through a video.
+
+    Parameters
+    ----------
+    path : str or Path
+        The video.
+    init : array_like (6, 2), str or Path, optional
+        The six points of frame 0 (or a JSON file of them, :func:`lipcal.face.load_points`);
+        default: found by :func:`lipcal.face.find_lips` in the first ``search_frames`` frames.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each frame (total is an estimate).
+    search_frames : int, optional
+        How many frames to search for a face at the start (default 30).
+    smooth : bool, optional
+        RTS-smooth the points (default True).
+    redetect : bool, optional
+        Search the lips again after ``lost_frames`` frames of low confidence (default True).
+    flow : LipFlow, optional
+        A configured (unstarted) tracker; default ``LipFlow()``.
+
+    Returns
+    -------
+    Tracks
+
+    Raises
+    ------
+    VideoError
+        Not a readable video.
+    NoFaceFoundError
+        No lips in the frames searched (the error lists them); give ``init``.
+    TrackingLostError
+        Fewer than a fifth of the frames could be tracked.
+    """
+    from .video import iter_frames, probe
+
+    info = probe(path)
+    if init is not None and isinstance(init, (str, Path)):
+        init = load_points(init)
+    if not isinstance(search_frames, (int, np.integer)) or search_frames < 1:
+        raise ParameterError(f"search_frames must be a positive integer, got {search_frames!r}")
+    frames = iter_frames(path, gray=True)
+    if init is not None:
+        first = next(frames, None)
+        if first is None:
+            raise VideoError(f"{path}: no frames to track")
+        start_points = validate_points(init, shape=first.image.shape, name="init points")
+        start, buffered = 0, [first]
+    else:
+        start, start_points, buffered = _find_start(frames, search_frames, path)
+    total = max(info.n_frames, 1)
+    tracker = flow if flow is not None else LipFlow()
+
+    n_est = info.n_frames + 16
+    ts, idxs = [], []
+    raw = np.zeros((n_est, 6, 2))
+    conf = np.zeros((n_est, 6))
+    heads = np.zeros((n_est, 2, 3))
+    head_conf = np.zeros(n_est)
+
+    def grow(k):
+        nonlocal raw, conf, heads, head_conf
+        if k < raw.shape[0]:
+            return
+        m = 2 * raw.shape[0]
+        raw = np.concatenate([raw, np.zeros((m - raw.shape[0], 6, 2))])
+        conf = np.concatenate([conf, np.zeros((m - conf.shape[0], 6))])
+        heads = np.concatenate([heads, np.zeros((m - heads.shape[0], 2, 3))])
+        head_conf = np.concatenate([head_conf, np.zeros(m - head_conf.shape[0])])
+
+    eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    base_head = eye.copy()      # reference face -> face of the tracker's current start frame
+    low_run = 0
+    rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
+    k = 0
+
+    def frames_all():
+        yield from buffered
+        yield from frames
+
+    started = False
+    for fr in frames_all():
+        grow(k)
+        ts.append(fr.t)
+        idxs.append(fr.index)
+        if fr.index < start:           # before the lips were found: flagged, filled in later
+            raw[k] = start_points
+            heads[k] = eye
+            k += 1
+            if progress is not None:
+                progress(k, total)
+            continue
+        if not started:
+            tracker.start(fr.image, start_points)
+            started = True
+            raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
+        else:
+            step = tracker.update(fr.image)
+            H = _compose(base_head, step.head)
+            c = step.conf.copy()
+            if not _plausible(step.points, rest_width):
+                c[:] = np.minimum(c, 0.05)
+            raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
+            low_run = low_run + 1 if float(np.median(c)) < MIN_CONF else 0
+            if redetect and low_run >= lost_frames:
+                try:
+                    det = find_lips(fr.bgr())
+                except NoFaceFoundError:
+                    det = None
+                    low_run = -7  # try again in ten frames
+                if det is not None:
+                    base_head = H
+                    tracker.start(fr.image, det.points)
+                    raw[k] = det.points
+                    conf[k] = np.full(6, 0.5 * det.score + 0.25)
+                    low_run = 0
+        k += 1
+        if progress is not None:
+            progress(k, total)
+    n = k
+    if n == 0:
+        raise VideoError(f"{path}: no frames to track")
+    raw, conf, heads, head_conf = raw[:n], conf[:n], heads[:n], head_conf[:n]
+    t = np.asarray(ts, np.float64)
+    good = conf >= MIN_CONF
+    if good.all(axis=1).mean() < 0.2 and n >= 10:
+        raise TrackingLostError(f"{path}: the lips could be tracked in only {good.all(axis=1).mean():.0%} of "
+                                f"{n} frames; check the overlay, or give --init points.json on a clearer frame 0")
+    pts = raw.copy()
+    if smooth and n >= 3:
+        dt = 1.0  # per frame
+        w = np.where(good, conf, 0.0)
+        for j in range(6):
+            pts[:, j, :] = rts_smooth(raw[:, j, :], dt=dt, meas_sd=0.15, weights=np.repeat(w[:, j:j + 1], 2, 1))
+        hp = np.stack([heads[:, 0, 0], heads[:, 1, 0], heads[:, 0, 2], heads[:, 1, 2]], axis=1)
+        hw = np.where(head_conf > 0.2, 1.0, 0.0)
+        if hw.any():
+            hs = rts_smooth(hp, dt=dt, meas_sd=0.1, weights=np.repeat(hw[:, None], 4, 1))
+            heads = np.stack([np.stack([hs[:, 0], -hs[:, 1], hs[:, 2]], 1),
+                              np.stack([hs[:, 1], hs[:, 0], hs[:, 3]], 1)], axis=1)
+    bad = ~np.all(np.isfinite(pts), axis=(1, 2))
+    if bad.any():  # a point with no confident frame at all: keep the raw estimate, flagged
+        pts[bad] = raw[bad]
+        conf[bad] = 0.0
+    up, lo, width = _displacements(pts, heads, start_index=int(np.searchsorted(idxs, start)))
+    return Tracks(t=t, frame=np.asarray(idxs, int), points=pts, conf=np.clip(conf, 0.0, 1.0),
+                  upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(info.fps))
+
+
+def _compose(A, B):
+    """A then B as (2, 3) transforms: x -> B(A(x))."""
+    A3 = np.vstack([A, [0.0, 0.0, 1.0]])
+    B3 = np.vstack([B, [0.0, 0.0, 1.0]])
+    return (B3 @ A3)[:2]
+
+
+def _displacements(points, heads, *, start_index=0):
+    """Head-compensated lip displacements and width (see the module docs)."""
+    n = points.shape[0]
+    face = np.empty_like(points)
+    for i in range(n):
+        face[i] = apply_similarity(invert_similarity(heads[i]), points[i])
+    rest = face[start_index]
+    axis = rest[1] - rest[0]
+    axis = axis / (np.linalg.norm(axis) + 1e-12)
+    down = np.array([-axis[1], axis[0]])  # perpendicular, pointing down in the image
+    if down[1] < 0:
+        down = -down
+    upper_mid = 0.5 * (face[:, 2] + face[:, 3])
+    lower_mid = 0.5 * (face[:, 4] + face[:, 5])
+    up = -((upper_mid - 0.5 * (rest[2] + rest[3])) @ down)
+    lo = (lower_mid - 0.5 * (rest[4] + rest[5])) @ down
+    width = np.linalg.norm(face[:, 1] - face[:, 0], axis=1)
+    return up, lo, width
+
+
+# ------------------------------------------------------------------ overlay
+def _contours(p):
+    """Outer and inner lip contour polylines through the six points (quadratic arcs)."""
+    def arc(a, m, b, n=12):
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        # A quadratic Bezier through a, m (at s = 1/2) and b.
+        c = 2 * m - 0.5 * (a + b)
+        return (1 - s) ** 2 * a + 2 * s * (1 - s) * c + s ** 2 * b
+
+    L, R = p[0], p[1]
+    outer = np.vstack([arc(L, p[2], R), arc(R, p[5], L)])
+    inner = np.vstack([arc(L, p[3], R), arc(R, p[4], L)])
+    return outer, inner
+
+
+def write_overlay(path, tracks, out, *, progress=None):
+    """Draw the tracked points and lip contours on the video's frames (H.264 MP4, atomic).
+
+    Points are green where confident and red where not (below :data:`MIN_CONF`).
+    """
+    import cv2
+
+    from .video import iter_frames, write_video
+
+    scale = 1
+
+    def frames():
+        for fr in iter_frames(path):
+            i = fr.index
+            img = fr.image.copy()
+            if i < tracks.n_frames:
+                p = tracks.points[i]
+                ok = tracks.conf[i] >= MIN_CONF
+                col = (0, 220, 0) if ok.all() else (0, 0, 255)
+                outer, inner = _contours(p)
+                sh = 4
+                for poly in (outer, inner):
+                    cv2.polylines(img, [np.round(poly * (1 << sh)).astype(np.int32)], True, col, 1,
+                                  cv2.LINE_AA, shift=sh)
+                r = max(1, int(round(img.shape[1] / 320)))
+                for k in range(6):
+                    c = (0, 255, 255) if ok[k] else (0, 0, 255)
+                    cv2.circle(img, (int(round(p[k, 0] * 16)), int(round(p[k, 1] * 16))), r * 16 * scale, c, -1,
+                               cv2.LINE_AA, shift=4)
+            if progress is not None:
+                progress(i + 1, tracks.n_frames)
+            yield img
+
+    write_video(out, frames(), fps=tracks.fps if tracks.fps > 0 else 30.0)
