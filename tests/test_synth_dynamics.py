@@ -293,3 +293,11 @@ def test_defaults_and_errors():
             animate("八百", **kwargs)
     with pytest.raises(TextError):
         animate("")
+
+
+def test_utterance_without_cv_gesture_scales_to_the_open_vowel():
+    # 啊: the step from rest to a is s(R); 嗯 (syllabic n) then opens far less than a
+    s = default_profile().kinematics("lower_lip", 190).s
+    a, n = animate("啊", rate=190), animate("嗯", rate=190)
+    assert [g.step for g in a.gestures if g.region == "lower_lip"] == pytest.approx([s, s], rel=1e-12)
+    assert n.lower_lip.max() < 0.3 * a.lower_lip.max()

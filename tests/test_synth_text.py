@@ -68,6 +68,7 @@ def test_pauses_short_long_merged_and_trimmed():
     ("hello world", "'hello'"),
     ("1ma", "'1ma'"),
     ("あいう", "HIRAGANA"),
+    ("中㐂国", "CJK UNIFIED IDEOGRAPH-3402"),
 ])
 def test_bad_text_names_the_offender(text, named):
     with pytest.raises(TextError) as err:
@@ -83,7 +84,7 @@ def test_non_string_is_a_text_error():
 
 
 _ALPHABET = st.sampled_from(list("中国科大八百标兵奔北坡女绿雨安的") + list("，。！、,.?;:'’ “”()")
-                            + list("abcdefghijklmnopqrstuvwxyzüāóǚ") + list("0123456789") + ["😀", "ㄅ", "\t"])
+                            + list("abcdefghijklmnopqrstuvwxyzüāóǚ") + list("0123456789") + ["😀", "ㄅ", "\t", "㐂"])
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -20,8 +20,8 @@ for keep_amplitude). ``upper_lip`` and ``lower_lip`` use their own
 (:class:`lipcal.synth.visemes.RegionTargets`) get the per-region ``scale`` for
 which the **mean over the utterance's consonant-vowel opening gestures** of the
 target step (final's target minus the initial's) equals ``s(R)``; an utterance
-without such a gesture (only zero-initial syllables) uses all its opening
-gestures instead. So with a keep_velocity speaker the same text has smaller
+without such a gesture (only zero-initial syllables, e.g. 啊, 嗯) is scaled so
+that a step from rest to the open vowel ``a`` would be ``s(R)``. So with a keep_velocity speaker the same text has smaller
 gestures at 286 than at 117 syllables/min, by eq. 12's ratio, and moves with a
 higher ``wn``; with keep_amplitude the gestures keep their size and ``wn`` (and
 so the speed) grows.
@@ -181,9 +181,9 @@ def _vertical_scale(segs, lip, s_target, extra):
     cv = [j for j in range(1, len(segs))
           if segs[j].part == "final" and segs[j - 1].part == "initial"
           and segs[j - 1].syllable == segs[j].syllable]
-    candidates = cv if cv else list(range(1, len(segs)))
-    d_rel = rel[candidates] - rel[np.array(candidates) - 1] if candidates else np.zeros(0)
-    d_mm = mm[candidates] - mm[np.array(candidates) - 1] if candidates else np.zeros(0)
+    idx = np.array(cv, dtype=int)
+    d_rel = rel[idx] - rel[idx - 1] if cv else np.zeros(0)
+    d_mm = mm[idx] - mm[idx - 1] if cv else np.zeros(0)
     # Opening gestures are those whose step is positive at the chosen scale; find a fixed point.
     opening = (d_rel > 0) | ((d_rel == 0) & (d_mm > 0))
     scale = None
@@ -202,8 +202,9 @@ def _vertical_scale(segs, lip, s_target, extra):
             break
         opening = new_opening
     if scale is None:
-        # No usable opening gesture (e.g. only closed syllables): take the open vowel a as the step.
-        scale = s_target / vz.targets(vz.final_features("a")).lower_rel
+        # No CV opening gesture (only zero-initial syllables, or closed ones): a step from rest
+        # to the open vowel a would be s_target.
+        scale = s_target / getattr(vz.targets(vz.final_features("a")), f"{lip}_rel")
     return scale, rel * scale + mm
 
 
