@@ -63,6 +63,8 @@ _SRC_MOUTH_WIDTH_PX = 43.0
 _SRC_CROP_HEIGHT = 150.0
 _SRC_CROP_CENTRE_Y = 115.0
 _GRID_TAPER_MM = 8.0
+_SEAM_MM = 1.0
+_INVERSE_ITERATIONS = 3
 _LIP_RGB = np.array([186.0, 100.0, 102.0])
 _CAVITY_RGB = np.array([52.0, 14.0, 18.0])
 _TEETH_RGB = np.array([228.0, 224.0, 210.0])
@@ -213,12 +215,9 @@ class _Face:
         self.roi_xmm = ((X - lay.origin[0]) / k).astype(np.float32)
         self.roi_ymm = ((Y - lay.origin[1]) / k).astype(np.float32)
         h_grid = gx[1] - gx[0]
-        self.pix2grid_x = ((self.roi_xmm - gx[0]) / h_grid).astype(np.float32)
-        self.pix2grid_y = ((self.roi_ymm - gy[0]) / h_grid).astype(np.float32)
         GX, GY = np.meshgrid(gx, gy)
         self.grid_q = np.stack([GX, GY], axis=-1).astype(np.float32)        # (ny, nx, 2) mm
         self.grid_h = float(h_grid)
-        self.grid_origin = (float(gx[0]), float(gy[0]))
         edge = np.minimum.reduce([GX - gx[0], gx[-1] - GX, GY - gy[0], gy[-1] - GY])
         taper = np.clip(edge / _GRID_TAPER_MM, 0.0, 1.0)
         taper = taper * taper * (3 - 2 * taper)                               # smoothstep
@@ -228,8 +227,15 @@ class _Face:
         for side in (1, -1):
             B = self.model.basis(pts, np.full(len(pts), side))[:, :2, :]     # (n, 2, g)
             B = B * taper.ravel()[:, None, None]
-            self.grid_basis[side] = B.reshape(ny, nx, 2, -1).astype(np.float32)
-        self.roi_x_mm_cols = self.roi_xmm[0].astype(np.float64)
+            self.grid_basis[side] = np.ascontiguousarray(B.reshape(ny * nx * 2, -1), dtype=np.float32)
+        self.grid_shape = (ny, nx)
+        self.canvas = self.base.copy()
+        self.grid_x = gx.astype(np.float64)
+        self.roi_size = (x1 - x0, y1 - y0)
+        a = 1.0 / (k * h_grid)
+        self.grid_affine = np.array([[a, 0.0, (x0 - lay.origin[0]) * a - gx[0] / h_grid],
+                                     [0.0, a, (y0 - lay.origin[1]) * a - gy[0] / h_grid]])
+        self.grid_index_origin = np.array([gx[0], gy[0]], np.float32)
         # teeth shading per ROI column, noise texture for the cavity
         xm = self.roi_xmm[0]
         gaps = np.zeros_like(xm)
@@ -285,15 +291,14 @@ class _Face:
         """Source px (ny, nx, 2) for each output grid node: p with p + d(p) = q."""
         import cv2
 
-        D = (self.grid_basis[side] @ c.astype(np.float32)).astype(np.float32)   # (ny, nx, 2) mm
+        ny, nx = self.grid_shape
+        D = (self.grid_basis[side] @ c.astype(np.float32)).reshape(ny, nx, 2)   # mm
         q = self.grid_q
         p = q - D
-        g0x, g0y = self.grid_origin
-        for _ in range(3):
-            mx = (p[..., 0] - g0x) / self.grid_h
-            my = (p[..., 1] - g0y) / self.grid_h
-            d = cv2.remap(D, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        inv_h = np.float32(1.0 / self.grid_h)
+        for _ in range(_INVERSE_ITERATIONS):
+            m = (p - self.grid_index_origin) * inv_h
+            d = cv2.remap(D, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
             p = q - d
         lay = self.layout
         src = np.empty_like(p)
@@ -305,23 +310,23 @@ class _Face:
         """The face (h, w, 3) for contraction vector ``c``; returns (image, contours mm)."""
         import cv2
 
-        src_up = self._inverse_source(c, 1)
-        src_lo = self._inverse_source(c, -1)
-        map_up = cv2.remap(src_up, self.pix2grid_x, self.pix2grid_y, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REPLICATE)
-        map_lo = cv2.remap(src_lo, self.pix2grid_x, self.pix2grid_y, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_REPLICATE)
         contours = self.model.deform_contours(c)
         ui, li = contours["upper_inner"], contours["lower_inner"]
         slit_x = 0.5 * (ui[:, 0] + li[:, 0])
         slit_y = 0.5 * (ui[:, 1] + li[:, 1])
-        slit = np.interp(self.roi_x_mm_cols, slit_x, slit_y).astype(np.float32)
-        wgt = np.clip(0.5 - (self.roi_ymm - slit[None, :]) / 1.5, 0.0, 1.0)
-        mp = map_lo + (map_up - map_lo) * wgt[..., None]
+        # the upper field above the deformed mouth line, the lower below, blended across one grid cell
+        slit = np.interp(self.grid_x, slit_x, slit_y).astype(np.float32)
+        wgt = np.clip(0.5 - (self.grid_q[..., 1] - slit[None, :]) / _SEAM_MM, 0.0, 1.0)[..., None]
+        src_up = self._inverse_source(c, 1)
+        src_lo = self._inverse_source(c, -1)
+        src = src_lo + (src_up - src_lo) * wgt
+        roi_w, roi_h = self.roi_size
+        mp = cv2.warpAffine(src, self.grid_affine, (roi_w, roi_h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_REPLICATE)
         x0, y0, x1, y1 = self.layout.roi
-        face = self.base.copy()
         roi = cv2.remap(self.base, mp, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         self._draw_cavity(roi, ui, li, jaw_mm)
+        face = self.canvas
         face[y0:y1, x0:x1] = roi
         return face, contours
 
@@ -469,7 +474,9 @@ def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
             img, _ = face.draw(contr[i], curves[i, 1])
             if head[i, 0] != 0.0 or head[i, 1] != 0.0:
                 M = np.array([[1.0, 0.0, head[i, 0]], [0.0, 1.0, head[i, 1]]])
-                img = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+                img = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            else:
+                img = img.copy()
             img = noise.apply(img)
             yield Frame(i, float(t[i]), img, points[i], head[i])
 
