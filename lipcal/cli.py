@@ -223,8 +223,50 @@ def _run_rate(args):
     return 0
 
 
+# ----------------------------------------------------------------- track
+def _add_track(sub):
+    p = sub.add_parser(
+        "track", help="track six lip points through a video -> CSV",
+        description=("Find the lips (or take them from --init), track the six lip points with the "
+                     "improved optical flow and write one CSV row per frame: frame, t, <point>_x/_y/_conf "
+                     "for left_corner, right_corner, upper_outer, upper_inner, lower_inner, lower_outer, "
+                     "and the head-compensated upper/lower lip displacement and mouth width (px)."))
+    p.add_argument("video", help="video file (MP4, MOV, MKV, ...)")
+    p.add_argument("-o", "--output", required=True, help="tracks CSV to write")
+    p.add_argument("--overlay", metavar="OUT.mp4", help="also write a video with the points and lip contour drawn")
+    p.add_argument("--init", metavar="POINTS.json",
+                   help='six lip points of frame 0: {"frame": 0, "points": {"left_corner": [x, y], ...}}')
+    p.add_argument("--no-smooth", action="store_true", help="skip the RTS smoothing")
+
+
+def _run_track(args):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .track import track_video, write_overlay
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
+                  TimeRemainingColumn(), console=_console(stderr=True), transient=True) as bar:
+        task = bar.add_task("tracking", total=None)
+
+        def progress(done, total):
+            bar.update(task, completed=done, total=total)
+
+        tracks = track_video(args.video, init=args.init, progress=progress, smooth=not args.no_smooth)
+        tracks.to_csv(args.output)
+        if args.overlay:
+            otask = bar.add_task("overlay", total=tracks.n_frames)
+            write_overlay(args.video, tracks, args.overlay,
+                          progress=lambda done, total: bar.update(otask, completed=done, total=total))
+    valid = float(tracks.valid.mean())
+    msg = f"{args.output}: {tracks.n_frames} frames, {valid:.0%} with confident lip points"
+    if args.overlay:
+        msg += f"; overlay {args.overlay}"
+    print(msg)
+    return 0
+
+
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate")
+_COMMANDS = ("profile", "model", "rate", "track")
 
 
 def build_parser():
