@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lipcal import viscoelastic as ve
 from lipcal.errors import OutOfRangeError, ParameterError, TextError
@@ -301,3 +303,31 @@ def test_utterance_without_cv_gesture_scales_to_the_open_vowel():
     a, n = animate("啊", rate=190), animate("嗯", rate=190)
     assert [g.step for g in a.gestures if g.region == "lower_lip"] == pytest.approx([s, s], rel=1e-12)
     assert n.lower_lip.max() < 0.3 * a.lower_lip.max()
+
+
+_SYLLABLES = ["ba1", "pa4", "ma3", "fa1", "da2", "ta1", "na4", "la1", "ga1", "ka3", "ha1", "ji1", "qi2", "xi1",
+              "zhi1", "chi1", "shi4", "ri4", "zi3", "ci2", "si4", "a1", "o2", "e4", "yi1", "wu3", "yu2", "er4",
+              "bu4", "mei2", "biao1", "zhuang4", "xiong2", "lve4", "n2", "m2"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from(_SYLLABLES + [",", "."]), min_size=1, max_size=10),
+       st.floats(100.0, 320.0))
+def test_any_utterance_in_range_is_finite_closed_and_scaled(pieces, rate):
+    text = " ".join(pieces)
+    try:
+        anim = animate(text, rate=rate)
+    except TextError:
+        assert all(p in ",." for p in pieces)      # only punctuation
+        return
+    for arr in (anim.upper_lip, anim.lower_lip, anim.width, anim.protrusion, anim.upper_raw, anim.lower_raw):
+        assert np.all(np.isfinite(arr))
+    assert anim.aperture.min() >= 0.0
+    steps = [g.step for g in _cv_opening(anim, "lower_lip")]
+    if steps:
+        assert np.mean(steps) == pytest.approx(anim.regions["lower_lip"].s, rel=1e-9)
+    for s in anim.syllables:
+        if vz.initial_class(s.initial) == "bilabial":
+            dur = s.initial_end - s.start
+            frames = (anim.t >= s.start + dur / 3) & (anim.t < s.initial_end)
+            assert np.all(anim.aperture[frames] < 0.01)

@@ -3,10 +3,11 @@
 The rate ``R`` is in syllables per minute (one Mandarin character is one
 syllable), so every syllable lasts ``60 / R`` seconds. Inside a syllable the
 initial takes a fraction of it that depends on the initial's visual class
-(:data:`INITIAL_FRACTION`; the zero initial takes none): stops are short,
-fricatives and affricates longer, following the usual relative consonant
-durations of Mandarin CV syllables (stop closures are about a quarter of a
-syllable, fricatives a third or more; Duanmu 2007, ch. 4). Punctuation adds a
+(:data:`INITIAL_FRACTION`; the zero initial takes none). The fractions are a
+lipcal choice, not measurements: stop closures (d t g k) a quarter of the
+syllable, bilabial closures (b p m) a little longer so that the closure is
+visible, fricatives and affricates about a third, reflecting that frication
+noise outlasts a stop closure in CV syllables. Punctuation adds a
 pause between syllables (:data:`PAUSE_SECONDS`: 0.25 s short, 0.6 s long,
 fixed in seconds, so the speaking rate is the rate inside the phrases). The
 utterance starts after ``lead_in`` seconds of rest and ends with ``lead_out``
