@@ -662,8 +662,8 @@ def write_gif(frames, path, *, fps=15.0, every=2, width=320):
                 if st is None:
                     st = container.add_stream("gif", rate=Fraction(fps).limit_denominator(1001))
                     st.width, st.height = width, hh
-                    st.pix_fmt = "pal8"
-                vf = av.VideoFrame.from_ndarray(img, format="rgb24").reformat(format="pal8")
+                    st.pix_fmt = "rgb8"
+                vf = av.VideoFrame.from_ndarray(img, format="rgb24").reformat(format="rgb8")
                 vf.pts = k
                 k += 1
                 container.mux(st.encode(vf))
