@@ -128,35 +128,30 @@ def second_order_response(t, onsets, targets, *, xi, wn, x0=0.0, v0=0.0):
     return _response(t, onsets, targets, float(xi), float(wn), float(x0), float(v0))
 
 
+def _free(e, v, dt, sigma, wd, wn):
+    """Exact free response of the error ``e = x - u`` and velocity after ``dt`` (arrays or floats)."""
+    ex = np.exp(-sigma * dt)
+    c, s = np.cos(wd * dt), np.sin(wd * dt)
+    return ex * (e * c + (v + sigma * e) / wd * s), ex * (v * c - (wn * wn * e + sigma * v) / wd * s)
+
+
 def _response(t, onsets, targets, xi, wn, x0, v0):
     sigma = xi * wn
     wd = wn * math.sqrt(1.0 - xi * xi)
-    out = np.empty(t.size)
-    x, v = x0, v0
-    u = x0
-    now = min(t[0] if t.size else 0.0, onsets[0] if onsets.size else 0.0)
-    j = 0
-
-    def advance(x, v, u, dt):
-        if dt <= 0:
-            return x, v
-        e = x - u
-        ex = math.exp(-sigma * dt)
-        c, s = math.cos(wd * dt), math.sin(wd * dt)
-        e1 = ex * (e * c + (v + sigma * e) / wd * s)
-        v1 = ex * (v * c - (wn * wn * e + sigma * v) / wd * s)
-        return u + e1, v1
-
-    for i, ti in enumerate(t):
-        while j < onsets.size and onsets[j] <= ti:
-            x, v = advance(x, v, u, onsets[j] - now)
-            now = onsets[j]
-            u = targets[j]
-            j += 1
-        x, v = advance(x, v, u, ti - now)
-        now = ti
-        out[i] = x
-    return out
+    start = min(t[0] if t.size else 0.0, onsets[0] if onsets.size else 0.0)
+    # State at each onset, propagated exactly from onset to onset (k is small).
+    base_t = np.empty(onsets.size + 1)
+    base_x = np.empty(onsets.size + 1)
+    base_v = np.empty(onsets.size + 1)
+    base_u = np.empty(onsets.size + 1)
+    base_t[0], base_x[0], base_v[0], base_u[0] = start, x0, v0, x0
+    for j, (o, u) in enumerate(zip(onsets, targets), start=1):
+        e, v = _free(base_x[j - 1] - base_u[j - 1], base_v[j - 1], o - base_t[j - 1], sigma, wd, wn)
+        base_t[j], base_x[j], base_v[j], base_u[j] = o, base_u[j - 1] + e, v, u
+    # Every sample from the state at the last onset before it (no accumulation over frames).
+    k = np.searchsorted(onsets, t, side="right")
+    e, _ = _free(base_x[k] - base_u[k], base_v[k], t - base_t[k], sigma, wd, wn)
+    return base_u[k] + e
 
 
 def _check(name, value, *, positive=True):
