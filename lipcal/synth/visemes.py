@@ -111,6 +111,9 @@ __all__ = [
     "consonant_features",
     "targets",
     "REST",
+    "BILABIAL_COMPRESSION_MM",
+    "LABIODENTAL_LOWER_MM",
+    "LABIODENTAL_UPPER_REL",
 ]
 
 INITIAL_CLASSES = {
