@@ -223,6 +223,192 @@ def _run_rate(args):
     return 0
 
 
+# ------------------------------------------------------------------ eval
+def _add_eval(sub):
+    p = sub.add_parser("eval", help="the paper's DAM and VCMRT as a browser study, scoring, objective measures",
+                       description=("Evaluate synthetic lips: build a browser study (VCMRT and DAM), score "
+                                    "viewers' answers the paper's way, or compute objective measures."))
+    esub = p.add_subparsers(dest="eval_command", metavar="ACTION", required=True)
+    make = esub.add_parser(
+        "make", help="build a self-contained study folder (index.html, scripts, clips)",
+        description=("Build a static study folder: open its index.html in a browser (from disk or any static "
+                     "server; no network). Without --real the reference clips are the synthesizer's rendering "
+                     "from the reference (default) profile, and the page says so. A real folder holds "
+                     "<rate>/video.mp4 (DAM clip, text in truth.json or text.txt) and optionally "
+                     "<rate>/vcmrt/<syll>_<syll>.mp4 (VCMRT references)."))
+    make.add_argument("--profile", help="profile under test (default: the bundled default profile)")
+    make.add_argument("--reference-profile", help="profile of synthetic reference clips (default: the default profile)")
+    make.add_argument("--real", metavar="DIR_OR_VIDEO", help="real video(s) for the reference clips")
+    make.add_argument("--real-text", help="text of a single --real video (else text.txt/truth.json beside it)")
+    make.add_argument("--real-rate", default="habitual", help="rate label of a single --real video (default habitual)")
+    make.add_argument("-o", "--output", required=True, metavar="DIR", help="study folder to write")
+    make.add_argument("--seed", type=int, default=0, help="study seed (items drawn; order mixed with viewer ID)")
+    make.add_argument("--rates", help="rate labels, e.g. slow=117,habitual=190,fast=286 (the default)")
+    make.add_argument("--items", metavar="PAIRS",
+                      help="syllable pairs to use instead of figure 9's, e.g. ban/fan,zai/zhai")
+    make.add_argument("--n-double", type=int, default=8, help="double-syllable items per rate (default 8)")
+    make.add_argument("--n-triple", type=int, default=8, help="triple-syllable items per rate (default 8)")
+    make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 中国科大)")
+    make.add_argument("--size", default="320x240", help="clip size WxH in px (default 320x240)")
+    make.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+
+    score = esub.add_parser("score", help="score responses CSVs (VCMRT weighted, DAM mean and sd)",
+                            description=("Score the CSVs the study page downloads: VCMRT per rate x syllable "
+                                         "count (weights by visual distance; weight-0 items dropped), DAM mean "
+                                         "and sd per rate x feature."))
+    score.add_argument("responses", nargs="+", help="responses CSV file(s)")
+    score.add_argument("-o", "--output", metavar="JSON", help="write scores.json here (else print it)")
+    score.add_argument("--table", action="store_true", help="print the scores beside the paper's Table 1")
+    score.add_argument("--tree", help="confusion tree JSON (default: MODEL.md's reconstruction)")
+
+    obj = esub.add_parser(
+        "objective", help="trajectory agreement with a tracked video, and a machine VCMRT",
+        description=("(a) with --tracks: DTW-aligned correlation, RMS error and lip vertex error between the "
+                     "synthesizer's curves for --text at --rate and a tracks CSV (lipcal track's, or a sample "
+                     "video's points.csv); (b) with --machine: a nearest-template classifier on synthesized "
+                     "lip curves per VCMRT item, weighted as for viewers."))
+    obj.add_argument("--profile", help="profile of the synthesizer (default: the default profile)")
+    obj.add_argument("--tracks", help="tracks CSV of a real video (px) or a points.csv (mm)")
+    obj.add_argument("--text", help="what the tracked video says")
+    obj.add_argument("--rate", type=float, help="its rate, syllables/min (default: the profile's reference rate)")
+    obj.add_argument("--mm-per-px", type=float, help="scale of the tracks (else from --mouth-width-mm)")
+    obj.add_argument("--mouth-width-mm", type=float,
+                     help="rest mouth width in mm to scale px tracks (default: the profile's, 50 mm)")
+    obj.add_argument("--machine", action="store_true", help="run the machine VCMRT")
+    obj.add_argument("--items", metavar="PAIRS", help="pairs for the machine VCMRT (default: figure 9's)")
+    obj.add_argument("--rates", help="rate labels (default slow=117,habitual=190,fast=286)")
+    obj.add_argument("--n-double", type=int, default=8, help="double-syllable items per rate (default 8)")
+    obj.add_argument("--n-triple", type=int, default=8, help="triple-syllable items per rate (default 8)")
+    obj.add_argument("--tokens", type=int, default=8, help="test tokens per member and item (default 8)")
+    obj.add_argument("--noise-mm", type=float, default=0.3, help="token noise, mm (default 0.3)")
+    obj.add_argument("--gain-sd", type=float, default=0.15, help="token amplitude sd (default 0.15)")
+    obj.add_argument("--rate-jitter", type=float, default=0.05, help="token relative rate sd (default 0.05)")
+    obj.add_argument("--seed", type=int, default=0)
+    obj.add_argument("--tree", help="confusion tree JSON (default: MODEL.md's reconstruction)")
+    obj.add_argument("-o", "--output", metavar="JSON", help="write the results here as JSON")
+
+
+def _parse_pairs(text):
+    pairs = []
+    for part in text.split(","):
+        a, sep, b = part.strip().partition("/")
+        if not sep or not a.strip() or not b.strip():
+            raise ParameterError(f"pair {part!r} must be two syllables joined by /, e.g. ban/fan")
+        pairs.append((a.strip(), b.strip()))
+    return pairs
+
+
+def _write_json(path, obj):
+    from .profile import atomic_write_bytes
+
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n").encode())
+
+
+def _run_eval(args):
+    if args.eval_command == "make":
+        return _run_eval_make(args)
+    if args.eval_command == "score":
+        from .evaluate.score import paper_table, read_responses, score_responses
+        from .evaluate.tree import load_tree
+
+        scores = score_responses(read_responses(args.responses), tree=load_tree(args.tree))
+        if args.output:
+            _write_json(args.output, scores.to_dict())
+            print(f"{args.output}: {scores.n_vcmrt} VCMRT rows ({scores.n_dropped} of weight 0 dropped), "
+                  f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s)")
+        elif not args.table:
+            print(scores.to_json(), end="")
+        if args.table:
+            _console().print(paper_table(scores))
+        return 0
+    return _run_eval_objective(args)
+
+
+def _run_eval_make(args):
+    from .evaluate.study import make_study
+
+    try:
+        w, h = (int(x) for x in args.size.lower().split("x"))
+    except ValueError:
+        raise ParameterError(f"--size {args.size!r} must be WxH, e.g. 320x240") from None
+    from .profile import load_profile
+
+    profile = _load_profile_arg(args.profile)
+    ref = load_profile(args.reference_profile) if args.reference_profile else None
+    pairs = _parse_pairs(args.items) if args.items else None
+    from rich.progress import Progress
+
+    with Progress(console=_console(stderr=True), transient=True) as bar:
+        task = bar.add_task("rendering clips", total=None)
+        result = make_study(args.output, profile=profile, reference_profile=ref, real=args.real,
+                            real_text=args.real_text, real_rate=args.real_rate, rates=args.rates, pairs=pairs,
+                            n_double=args.n_double, n_triple=args.n_triple, dam_text=args.dam_text,
+                            seed=args.seed, size=(w, h), overwrite=args.overwrite,
+                            progress=lambda done, total: bar.update(task, completed=done, total=total))
+    print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items, {result.n_stimuli} clips, "
+          f"study seed {result.seed}, reference clips {result.reference_kind}; open "
+          f"{result.path / 'index.html'} in a browser")
+    return 0
+
+
+def _run_eval_objective(args):
+    import numpy as np
+
+    from .evaluate import objective as ob
+
+    if not args.tracks and not args.machine:
+        raise ParameterError("give --tracks (trajectory agreement) and/or --machine (machine VCMRT)")
+    profile = _load_profile_arg(args.profile)
+    out, con = {}, _console()
+    from rich.table import Table
+
+    if args.tracks:
+        from .synth import animate
+
+        if not args.text:
+            raise ParameterError("--tracks needs --text: what the tracked video says")
+        width = args.mouth_width_mm or profile.geometry.get("mouth_width_mm", 50.0)
+        real, scale = ob.read_tracks_curves(args.tracks, mm_per_px=args.mm_per_px, mouth_width_mm=width)
+        dt = float(np.median(np.diff(real.t))) if real.t.size > 1 else 0.0
+        if not dt > 0:
+            raise ParameterError(f"{args.tracks}: frame times t do not increase")
+        anim = animate(args.text, profile=profile, rate=args.rate, fps=1.0 / dt)
+        agree = ob.trajectory_agreement(ob.curves_from_animation(anim), real)
+        out["trajectory"] = dict(agree.to_dict(), mm_per_px=scale, rate=anim.rate, text=args.text)
+        table = Table(title=f"trajectory agreement after DTW ({agree.n_aligned} frame pairs)")
+        for col in ("curve", "correlation", "RMS error (mm)"):
+            table.add_column(col, justify="right" if col != "curve" else "left")
+        for name, r in agree.correlation.items():
+            table.add_row(name, "-" if r is None else f"{r:.3f}", f"{agree.rmse_mm[name]:.3f}")
+        con.print(table)
+        con.print(f"lip vertex error: {agree.lip_vertex_error_mm:.3f} mm (mean over frames of the largest "
+                  f"lip-vertex error); scale {scale:.4g} mm/px")
+    if args.machine:
+        from .evaluate.items import vcmrt_items
+        from .evaluate.tree import load_tree
+
+        kw = {"pairs": _parse_pairs(args.items)} if args.items else {}
+        items = vcmrt_items(n_double=args.n_double, n_triple=args.n_triple, rates=args.rates, seed=args.seed, **kw)
+        res = ob.machine_vcmrt(items, profile=profile, n_tokens=args.tokens, noise_mm=args.noise_mm,
+                               gain_sd=args.gain_sd, rate_jitter=args.rate_jitter, seed=args.seed,
+                               tree=load_tree(args.tree))
+        out["machine_vcmrt"] = res.to_dict()
+        table = Table(title="machine VCMRT (weighted score, 100 = every token told apart)")
+        table.add_column("rate")
+        for n in ("1", "2", "3"):
+            table.add_column(f"{n}-syll", justify="right")
+        for rate, cells in res.cells.items():
+            table.add_row(rate, *[f"{cells[n]:.1f}" if n in cells else "-" for n in ("1", "2", "3")])
+        con.print(table)
+        hard = sorted(res.items, key=lambda r: r.margin)[:5]
+        con.print("hardest items (smallest margin): " + "; ".join(
+            f"{r.target}/{r.foil} at {r.rate} (accuracy {r.accuracy:.2f}, margin {r.margin:.2f})" for r in hard))
+    if args.output:
+        _write_json(args.output, out)
+        con.print(f"wrote {args.output}")
+    return 0
+
+
 # ----------------------------------------------------------------- track
 def _add_track(sub):
     p = sub.add_parser(
@@ -266,7 +452,7 @@ def _run_track(args):
 
 
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate", "track")
+_COMMANDS = ("profile", "model", "rate", "eval", "track")
 
 
 def build_parser():

@@ -31,8 +31,8 @@ import numpy as np
 from ..errors import ParameterError
 from .distance import split_item
 
-__all__ = ["FIGURE9_PAIRS", "PAPER_RATES", "DAM_FEATURES", "DAM_TEXT", "VcmrtItem", "DamItem",
-           "vcmrt_items", "dam_items", "parse_rates"]
+__all__ = ["FIGURE9_PAIRS", "PAPER_RATES", "DAM_FEATURES", "DAM_TEXT", "DEFAULT_CARRIER", "VcmrtItem",
+           "DamItem", "vcmrt_items", "dam_items", "parse_rates", "check_carrier", "in_carrier"]
 
 #: The syllable pairs of the paper's figure 9 (a part of its list), in its order.
 FIGURE9_PAIRS = tuple(tuple(p.split("/")) for p in (
@@ -54,6 +54,13 @@ DAM_FEATURES = {
     "corners": "mouth-corner naturalness",
     "overall": "overall",
 }
+
+#: The carrier phrase an item is said in (``X`` = the item's syllables). The synthesizer scales an
+#: utterance's vertical lip targets so that its mean consonant-vowel opening equals the profile's
+#: ``s`` (CONTRACTS.md); a syllable said alone would therefore always open by ``s``, whatever its
+#: vowel, and the visible difference of, say, ``ba`` and ``bi`` would be normalised away. Inside a
+#: fixed carrier the item keeps its amplitude relative to the carrier's open ``ba``.
+DEFAULT_CARRIER = "ba X ba"
 
 #: The paper's example sentence, used for the DAM when no real video gives a text.
 DAM_TEXT = "中国科大"
@@ -128,6 +135,41 @@ def parse_rates(spec):
     if not out:
         raise ParameterError("give at least one rate")
     return out
+
+
+def check_carrier(carrier):
+    """Validate a carrier phrase (pinyin with one ``X``); ``None`` or ``""`` means no carrier.
+
+    Returns
+    -------
+    str or None
+        The normalised carrier (single spaces), or None.
+    """
+    if carrier is None or not str(carrier).strip() or str(carrier).strip().lower() == "none":
+        return None
+    tokens = str(carrier).split()
+    if tokens.count("X") != 1:
+        raise ParameterError(f"carrier {carrier!r} must contain the placeholder X exactly once, e.g. 'ba X ba'")
+    split_item(" ".join(t for t in tokens if t != "X") or "ba")
+    return " ".join(tokens)
+
+
+def in_carrier(text, carrier):
+    """``text`` said in ``carrier``, and the index of its first syllable.
+
+    Examples
+    --------
+    >>> in_carrier("zai dai", "ba X ba")
+    ('ba zai dai ba', 1)
+    >>> in_carrier("zai", None)
+    ('zai', 0)
+    """
+    carrier = check_carrier(carrier)
+    if carrier is None:
+        return text, 0
+    tokens = carrier.split()
+    k = tokens.index("X")
+    return " ".join(tokens[:k] + text.split() + tokens[k + 1:]), k
 
 
 def _item_id(n, rate, target, foil):

@@ -277,14 +277,14 @@ def paper_table(scores):
     ``std`` is the standard deviation of the ``overall`` ratings (the paper
     prints one std per rate).
     """
+    from rich import box
     from rich.table import Table
 
-    table = Table(title="lipcal scores beside Zhou & Wang 2009, Table 1")
+    table = Table(title="lipcal scores beside Zhou & Wang 2009, Table 1", box=box.MINIMAL_HEAVY_HEAD, show_edge=False,
+                  pad_edge=False, padding=(0, 1), collapse_padding=True)
     cols = list(DAM_FEATURES) + ["std", "1", "2", "3"]
-    heads = ["speed", "transition", "shape", "amplitude", "corners", "overall", "std",
-             "1-syll", "2-syll", "3-syll"]
+    heads = ["speed", "trans", "shape", "ampl", "corner", "overall", "std", "1-syl", "2-syl", "3-syl"]
     table.add_column("rate")
-    table.add_column("source")
     for h in heads:
         table.add_column(h, justify="right")
     rates = list(dict.fromkeys(list(scores.dam) + list(scores.vcmrt)))
@@ -299,9 +299,9 @@ def paper_table(scores):
             else:
                 val = v.get(c)
             ours.append("-" if val is None else (f"{val:.2f}" if c == "std" else f"{val:.1f}"))
-        table.add_row(rate, "ours", *ours)
+        table.add_row(rate, *ours)
         paper = PAPER_TABLE1.get(rate)
         if paper is not None:
-            table.add_row("", "paper", *[f"{paper[c]:.2f}" if c == "std" else f"{paper[c]:.1f}" for c in cols],
+            table.add_row("  paper", *[f"{paper[c]:.2f}" if c == "std" else f"{paper[c]:.1f}" for c in cols],
                           style="dim")
     return table
