@@ -451,8 +451,91 @@ def _run_track(args):
     return 0
 
 
+# ----------------------------------------------------------------- synth
+def _size_arg(text):
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be WIDTHxHEIGHT in px, e.g. 640x480, got {text!r}") from None
+    return (w, h)
+
+
+def _add_synth(sub):
+    p = sub.add_parser(
+        "synth", help="Mandarin text + rate + profile -> lip animation video and curves",
+        description=("Synthesize the lip motion of a Mandarin text (characters or pinyin) at a speech rate "
+                     "with a speaker profile's dynamics, render it over a real face photograph as H.264 "
+                     "MP4 (optionally with espeak-ng speech), and/or write the curves for other tools. "
+                     "Outputs are written atomically: an interrupted run leaves none of them."))
+    p.add_argument("--text", required=True, help="Mandarin text, e.g. 中国科大 or zhong1 guo2 ke1 da4")
+    p.add_argument("--rate", type=float, help="speech rate, syllables/min (default: the profile's reference rate)")
+    p.add_argument("--profile", help="profile JSON (default: the bundled default profile)")
+    p.add_argument("-o", "--output", metavar="OUT.mp4", help="video to write")
+    p.add_argument("--curves", metavar="C.csv", help="per-frame region curves CSV")
+    p.add_argument("--arkit", metavar="A.csv", help="ARKit-52 blendshape CSV (Live Link Face layout)")
+    p.add_argument("--cues", metavar="C.json", help="Rhubarb-style mouth cues JSON")
+    p.add_argument("--gif", metavar="OUT.gif", help="also write an animated GIF (320 px wide, 15 fps)")
+    p.add_argument("--audio", action="store_true", help="add Mandarin speech from espeak-ng to the video")
+    p.add_argument("--size", type=_size_arg, default=(640, 480), metavar="WxH", help="video size (default 640x480)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--crf", type=int, default=23, help="H.264 quality, 0-51, lower is better (default 23)")
+    p.add_argument("--head-motion", type=float, default=0.0, metavar="PX",
+                   help="smooth random head motion, peak px per axis (default 0)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="SD", help="sensor noise sd, 8-bit levels (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of head motion and noise (default 0)")
+
+
+def _run_synth(args):
+    from pathlib import Path
+
+    from .synth import animate
+
+    outputs = [a for a in (args.output, args.curves, args.arkit, args.cues, args.gif) if a]
+    if not outputs:
+        raise ParameterError("nothing to write: give -o OUT.mp4 and/or --curves, --arkit, --cues, --gif")
+    if args.audio and not args.output:
+        raise ParameterError("--audio needs a video: give -o OUT.mp4")
+    profile = _load_profile_arg(args.profile)
+    anim = animate(args.text, profile=profile, rate=args.rate, fps=args.fps)
+    written = []
+    try:
+        if args.output:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            from .synth.render import render_video
+
+            with Progress(TextColumn("{task.description}"), BarColumn(),
+                          TextColumn("{task.completed}/{task.total} frames"), TimeRemainingColumn(),
+                          console=_console(stderr=True), transient=True) as bar:
+                task = bar.add_task("rendering", total=anim.n_frames)
+                written.append(args.output)
+                render_video(anim, args.output, size=args.size, audio=args.audio, head_motion_px=args.head_motion,
+                             noise_sd=args.noise, crf=args.crf, seed=args.seed,
+                             progress=lambda done, total: bar.update(task, completed=done, total=total))
+        if args.gif:
+            from .synth.render import render_frames, write_gif
+
+            written.append(args.gif)
+            write_gif(render_frames(anim, size=args.size, head_motion_px=args.head_motion, noise_sd=args.noise,
+                                    seed=args.seed), args.gif, fps=args.fps / 2, every=2)
+        from .synth import export
+
+        for path, writer in ((args.curves, export.write_curves_csv), (args.arkit, export.write_arkit_csv),
+                             (args.cues, export.write_rhubarb_json)):
+            if path:
+                written.append(path)
+                writer(anim, path)
+    except BaseException:
+        for path in written:       # an interrupted or failed run leaves none of its outputs
+            Path(path).unlink(missing_ok=True)
+        raise
+    print(f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
+          f"{anim.rate:g} syllables/min) -> {', '.join(outputs)}")
+    return 0
+
+
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate", "eval", "track")
+_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth")
 
 
 def build_parser():
