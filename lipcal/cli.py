@@ -508,25 +508,26 @@ def _run_synth(args):
                           TextColumn("{task.completed}/{task.total} frames"), TimeRemainingColumn(),
                           console=_console(stderr=True), transient=True) as bar:
                 task = bar.add_task("rendering", total=anim.n_frames)
-                written.append(args.output)
                 render_video(anim, args.output, size=args.size, audio=args.audio, head_motion_px=args.head_motion,
                              noise_sd=args.noise, crf=args.crf, seed=args.seed,
                              progress=lambda done, total: bar.update(task, completed=done, total=total))
+                written.append(args.output)
         if args.gif:
             from .synth.render import render_frames, write_gif
 
-            written.append(args.gif)
             write_gif(render_frames(anim, size=args.size, head_motion_px=args.head_motion, noise_sd=args.noise,
                                     seed=args.seed), args.gif, fps=args.fps / 2, every=2)
+            written.append(args.gif)
         from .synth import export
 
         for path, writer in ((args.curves, export.write_curves_csv), (args.arkit, export.write_arkit_csv),
                              (args.cues, export.write_rhubarb_json)):
             if path:
-                written.append(path)
                 writer(anim, path)
+                written.append(path)
     except BaseException:
-        for path in written:       # an interrupted or failed run leaves none of its outputs
+        # each writer is atomic (a failed one leaves its file as it was); remove what this run completed
+        for path in written:
             Path(path).unlink(missing_ok=True)
         raise
     print(f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
