@@ -368,7 +368,7 @@ def rts_smooth(z, *, dt=1.0, meas_sd=0.15, accel_sd=None, weights=None):
 
 
 # ------------------------------------------------------------ inner edges
-def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
+def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, closed_gap=2.5):
     """Inner lip edges on the mouth's middle column, to sub-pixel precision.
 
     Along the column through the inner points (averaged over ``2 * half_width + 1``
@@ -378,7 +378,10 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
     opening or bright teeth, whichever is stronger). An edge's position is the
     centroid of the profile's forward differences over the step, which is exact for
     an edge blurred over a pixel (a camera's pixel integrates the light falling on
-    it) and keeps the two edges of a one-pixel dark seam apart.
+    it). Of the strong edges, the one nearest the tracked estimate is taken, so
+    teeth and the tongue do not capture the points. Edges closer than
+    ``closed_gap`` are the two sides of the seam of closed lips: both points go to
+    the seam's darkest row.
 
     Parameters
     ----------
@@ -389,6 +392,9 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
         Search half-range around each inner point (px).
     min_step : float
         Smallest step (grey levels) taken as an edge.
+    closed_gap : float
+        Edges closer than this (px) are the two sides of the dark seam of closed
+        lips; both points then go to the seam's darkest row (sub-pixel).
 
     Returns
     -------
@@ -422,14 +428,19 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
     pos = top + np.arange(d.size) + 0.5
 
     def edge(y, sign):
-        """Centroid of the lobe of sign*d (>0) nearest its maximum within radius of y."""
+        """Centroid of the lobe of sign*d (> 0) whose peak is nearest y among the strong ones."""
         idx = np.nonzero(np.abs(pos - y) <= radius)[0]
         if idx.size == 0:
             return None, 0.0
         v = sign * d
-        j = idx[np.argmax(v[idx])]
-        if v[j] <= 0:
+        vmax = v[idx].max()
+        if vmax < min_step:
             return None, 0.0
+        peaks = [j for j in idx if v[j] >= 0.35 * vmax and v[j] >= min_step
+                 and (j == 0 or v[j] >= v[j - 1]) and (j == v.size - 1 or v[j] >= v[j + 1])]
+        if not peaks:
+            peaks = [idx[np.argmax(v[idx])]]
+        j = min(peaks, key=lambda q: abs(pos[q] - y))
         lo = j
         while lo - 1 >= 0 and v[lo - 1] > 0 and j - lo < 2:
             lo -= 1
@@ -445,13 +456,24 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2):
         yl, sl = edge(p[4, 1], sign)
         if yu is None or yl is None:
             continue
-        if best is None or su + sl > best[0]:
-            best = (su + sl, yu, yl, min(su, sl))
+        dist = abs(yu - p[3, 1]) + abs(yl - p[4, 1])
+        if best is None or dist < best[0]:
+            best = (dist, yu, yl, min(su, sl))
     if best is None or best[3] < min_step:
         return p[3, 1], p[4, 1], False
     _, yu, yl, _ = best
-    if yl < yu:  # crossed: the lips touch, with no visible seam
-        yu = yl = 0.5 * (yu + yl)
+    if yl - yu < closed_gap:  # the two sides of the dark seam of closed lips: both on the seam
+        j0 = int(np.clip(np.floor(min(yu, yl) - top), 0, prof.size - 1))
+        j1 = int(np.clip(np.ceil(max(yu, yl) - top), j0, prof.size - 1))
+        seg = prof[j0:j1 + 1]
+        j = int(np.argmin(seg))
+        y = top + j0 + j
+        if 0 < j0 + j < prof.size - 1:
+            c0, c1, c2 = prof[j0 + j - 1], prof[j0 + j], prof[j0 + j + 1]
+            den = c0 - 2 * c1 + c2
+            if den > 1e-9:
+                y += float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
+        return float(y), float(y), True
     return yu, yl, True
 
 
@@ -637,7 +659,8 @@ class LipFlow:
                 if c >= 0.5 * chain_conf[k] and c > 0.2 and np.linalg.norm(pos - chain_pos[k]) < 0.5 * self.win_:
                     new[k], conf[k], corrected[k] = pos, max(c, chain_conf[k]), True
         if self.edge_refine:
-            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.12 * self.mouth_width_))
+            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.08 * self.mouth_width_),
+                                            closed_gap=max(2.5, 0.04 * self.mouth_width_))
             if ok:
                 new[3, 1], new[4, 1] = ui, li
                 conf[3] = max(conf[3], 0.8)

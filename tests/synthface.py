@@ -122,6 +122,9 @@ class SynthFace:
     def truth(self, u, l, w, head=(0.0, 0.0)):
         """The six points for lip displacements u, l (px, opening positive), width change w, head shift."""
         p = self.points0.copy()
+        # The convention of the sample videos: lips closed (gap under 2.5 px) have both inner
+        # points on the seam.
+        closed = 1.0 + u + l < 2.5 * self.s
         for i, upper in enumerate((None, None, True, True, False, False)):
             x, y = p[i]
             if upper is None:
@@ -129,6 +132,8 @@ class SynthFace:
             else:
                 dx, dy = self._disp(x, y, u, l, w, upper)
             p[i] = (x + dx, y + dy)
+        if closed:   # both inner points on the seam (its centre)
+            p[3, 1] = p[4, 1] = 0.5 * (p[3, 1] + p[4, 1])
         return p + np.asarray(head, np.float64)
 
     def frame(self, u, l, w, head=(0.0, 0.0), *, noise=0.0, rng=None):

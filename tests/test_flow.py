@@ -1,0 +1,121 @@
+"""Tests of lipcal.flow on synthetic images and clips with exact ground truth (tests/synthface.py)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from lipcal.flow import LipFlow, fit_similarity, rts_smooth, track_points
+from synthface import make_clip
+
+
+@pytest.fixture(scope="session")
+def clip():
+    # 60 frames at 320x240: lip openings of up to ~10 px (second-order steps, xi = 0.35,
+    # wn = 30 rad/s as in the default profile), head drift of ~3 px, sensor noise sd 2.
+    face, frames, truth, traj = make_clip(60, size=(320, 240), noise=2.0, seed=3)
+    grays = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
+    return face, grays, truth, traj
+
+
+def _rms(est, truth):
+    return np.sqrt(np.mean(np.sum((est - truth) ** 2, axis=2), axis=0))
+
+
+def _run(grays, truth, **kw):
+    lf = LipFlow(**kw).start(grays[0], truth[0])
+    steps = [lf.update(g) for g in grays[1:]]
+    return lf, np.concatenate([truth[:1], np.stack([s.points for s in steps])]), steps
+
+
+def test_lipflow_rms_under_a_third_of_a_pixel(clip):
+    # LK's error on smooth texture with noise sd 2 is ~0.1 px; the inner points are edges
+    # located to ~0.1 px; 1/3 px leaves room for interpolation and the aperture at the corners.
+    _, grays, truth, _ = clip
+    _, est, steps = _run(grays, truth)
+    rms = _rms(est, truth)
+    assert np.all(rms < 1 / 3), rms
+    assert np.all(np.stack([s.conf for s in steps]).mean(axis=0) > 0.5)
+
+
+def test_lipflow_beats_plain_lk(clip):
+    # Plain LK on the six points loses the inner points as soon as the mouth opens
+    # (the dark opening pulls the window): errors of many pixels.
+    _, grays, truth, _ = clip
+    p = truth[0].copy()
+    out = [p]
+    for a, b in zip(grays[:-1], grays[1:]):
+        p = track_points(a, b, p, win=15, fb_max=np.inf).points
+        out.append(p)
+    plain = _rms(np.stack(out), truth)
+    _, est, _ = _run(grays, truth)
+    ours = _rms(est, truth)
+    assert plain[3:5].min() > 2.0
+    assert ours.max() < 0.25 * plain.max()
+
+
+def test_head_compensation_recovers_a_known_translation():
+    # No lip motion, a head translation of up to 4 px: the similarity transform must
+    # recover the translation to LK precision (0.1 px) and show no rotation or scale.
+    face, frames, truth, traj = make_clip(20, amp=0.0, head_px=4.0, noise=2.0, seed=5)
+    grays = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
+    lf = LipFlow().start(grays[0], truth[0])
+    for i, g in enumerate(grays[1:], start=1):
+        st = lf.update(g)
+        expect = traj["head"][i] - traj["head"][0]
+        np.testing.assert_allclose(st.head[:, 2], expect, atol=0.1)
+        np.testing.assert_allclose(st.head[:, :2], np.eye(2), atol=2e-3)
+        assert st.head_conf > 0.5
+
+
+def test_forward_backward_check_rejects_an_occluded_point(rng):
+    a = cv2.GaussianBlur((rng.random((120, 120)) * 255).astype(np.uint8), (0, 0), 1.5)
+    b = np.roll(a, 2, axis=1)
+    b[50:70, 50:70] = cv2.GaussianBlur((rng.random((20, 20)) * 255).astype(np.uint8), (0, 0), 1.5)  # occluder
+    pts = np.array([[30.0, 30.0], [60.0, 60.0], [90.0, 90.0]])
+    res = track_points(a, b, pts, win=11, fb_max=1.0)
+    assert res.ok.tolist() == [True, False, True]
+    np.testing.assert_allclose(res.points[[0, 2]] - pts[[0, 2]], [[2, 0], [2, 0]], atol=0.1)
+
+
+def test_fit_similarity_ignores_outliers(rng):
+    src = rng.uniform(0, 100, (30, 2))
+    th = np.deg2rad(3.0)
+    R = 1.02 * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    dst = src @ R.T + [4.0, -2.0]
+    dst[:5] += rng.uniform(5, 10, (5, 2))          # five wild points
+    M, inl = fit_similarity(src, dst)
+    np.testing.assert_allclose(M[:, :2], R, atol=1e-6)
+    np.testing.assert_allclose(M[:, 2], [4.0, -2.0], atol=1e-6)
+    assert not inl[:5].any() and inl[5:].all()
+
+
+def test_rts_keeps_the_peak_of_a_lip_step(rng):
+    # A lip opening as the model has it: an underdamped step (xi = 0.35, wn = 31 rad/s,
+    # s = 10 px) at 30 fps, its overshoot peak 31% above s at T/2 ~ 0.1 s (3 frames).
+    # Measured with 0.15 px noise, the smoothed peak must stay within 3% of the true one.
+    fps, xi, wn, s = 30.0, 0.35, 31.0, 10.0
+    t = np.arange(45) / fps
+    tt = np.clip(t - 0.3, 0, None)
+    wd = wn * np.sqrt(1 - xi ** 2)
+    x = s * (1 - np.exp(-xi * wn * tt) * (np.cos(wd * tt) + xi / np.sqrt(1 - xi ** 2) * np.sin(wd * tt)))
+    z = x + rng.normal(0, 0.15, x.size)
+    sm = rts_smooth(z, meas_sd=0.15)
+    assert abs(sm.max() - x.max()) < 0.03 * x.max()
+    # ... and it bridges a rejected frame near the peak without a jump.
+    w = np.ones_like(z)
+    k = int(np.argmax(x))
+    w[k] = 0.0
+    z2 = z.copy()
+    z2[k] = 50.0                                  # garbage in the rejected frame is ignored
+    sm2 = rts_smooth(z2, meas_sd=0.15, weights=w)
+    assert abs(sm2[k] - x[k]) < 0.05 * s
+
+
+def test_rts_reduces_noise_on_a_slow_signal(rng):
+    # A 0.5 Hz signal accelerates by at most 3 (2 pi 0.5)^2 / 30^2 = 0.033 px/frame^2: with a
+    # process noise of that order the smoother must remove most of the 0.3 px noise.
+    t = np.arange(300) / 30.0
+    x = 3 * np.sin(2 * np.pi * 0.5 * t)
+    z = x + rng.normal(0, 0.3, t.size)
+    sm = rts_smooth(z, meas_sd=0.3, accel_sd=0.03)
+    assert np.sqrt(np.mean((sm - x) ** 2)) < 0.5 * 0.3
