@@ -3,7 +3,7 @@
 The speaker's profile is *not* the bundled default (so that fitting the default
 cannot pass by accident): lower damping (xi 0.30 upper, 0.27 lower against 0.40
 and 0.35), different reference displacements and speeds (upper 2.5 mm at
-62 mm/s, lower 7.0 mm at 128 mm/s, against 3/55 and 6/110), hence different
+62 mm/s, lower 7.0 mm at 150 mm/s, against 3/55 and 6/110), hence different
 natural frequencies, and steeper force-rate slopes (lower lip +0.45% per
 syllable/min; upper +0.25% below a knee at 215 and +0.55% above it). Like the
 paper's speaker it keeps its lip speed as the rate changes (keep_velocity).
@@ -68,7 +68,7 @@ def sample_profile():
     base = default_profile().to_dict()
     ref = base["model"]["reference_rate"]
     unit = base["units"]["nonlinear_length_mm"]
-    a_low, lower = _region(7.0, 128.0, 0.27, unit)
+    a_low, lower = _region(7.0, 150.0, 0.27, unit)
     slope = 0.0045 * a_low
     lower["force"] = {"model": "linear", "slope": Estimate.exact(round(slope, 4)).to_dict(),
                       "intercept": Estimate.exact(round(a_low - slope * ref, 3)).to_dict(),
@@ -136,7 +136,7 @@ def truncate(anim, n):
     kw = {k: np.asarray(getattr(anim, k))[:n] for k in
           ("t", "upper_lip", "lower_lip", "width", "protrusion", "upper_raw", "lower_raw", "viseme")}
     return Animation(fps=anim.fps, rate=anim.rate, text=anim.text, regions=dict(anim.regions),
-                     syllables=tuple(s for s in anim.syllables if s.end <= end),
+                     syllables=tuple(s for s in anim.syllables if s.start < end),
                      gestures=tuple(g for g in anim.gestures if g.onset < end), **kw)
 
 
