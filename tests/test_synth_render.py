@@ -209,3 +209,45 @@ def test_bad_video_options(tmp_path, anim):
         render_video(anim, tmp_path / "nope" / "v.mp4")
     with pytest.raises(ParameterError, match="Animation"):
         render_video("text", tmp_path / "v.mp4")
+
+
+# ------------------------------------------------------------------ the CLI
+def test_cli_synth_writes_everything(tmp_path, capsys):
+    from lipcal.cli import main
+
+    out = tmp_path / "o.mp4"
+    rc = main(["synth", "--text", "八百标兵", "--rate", "190", "-o", str(out), "--size", "320x240",
+               "--curves", str(tmp_path / "c.csv"), "--cues", str(tmp_path / "c.json"),
+               "--gif", str(tmp_path / "o.gif"), "--head-motion", "2", "--noise", "2"])
+    assert rc == 0
+    assert "4 syllables at 190 syllables/min" in capsys.readouterr().out
+    for name in ("o.mp4", "c.csv", "c.json", "o.gif"):
+        assert (tmp_path / name).stat().st_size > 0
+    with av.open(str(out)) as c:
+        assert c.streams.video[0].codec_context.width == 320
+
+
+def test_cli_synth_errors(tmp_path, capsys):
+    from lipcal.cli import main
+
+    assert main(["synth", "--text", "八百"]) == 2
+    assert "nothing to write" in capsys.readouterr().err
+    assert main(["synth", "--text", "八百", "-o", str(tmp_path / "o.mp4"), "--rate", "900"]) == 2
+    assert "valid range" in capsys.readouterr().err
+    assert main(["synth", "--text", "八百", "-o", str(tmp_path / "o.mp4"), "--size", "322x241"]) == 2
+    assert "even" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_synth_interrupted_leaves_nothing(tmp_path, monkeypatch):
+    from lipcal import cli
+    from lipcal.synth import export
+
+    def boom(animation, path):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export, "write_rhubarb_json", boom)
+    rc = cli.main(["synth", "--text", "八百", "-o", str(tmp_path / "o.mp4"), "--size", "160x120",
+                   "--curves", str(tmp_path / "c.csv"), "--cues", str(tmp_path / "c.json")])
+    assert rc == 130
+    assert list(tmp_path.iterdir()) == []
