@@ -248,7 +248,7 @@ def _add_eval(sub):
                       help="syllable pairs to use instead of figure 9's, e.g. ban/fan,zai/zhai")
     make.add_argument("--n-double", type=int, default=8, help="double-syllable items per rate (default 8)")
     make.add_argument("--n-triple", type=int, default=8, help="triple-syllable items per rate (default 8)")
-    make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 中国科大)")
+    make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 八百标兵奔北坡)")
     make.add_argument("--size", default="320x240", help="clip size WxH in px (default 320x240)")
     make.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 

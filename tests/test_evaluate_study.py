@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lipcal.errors import ParameterError
+from lipcal.errors import ParameterError, VideoError
 from lipcal.evaluate.distance import item_weight
 from lipcal.evaluate.items import DAM_FEATURES, VcmrtItem, dam_items, vcmrt_items
 from lipcal.evaluate.score import read_responses, score_responses
-from lipcal.evaluate.study import SYNTHETIC_NOTE, find_real, plan_study, write_page
+from lipcal.evaluate.study import SYNTHETIC_NOTE, find_real, make_study, plan_study
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -46,16 +46,11 @@ def read_manifest(folder):
 
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):
-    """A study of 3 VCMRT items and 2 DAM items, clips drawn by write_clip."""
+    """A rendered study: 3 VCMRT items (2 pairs, 1 double) at one rate and 1 DAM item, reference synthetic."""
     folder = tmp_path_factory.mktemp("study") / "study"
-    rates = {"habitual": 190.0, "fast": 286.0}
-    v = [it for it in vcmrt_items(pairs=[("ban", "dan"), ("zai", "zhai")], n_double=1, n_triple=0,
-                                  rates=rates, seed=1) if it.rate == "habitual"]
-    plan = plan_study(vcmrt=v, dam=dam_items(rates=rates), seed=5)
-    write_page(folder, plan.manifest)
-    (folder / "stimuli").mkdir()
-    for k, stim in enumerate(plan.stimuli):
-        write_clip(folder / stim.file, k)
+    result = make_study(folder, pairs=[("ban", "dan"), ("zai", "zhai")], n_double=1, n_triple=0,
+                        rates={"habitual": 190.0}, seed=5)
+    assert result.n_vcmrt == 3 and result.n_dam == 1 and result.reference_kind == "synthetic"
     return folder
 
 
@@ -63,7 +58,8 @@ def test_plan_shares_clips_and_says_the_reference_is_synthetic(small_study):
     m = read_manifest(small_study)
     assert m["format"] == "lipcal-study" and m["seed"] == 5
     assert m["reference_note"] == SYNTHETIC_NOTE
-    assert len(m["vcmrt"]) == 3 and len(m["dam"]) == 2
+    assert m["carrier"] == "ba X ba"
+    assert len(m["vcmrt"]) == 3 and len(m["dam"]) == 1
     assert list(m["features"]) == list(DAM_FEATURES)
     files = set()
     for it in m["vcmrt"]:
@@ -78,6 +74,48 @@ def test_plan_shares_clips_and_says_the_reference_is_synthetic(small_study):
     for name in ("index.html", "study.js", "study.css"):
         text = (small_study / name).read_text(encoding="utf-8")
         assert "http://" not in text and "https://" not in text and "//cdn" not in text
+    # the clips are H.264 yuv420p at the stimulus size, and say the item in the carrier
+    import av
+
+    for f in sorted(files):
+        with av.open(str(small_study / f)) as c:
+            v = c.streams.video[0]
+            assert (v.codec_context.name, v.format.name, v.width, v.height) == ("h264", "yuv420p", 320, 240)
+    ref = m["vcmrt"][0]["reference"]
+    assert ref.startswith("stimuli/reference-habitual-ba_") and ref.endswith("_ba-190.mp4")
+
+
+def test_make_study_with_a_real_video(tmp_path):
+    real = tmp_path / "real.mp4"
+    write_clip(real, 0, seconds=0.5, size=(640, 480))
+    out = tmp_path / "study"
+    r = make_study(out, real=real, real_text="八百", real_rate="habitual", pairs=[("ban", "dan")], n_double=0,
+                   n_triple=0, rates={"habitual": 190.0})
+    assert r.reference_kind == "mixed"
+    m = read_manifest(out)
+    assert m["dam"][0]["reference_kind"] == "real" and m["dam"][0]["text"] == "八百"
+    import av
+
+    with av.open(str(out / m["dam"][0]["reference"])) as c:
+        v = c.streams.video[0]
+        assert (v.width, v.height, v.format.name) == (320, 240, "yuv420p")   # scaled to fit, H.264
+    # an existing study is replaced only on request
+    with pytest.raises(ParameterError, match="exists"):
+        make_study(out, pairs=[("ban", "dan")], n_double=0, n_triple=0, rates={"habitual": 190.0})
+
+
+def test_make_study_errors_leave_nothing(tmp_path):
+    out = tmp_path / "study"
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"not a video at all")
+    with pytest.raises(VideoError):
+        make_study(out, real=broken, real_text="ba", pairs=[("ban", "dan")], n_double=0, n_triple=0,
+                   rates={"habitual": 190.0})
+    assert list(tmp_path.iterdir()) == [broken]          # no study, no temporary folder
+    with pytest.raises(ParameterError, match="valid range"):
+        make_study(out, rates={"habitual": 400.0})
+    with pytest.raises(ParameterError, match="even"):
+        make_study(out, size=(321, 240))
 
 
 def test_real_folder_layout(tmp_path):
@@ -109,8 +147,44 @@ def test_real_errors(tmp_path):
     assert dam["habitual"][1] == "ba ba"
 
 
-def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1"):
-    """Open the study in headless Chromium, answer every item, return the downloaded CSV's path."""
+def _mulberry32(a):
+    """The page's generator (study.js), in Python: same 32-bit arithmetic."""
+    def draw():
+        nonlocal a
+        a = (a + 0x6D2B79F5) & 0xFFFFFFFF
+        t = a
+        t = ((t ^ (t >> 15)) * (t | 1)) & 0xFFFFFFFF
+        t ^= (t + (((t ^ (t >> 7)) * (t | 61)) & 0xFFFFFFFF)) & 0xFFFFFFFF
+        return ((t ^ (t >> 14)) & 0xFFFFFFFF) / 4294967296
+    return draw
+
+
+def _viewer_order(manifest, viewer):
+    """Item order and target sides the page draws for a viewer: seed = study seed XOR FNV-1a(viewer)."""
+    h = 0x811C9DC5
+    for ch in viewer:
+        h = ((h ^ ord(ch)) * 0x01000193) & 0xFFFFFFFF
+    seed = (manifest["seed"] ^ h) & 0xFFFFFFFF
+    rand = _mulberry32(seed)
+
+    def shuffle(items):
+        a = list(items)
+        for i in range(len(a) - 1, 0, -1):
+            j = int(rand() * (i + 1))
+            a[i], a[j] = a[j], a[i]
+        return a
+
+    dam = [it["id"] for it in shuffle(manifest["dam"])]
+    vc = [(it["id"], rand() < 0.5) for it in shuffle(manifest["vcmrt"])]
+    return seed, dam, vc
+
+
+def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer="viewer 2"):
+    """Open the study in headless Chromium, answer every item, return the downloaded CSV's path.
+
+    The clips play at 4x (the videos' defaultPlaybackRate) to keep the test short; the page's
+    logic (each clip must end before the answer opens) is unchanged.
+    """
     from playwright.sync_api import sync_playwright
 
     m = read_manifest(folder)
@@ -123,8 +197,13 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1"):
             errors = []
             page.on("pageerror", lambda e: errors.append(str(e)))
             page.goto((folder / "index.html").as_uri())
-            assert page.is_visible("#reference-note")
+            assert page.is_visible("#reference-note") and page.is_visible("#carrier-note")
+            page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+            assert page.is_disabled("#start")                 # no viewer ID yet
+            page.fill("#viewer", other_viewer)
+            other_seed = page.text_content("#seed-line")
             page.fill("#viewer", viewer)
+            seed_line = page.text_content("#seed-line")
             page.click("#start")
             shown = []
             for _ in range(len(m["vcmrt"]) + len(m["dam"])):
@@ -143,9 +222,9 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1"):
                 item = next(it for it in m["vcmrt"]
                             if {src_a, src_b} == {it["clips"]["target"], it["clips"]["foil"]}
                             and page.get_attribute("#v-ref", "src") == it["reference"])
-                shown.append(item["id"])
                 correct, rating = answer_vcmrt[item["id"]]
                 a_is_target = src_a == item["clips"]["target"]
+                shown.append((item["id"], a_is_target))
                 page.check("#v-pick-a" if a_is_target == correct else "#v-pick-b")
                 assert page.is_disabled("#v-next")           # no rating yet
                 page.fill("#v-rating", str(rating))
@@ -158,7 +237,7 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1"):
             assert not errors, errors
         finally:
             browser.close()
-    return out, name, shown
+    return out, name, shown, (seed_line, other_seed)
 
 
 @pytest.mark.browser
@@ -169,13 +248,14 @@ def test_browser_end_to_end(small_study):
     ids = [it["id"] for it in m["vcmrt"]]
     # right, wrong, right with the ratings below
     answers = {ids[0]: (True, 90), ids[1]: (False, 70), ids[2]: (True, 65)}
+    assert [by["syllables"] for by in m["vcmrt"]] == [1, 1, 2]
     dam_rating = {f: 50 + 5 * i for i, f in enumerate(DAM_FEATURES)}
-    csv_path, name, shown = take_study(small_study, answers, dam_rating)
+    csv_path, name, shown, (seed_line, other_seed) = take_study(small_study, answers, dam_rating)
     assert name.startswith("lipcal-viewer_1-seed") and name.endswith(".csv")
     rows = read_responses(csv_path)
-    assert len(rows) == 3 + 6 * 2
+    assert len(rows) == 3 + 6
     # rows come in the order shown
-    assert [r.item for r in rows if r.test == "vcmrt"] == shown
+    assert [r.item for r in rows if r.test == "vcmrt"] == [i for i, _ in shown]
     s = score_responses(rows)
     by_id = {it["id"]: it for it in m["vcmrt"]}
     for n in ("1", "2"):
@@ -183,9 +263,13 @@ def test_browser_end_to_end(small_study):
         num = sum(by_id[i]["weight"] * (answers[i][1] if answers[i][0] else 0) for i in its)
         den = sum(by_id[i]["weight"] for i in its)
         assert s.vcmrt["habitual"][n] == pytest.approx(num / den, rel=1e-12)
-    for rate in ("habitual", "fast"):
-        for f, r in dam_rating.items():
-            assert s.dam[rate][f] == {"mean": r, "sd": None}
-    # another viewer sees another order (seeded by the viewer ID), same items
-    _, name2, shown2 = take_study(small_study, answers, dam_rating, viewer="viewer 2")
-    assert sorted(shown2) == sorted(shown) and name2 != name
+    for f, r in dam_rating.items():
+        assert s.dam["habitual"][f] == {"mean": r, "sd": None}
+    # the order seed is the viewer's: shown on the page, in the file name; another viewer gets another
+    seed = seed_line.rsplit(" ", 1)[1]
+    assert name == f"lipcal-viewer_1-seed{seed}.csv"
+    assert other_seed.rsplit(" ", 1)[1] != seed
+    # and the order (and which side shows the target) is the one the seed gives: reproducible
+    expected_seed, _, order = _viewer_order(m, "viewer 1")
+    assert int(seed) == expected_seed
+    assert shown == order

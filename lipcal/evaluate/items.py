@@ -62,8 +62,9 @@ DAM_FEATURES = {
 #: fixed carrier the item keeps its amplitude relative to the carrier's open ``ba``.
 DEFAULT_CARRIER = "ba X ba"
 
-#: The paper's example sentence, used for the DAM when no real video gives a text.
-DAM_TEXT = "中国科大"
+#: The DAM clips' text when no real video gives one: the bilabial-rich tongue twister of the sample
+#: videos, whose lip gestures are large and many. (The paper's example 中国科大 has few lip gestures.)
+DAM_TEXT = "八百标兵奔北坡"
 
 
 @dataclass(frozen=True)

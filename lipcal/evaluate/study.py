@@ -17,7 +17,10 @@ The page runs the two tests of the paper (section 5):
 * **DAM**: a reference clip, then the synthetic clip of the same text; six
   0-100 ratings (:data:`lipcal.evaluate.items.DAM_FEATURES`).
 
-The synthetic clips are the synthesizer's animation (:func:`lipcal.synth.animate`)
+VCMRT clips say the item inside a carrier phrase (default ``ba X ba``,
+:data:`lipcal.evaluate.items.DEFAULT_CARRIER`, which says why; ``carrier=None``
+for items alone); the page tells the viewer the carrier. The synthetic clips are
+the synthesizer's animation (:func:`lipcal.synth.animate`)
 from the profile under test, rendered by :func:`lipcal.synth.render_video`. A
 reference clip is a real video where one is given (``real``), else the
 synthesizer's rendering from the reference profile (the default profile), and
@@ -33,6 +36,7 @@ beside it), or a folder laid out per rate label (the layout of
 
     DIR/<rate>/video.mp4                     DAM reference (text in truth.json "text" or text.txt)
     DIR/<rate>/vcmrt/<syll>_<syll>.mp4       VCMRT reference of a target, e.g. habitual/vcmrt/zai_dai.mp4
+                                             (said in the study's carrier phrase)
 
 A ``truth.json`` "rate" (syllables/min) replaces the label's nominal rate for
 that DAM item's synthetic clip. Real clips are re-encoded to the stimulus size
@@ -50,9 +54,9 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from ..errors import ParameterError, VideoError
+from ..errors import LipcalError, ParameterError, VideoError
 from .distance import item_weight
-from .items import DAM_FEATURES, dam_items, parse_rates, vcmrt_items
+from .items import DAM_FEATURES, DEFAULT_CARRIER, check_carrier, dam_items, in_carrier, parse_rates, vcmrt_items
 
 __all__ = ["STUDY_FORMAT", "ASSETS", "Stimulus", "StudyPlan", "StudyResult", "plan_study", "write_page",
            "make_study", "find_real"]
@@ -181,7 +185,8 @@ def _clip_name(kind, label, text, rate):
     return f"stimuli/{kind}-{label}-{safe}-{rate:g}.mp4"
 
 
-def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, seed=0, title=None):
+def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CARRIER, seed=0, title=None,
+               tree=None):
     """The page's manifest and the clips it needs, for given items.
 
     Parameters
@@ -192,8 +197,12 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, seed=0, title=None
         Rate label to ``(path, text, rate or None)`` (from :func:`find_real`).
     real_vcmrt : dict, optional
         ``(rate label, target)`` to path.
+    carrier : str or None
+        Carrier phrase of the VCMRT clips (``X`` = the item); None: items alone.
     seed : int
         The study seed (mixed with each viewer's ID by the page).
+    tree : ConfusionTree, optional
+        Tree of the item weights recorded in the manifest.
 
     Returns
     -------
@@ -201,7 +210,11 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, seed=0, title=None
         ``stimuli`` holds each clip once (items share clips).
     """
     real_dam, real_vcmrt = real_dam or {}, real_vcmrt or {}
+    carrier = check_carrier(carrier)
     stimuli = {}
+
+    def said(text):
+        return in_carrier(text, carrier)[0]
 
     def clip(kind, label, text, rate, source=""):
         if kind == "real":
@@ -216,17 +229,17 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, seed=0, title=None
     for it in vcmrt:
         src = real_vcmrt.get((it.rate, it.target))
         if src is not None:
-            ref, ref_kind = clip("real", it.rate, it.target, it.rate_spm, src), "real"
+            ref, ref_kind = clip("real", it.rate, said(it.target), it.rate_spm, src), "real"
         else:
-            ref, ref_kind = clip("reference", it.rate, it.target, it.rate_spm), "synthetic"
+            ref, ref_kind = clip("reference", it.rate, said(it.target), it.rate_spm), "synthetic"
         kinds.add(ref_kind)
         v_out.append({
             "id": it.id, "rate": it.rate, "rate_spm": it.rate_spm, "syllables": it.syllables,
             "target": it.target, "foil": it.foil,
-            "weight": item_weight(it.target, it.foil),
+            "weight": item_weight(it.target, it.foil, tree=tree),
             "reference": ref, "reference_kind": ref_kind,
-            "clips": {"target": clip("synthetic", it.rate, it.target, it.rate_spm),
-                      "foil": clip("synthetic", it.rate, it.foil, it.rate_spm)},
+            "clips": {"target": clip("synthetic", it.rate, said(it.target), it.rate_spm),
+                      "foil": clip("synthetic", it.rate, said(it.foil), it.rate_spm)},
         })
     d_out = []
     for it in dam:
@@ -249,6 +262,7 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, seed=0, title=None
         "format": STUDY_FORMAT, "version": 1, "seed": int(seed) & 0xFFFFFFFF,
         "title": title or "Lip-animation study (lipcal)",
         "reference_note": note,
+        "carrier": carrier,
         "features": dict(DAM_FEATURES),
         "vcmrt": v_out, "dam": d_out,
     }
@@ -312,13 +326,16 @@ def _render_clip(stim, path, *, profile, reference_profile, size, fps):
     from ..synth.render import render_video
 
     prof = profile if stim.kind == "synthetic" else reference_profile
-    anim = animate(stim.text, profile=prof, rate=stim.rate, fps=fps)
-    render_video(anim, path, size=size, audio=False)
+    try:
+        anim = animate(stim.text, profile=prof, rate=stim.rate, fps=fps)
+        render_video(anim, path, size=size, audio=False)
+    except LipcalError as exc:
+        raise type(exc)(f"clip {stim.text!r} at {stim.rate:g} syllables/min ({stim.kind}): {exc}") from None
 
 
 def make_study(out, *, profile=None, reference_profile=None, real=None, real_text=None, real_rate="habitual",
-               rates=None, pairs=None, n_double=8, n_triple=8, dam_text=None, seed=0, size=(320, 240),
-               fps=30.0, overwrite=False, progress=None):
+               rates=None, pairs=None, n_double=8, n_triple=8, carrier=DEFAULT_CARRIER, dam_text=None, seed=0,
+               size=(320, 240), fps=30.0, tree=None, overwrite=False, progress=None):
     """Build a study folder: render every clip, write the page.
 
     Parameters
@@ -339,13 +356,17 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
         Syllable pairs (default: the paper's figure 9).
     n_double, n_triple : int
         Double and triple items per rate.
+    carrier : str or None
+        Carrier phrase of the VCMRT clips (default ``ba X ba``; None: items alone).
     dam_text : str, optional
-        Text of the DAM clips where no real video gives one (default: 中国科大).
+        Text of the DAM clips where no real video gives one (default: 八百标兵奔北坡).
     seed : int
         Study seed: items drawn, and mixed with each viewer's ID for the order.
     size : (int, int)
         Clip size in px.
     fps : float
+    tree : ConfusionTree, optional
+        Tree of the weights recorded in the manifest (scoring uses its own ``--tree``).
     overwrite : bool
         Replace an existing ``out`` folder.
     progress : callable, optional
@@ -379,7 +400,8 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
     d_items = dam_items(rates=rates, texts=texts)
     real_dam, real_vcmrt = ({}, {}) if real is None else find_real(real, rates=rates, real_text=real_text,
                                                                    real_rate=real_rate)
-    plan = plan_study(vcmrt=v_items, dam=d_items, real_dam=real_dam, real_vcmrt=real_vcmrt, seed=seed)
+    plan = plan_study(vcmrt=v_items, dam=d_items, real_dam=real_dam, real_vcmrt=real_vcmrt, carrier=carrier,
+                      seed=seed, tree=tree)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

@@ -37,6 +37,11 @@
 
   $("title").textContent = S.title || "Lip-animation study";
   if (S.reference_note) { $("reference-note").textContent = S.reference_note; $("reference-note").hidden = false; }
+  if (S.carrier) {
+    $("carrier-note").textContent = "In the matching test every clip says its syllables inside the phrase \u201c" +
+      S.carrier.replace("X", "___") + "\u201d: watch the syllables in the gap.";
+    $("carrier-note").hidden = false;
+  }
   $("counts").textContent = S.vcmrt.length + " matching items and " + S.dam.length + " acceptability items.";
   $("viewer").addEventListener("input", function () {
     viewer = $("viewer").value.trim();
