@@ -248,7 +248,10 @@ def _add_eval(sub):
                       help="syllable pairs to use instead of figure 9's, e.g. ban/fan,zai/zhai")
     make.add_argument("--n-double", type=int, default=8, help="double-syllable items per rate (default 8)")
     make.add_argument("--n-triple", type=int, default=8, help="triple-syllable items per rate (default 8)")
+    make.add_argument("--carrier", default="ba X ba",
+                      help="carrier phrase of the VCMRT clips, X = the item (default 'ba X ba'; 'none': items alone)")
     make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 八百标兵奔北坡)")
+    make.add_argument("--tree", help="confusion tree JSON for the weights recorded in the study")
     make.add_argument("--size", default="320x240", help="clip size WxH in px (default 320x240)")
     make.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
@@ -269,8 +272,9 @@ def _add_eval(sub):
                      "lip curves per VCMRT item, weighted as for viewers."))
     obj.add_argument("--profile", help="profile of the synthesizer (default: the default profile)")
     obj.add_argument("--tracks", help="tracks CSV of a real video (px) or a points.csv (mm)")
-    obj.add_argument("--text", help="what the tracked video says")
-    obj.add_argument("--rate", type=float, help="its rate, syllables/min (default: the profile's reference rate)")
+    obj.add_argument("--text", help="what the tracked video says (default: truth.json beside --tracks)")
+    obj.add_argument("--rate", type=float,
+                     help="its rate, syllables/min (default: truth.json's, else the profile's reference rate)")
     obj.add_argument("--mm-per-px", type=float, help="scale of the tracks (else from --mouth-width-mm)")
     obj.add_argument("--mouth-width-mm", type=float,
                      help="rest mouth width in mm to scale px tracks (default: the profile's, 50 mm)")
@@ -279,6 +283,7 @@ def _add_eval(sub):
     obj.add_argument("--rates", help="rate labels (default slow=117,habitual=190,fast=286)")
     obj.add_argument("--n-double", type=int, default=8, help="double-syllable items per rate (default 8)")
     obj.add_argument("--n-triple", type=int, default=8, help="triple-syllable items per rate (default 8)")
+    obj.add_argument("--carrier", default="ba X ba", help="carrier phrase, X = the item (default 'ba X ba')")
     obj.add_argument("--tokens", type=int, default=8, help="test tokens per member and item (default 8)")
     obj.add_argument("--noise-mm", type=float, default=0.3, help="token noise, mm (default 0.3)")
     obj.add_argument("--gain-sd", type=float, default=0.15, help="token amplitude sd (default 0.15)")
@@ -333,17 +338,20 @@ def _run_eval_make(args):
         raise ParameterError(f"--size {args.size!r} must be WxH, e.g. 320x240") from None
     from .profile import load_profile
 
+    from .evaluate.tree import load_tree
+
     profile = _load_profile_arg(args.profile)
     ref = load_profile(args.reference_profile) if args.reference_profile else None
     pairs = _parse_pairs(args.items) if args.items else None
+    tree = load_tree(args.tree)
     from rich.progress import Progress
 
     with Progress(console=_console(stderr=True), transient=True) as bar:
         task = bar.add_task("rendering clips", total=None)
         result = make_study(args.output, profile=profile, reference_profile=ref, real=args.real,
                             real_text=args.real_text, real_rate=args.real_rate, rates=args.rates, pairs=pairs,
-                            n_double=args.n_double, n_triple=args.n_triple, dam_text=args.dam_text,
-                            seed=args.seed, size=(w, h), overwrite=args.overwrite,
+                            n_double=args.n_double, n_triple=args.n_triple, carrier=args.carrier,
+                            dam_text=args.dam_text, seed=args.seed, size=(w, h), tree=tree, overwrite=args.overwrite,
                             progress=lambda done, total: bar.update(task, completed=done, total=total))
     print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items, {result.n_stimuli} clips, "
           f"study seed {result.seed}, reference clips {result.reference_kind}; open "
@@ -365,16 +373,27 @@ def _run_eval_objective(args):
     if args.tracks:
         from .synth import animate
 
-        if not args.text:
-            raise ParameterError("--tracks needs --text: what the tracked video says")
+        from pathlib import Path
+
+        text, rate = args.text, args.rate
+        truth = Path(args.tracks).parent / "truth.json"
+        if text is None and truth.is_file():
+            try:
+                info = json.loads(truth.read_text(encoding="utf-8"))
+                text = info["text"]
+                rate = rate if rate is not None else float(info["rate"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise ParameterError(f"cannot read text and rate from {truth}: {exc}; give --text") from None
+        if not text:
+            raise ParameterError("--tracks needs --text: what the tracked video says (or a truth.json beside it)")
         width = args.mouth_width_mm or profile.geometry.get("mouth_width_mm", 50.0)
         real, scale = ob.read_tracks_curves(args.tracks, mm_per_px=args.mm_per_px, mouth_width_mm=width)
         dt = float(np.median(np.diff(real.t))) if real.t.size > 1 else 0.0
         if not dt > 0:
             raise ParameterError(f"{args.tracks}: frame times t do not increase")
-        anim = animate(args.text, profile=profile, rate=args.rate, fps=1.0 / dt)
+        anim = animate(text, profile=profile, rate=rate, fps=1.0 / dt)
         agree = ob.trajectory_agreement(ob.curves_from_animation(anim), real)
-        out["trajectory"] = dict(agree.to_dict(), mm_per_px=scale, rate=anim.rate, text=args.text)
+        out["trajectory"] = dict(agree.to_dict(), mm_per_px=scale, rate=anim.rate, text=text)
         table = Table(title=f"trajectory agreement after DTW ({agree.n_aligned} frame pairs)")
         for col in ("curve", "correlation", "RMS error (mm)"):
             table.add_column(col, justify="right" if col != "curve" else "left")
@@ -389,7 +408,7 @@ def _run_eval_objective(args):
 
         kw = {"pairs": _parse_pairs(args.items)} if args.items else {}
         items = vcmrt_items(n_double=args.n_double, n_triple=args.n_triple, rates=args.rates, seed=args.seed, **kw)
-        res = ob.machine_vcmrt(items, profile=profile, n_tokens=args.tokens, noise_mm=args.noise_mm,
+        res = ob.machine_vcmrt(items, profile=profile, carrier=args.carrier, n_tokens=args.tokens, noise_mm=args.noise_mm,
                                gain_sd=args.gain_sd, rate_jitter=args.rate_jitter, seed=args.seed,
                                tree=load_tree(args.tree))
         out["machine_vcmrt"] = res.to_dict()
