@@ -1,0 +1,138 @@
+"""The emcee posterior: recovery of known speakers, strategy, convergence, calibration."""
+
+import numpy as np
+import pytest
+
+from lipcal.errors import ConvergenceError, NotEnoughDataError, ParameterError
+from lipcal.infer import (Observation, classify_strategy, infer, observations_from_profile,
+                          predict_kinematics, sample_prior_profile)
+from lipcal.profile import Profile, default_profile
+from lipcal.strategy import kinematics
+
+RATES = [117.0, 190.0, 286.0]
+
+
+def with_share(profile, share, label):
+    d = profile.to_dict()
+    d["strategy"] = {"label": label, "speed_share": {"mean": share, "sd": 0.0, "ci95": [share, share]},
+                     "evidence": {}}
+    return Profile.from_dict(d)
+
+
+@pytest.fixture(scope="session")
+def default_posterior():
+    # exact means of the default profile, errors as 20 gestures of 15% spread would give
+    obs = observations_from_profile(default_profile(), RATES, n=20)
+    return infer(obs, seed=3)
+
+
+def test_predict_kinematics_is_the_strategy_family(rng):
+    p = default_profile()
+    for share in (0.0, 0.3, 1.0):
+        q = with_share(p, share, "mixed")
+        for name in q.region_names:
+            reg = q.region(name)
+            k = kinematics(reg, q.strategy, RATES, reference_rate=190.0)
+            s, v, wn = predict_kinematics(xi=np.r_[reg.xi.mean], s_ref=np.r_[reg.s_ref.mean],
+                                          v_ref=np.r_[reg.v_ref.mean], share=np.r_[share],
+                                          force_per_mass=np.asarray(reg.force(RATES))[None])
+            np.testing.assert_allclose(s[0], k.s, rtol=1e-10)
+            np.testing.assert_allclose(v[0], k.v, rtol=1e-10)
+            np.testing.assert_allclose(wn[0], k.wn, rtol=1e-10)
+
+
+def test_posterior_recovers_the_default_speaker(default_posterior):
+    post, p = default_posterior, default_profile()
+    assert post.converged and post.n_steps >= 50 * post.tau.max()
+    assert 0.1 < post.acceptance_fraction < 0.7
+    assert post.burn >= 2 * post.tau.max() - 1 and post.thin >= 1
+    est = post.estimates
+    for name in p.region_names:
+        r = p.region(name)
+        for key in ("xi", "wn", "s_ref", "v_ref"):
+            assert est[f"{name}.{key}"].contains(getattr(r, key).mean), (name, key)
+        assert est[f"{name}.force_per_mass_ref"].contains(r.force(190.0))
+        for i, rate in enumerate(post.rates):
+            k = p.kinematics(name, rate)
+            assert post.at_rates[name][i]["s"].contains(k.s)
+            assert post.at_rates[name][i]["v"].contains(k.v)
+    assert est["lower_lip.slope"].contains(p.region("lower_lip").force.slope)
+    assert est["lambda"].contains(1.0)          # keep_velocity: the interval reaches the bound
+    assert post.strategy.label == "keep_velocity"
+    assert post.strategy.probabilities["keep_velocity"] > 0.9
+    ev = post.strategy.evidence()
+    assert set(ev["probabilities"]) == {"keep_velocity", "keep_amplitude", "mixed", "flat"}
+
+
+def test_keep_amplitude_speaker_is_labelled_so():
+    p = with_share(default_profile(), 0.0, "keep_amplitude")
+    post = infer(observations_from_profile(p, RATES, n=20), seed=1)
+    assert post.strategy.label == "keep_amplitude"
+    assert post.estimates["lambda"].contains(0.0)
+    for name in p.region_names:
+        # keep_amplitude: s does not change with rate, v rises with it
+        assert abs(post.strategy.elasticity_s[name].mean) < 0.05
+        assert post.strategy.elasticity_v[name].lo > 0.1
+
+
+def test_single_rate_is_undetermined_and_deterministic():
+    obs = observations_from_profile(default_profile(), [190.0], n=20)
+    a = infer(obs, seed=7)
+    b = infer(obs, seed=7)
+    np.testing.assert_array_equal(a.samples, b.samples)
+    assert a.single_rate and "lambda" not in a.names
+    assert a.strategy.label == "undetermined" and "not identifiable" in a.strategy.note
+    assert "lower_lip.value" in a.estimates and "lower_lip.slope" not in a.estimates
+    assert a.estimates["lower_lip.xi"].contains(0.35)
+
+
+def test_unconverged_chain_raises_with_tau():
+    obs = observations_from_profile(default_profile(), RATES, n=20)
+    with pytest.raises(ConvergenceError) as err:
+        infer(obs, seed=0, max_steps=300, block=150, pilot_steps=200)
+    assert err.value.tau is not None and len(err.value.tau) == 11
+    assert "max_steps" in str(err.value)
+
+
+def test_small_coverage_over_speakers_from_the_prior():
+    """The 95% intervals contain the truth about 95% of the time (tools/coverage_fit.py: more)."""
+    rng = np.random.default_rng(11)
+    hits = []
+    for i in range(3):
+        prof = sample_prior_profile(rng, rates=RATES)
+        post = infer(observations_from_profile(prof, RATES, n=15, rng=rng), seed=i)
+        for name in prof.region_names:
+            r = prof.region(name)
+            for key in ("xi", "wn", "s_ref", "v_ref"):
+                hits.append(post.estimates[f"{name}.{key}"].contains(getattr(r, key).mean))
+            for j, rate in enumerate(post.rates):
+                k = prof.kinematics(name, rate)
+                hits.append(post.at_rates[name][j]["s"].contains(k.s))
+                hits.append(post.at_rates[name][j]["v"].contains(k.v))
+        hits.append(post.estimates["lambda"].contains(prof.strategy.speed_share.mean))
+    # 3 speakers x 21 intervals; with 95% coverage, 57 or fewer hits of 63 has probability < 1%
+    # even for independent intervals (binomial); the intervals of one speaker are correlated,
+    # so the bound is loose on purpose.
+    assert np.mean(hits) >= 0.85
+
+
+def test_classify_strategy():
+    assert classify_strategy(0.0, 0.0) == "flat"
+    assert classify_strategy(0.05, -0.4, rope=0.1) == "keep_velocity"
+
+
+def test_observation_validation():
+    with pytest.raises(ParameterError):
+        Observation(region="lower_lip", rate=190, s=-1, v=10, s_se=0.1, v_se=1, n=10)
+    with pytest.raises(NotEnoughDataError):
+        Observation(region="lower_lip", rate=190, s=1, v=10, s_se=0.1, v_se=1, n=1)
+    with pytest.raises(ParameterError):
+        Observation(region="lower_lip", rate=190, s=1, v=10, s_se=0.1, v_se=1, n=5, xi=0.3)
+    with pytest.raises(NotEnoughDataError):
+        Observation.from_gestures("lower_lip", 190, [1.0], [10.0])
+    o = Observation.from_gestures("lower_lip", 190, [1.0, 2.0, 3.0], [10.0, 20.0, 30.0])
+    assert o.s == 2.0 and o.corr > 0.99
+    with pytest.raises(ParameterError):
+        infer([o, Observation(region="upper_lip", rate=117, s=1, v=10, s_se=0.1, v_se=1, n=5)])
+    with pytest.raises(NotEnoughDataError):
+        infer([])
