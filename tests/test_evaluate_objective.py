@@ -189,3 +189,14 @@ def test_machine_vcmrt_without_carrier_and_multi_syllable_items():
         machine_vcmrt(items, carrier="ba ba")
     with pytest.raises(ParameterError, match="valid range"):
         machine_vcmrt([VcmrtItem("c", "x", 900.0, 1, "ba", "da")])
+
+
+def test_a_tracked_width_is_compared_up_to_a_constant(anim):
+    synth = curves_from_animation(anim)
+    shifted = Curves(synth.t, synth.upper_lip, synth.lower_lip, synth.width + 3.0)
+    # a 3 mm width offset moves each corner by 1.5 mm: that is the vertex error when the offset counts
+    # (DTW may slip a frame where the width changes and win back a little, under 1%)...
+    assert trajectory_agreement(synth, shifted).lip_vertex_error_mm == pytest.approx(1.5, rel=0.01)
+    # ...and nothing when the width is known only up to a constant (a tracker's absolute width)
+    tracked = Curves(synth.t, synth.upper_lip, synth.lower_lip, synth.width + 3.0, width_offset_known=False)
+    assert trajectory_agreement(synth, tracked).lip_vertex_error_mm == pytest.approx(0.0, abs=1e-9)

@@ -17,10 +17,13 @@ displacement; so a frame's vertex error is max(|e_upper|, |e_lower|,
 |e_width| / 2).
 
 A real video's curves come from a tracks CSV (:func:`read_tracks_curves`: the
-columns of ``lipcal.track.Tracks.to_csv``, in px, scaled to mm; its width
-change is taken from the rest width, the median width over the 10% of frames
-with the smallest aperture) or from a sample video's ``points.csv`` (columns
-``upper_lip_mm, lower_lip_mm, width_mm``, already in mm).
+columns of ``lipcal.track.Tracks.to_csv``, in px, scaled to mm) or from a
+sample video's ``points.csv`` (columns ``upper_lip_mm, lower_lip_mm,
+width_mm``, already in mm). A tracker measures the absolute mouth width, and a
+video's rest width is not observable in running speech (closed lips between
+vowels keep the vowels' width), so the width of a tracks CSV is known only up
+to a constant: it is compared after removing the mean width difference over
+the aligned frames (``Curves.width_offset_known`` is False).
 
 **Machine VCMRT** (:func:`machine_vcmrt`): for each item (a pair, or a double or
 triple item built from pairs), a nearest-template classifier on the lip curves
@@ -179,6 +182,7 @@ class Curves:
     lower_lip: np.ndarray
     width: np.ndarray
     source: str = ""
+    width_offset_known: bool = True
 
     def stack(self):
         """The curves as an (n, 3) array in the order upper_lip, lower_lip, width."""
@@ -260,7 +264,7 @@ def read_tracks_curves(path, *, mm_per_px=None, mouth_width_mm=50.0):
     elif not (isinstance(mm_per_px, (int, float)) and math.isfinite(mm_per_px) and mm_per_px > 0):
         raise ParameterError(f"mm per px must be a positive number, got {mm_per_px!r}")
     s = float(mm_per_px)
-    return Curves(t, up * s, lo * s, (w - rest_w) * s, str(path)), s
+    return Curves(t, up * s, lo * s, (w - rest_w) * s, str(path), width_offset_known=False), s
 
 
 # --------------------------------------------------------- agreement
@@ -304,6 +308,10 @@ def _pearson(x, y):
 def trajectory_agreement(synthetic, real):
     """Correlation, RMS error and lip vertex error of two :class:`Curves` after DTW alignment.
 
+    Where either side's width offset is unknown (a tracks CSV), the width is
+    compared up to a constant: the mean width difference is removed before the
+    alignment and again over the aligned frames.
+
     Examples
     --------
     >>> import numpy as np
@@ -321,8 +329,14 @@ def trajectory_agreement(synthetic, real):
     a, b = _as_sequence(synthetic.stack(), "synthetic"), _as_sequence(real.stack(), "real")
     if len(a) < 3 or len(b) < 3:
         raise ParameterError("each trajectory needs at least 3 frames")
+    free_width = not (synthetic.width_offset_known and real.width_offset_known)
+    if free_width:
+        b = b.copy()
+        b[:, 2] += a[:, 2].mean() - b[:, 2].mean()
     path = dtw(a, b).path
     x, y = a[path[:, 0]], b[path[:, 1]]
+    if free_width:
+        y[:, 2] += (x[:, 2] - y[:, 2]).mean()
     x = np.column_stack([x, x[:, 0] + x[:, 1]])
     y = np.column_stack([y, y[:, 0] + y[:, 1]])
     names = CHANNELS + ("aperture",)
