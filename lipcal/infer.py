@@ -357,6 +357,8 @@ def sample_prior_profile(rng, *, rates=(117.0, 190.0, 286.0), reference_rate=Non
         except LipcalError:
             continue
         label = max(("keep_velocity", "keep_amplitude", "mixed"), key=labels.count)
+        if labels.count("flat") > labels.count(label):
+            label = "keep_velocity" if lam >= 0.5 else "keep_amplitude"
         data["strategy"]["label"] = label
         return Profile.from_dict(data)
     raise ParameterError("no realisable speaker drawn from the prior; widen the rates")
@@ -767,6 +769,29 @@ def _map_estimate(model, theta0):
     return best
 
 
+def _independence_move(mean, cov, nu=5.0, inflate=1.3):
+    """emcee move: independence Metropolis-Hastings from a multivariate Student-t."""
+    import emcee
+
+    scale = cov * inflate**2
+    chol = np.linalg.cholesky(scale)
+    icov = np.linalg.inv(scale)
+    d = mean.size
+
+    def log_q(x):
+        r = x - mean
+        return -0.5 * (nu + d) * np.log1p(np.einsum("ki,ij,kj->k", r, icov, r) / nu)
+
+    def proposal(x0, random):
+        k = x0.shape[0]
+        z = random.standard_normal((k, d)) @ chol.T
+        w = np.sqrt(random.chisquare(nu, size=k) / nu)
+        y = mean + z / w[:, None]
+        return y, log_q(x0) - log_q(y)
+
+    return emcee.moves.MHMove(proposal)
+
+
 def _scales(model):
     sc = np.zeros(model.ndim)
     for name, i in model.idx.items():
@@ -855,7 +880,7 @@ def _summaries(model, samples):
     return est, at_rates, ev, es, classes
 
 
-def _decide(model, ev, es, classes, rope):
+def _decide(model, ev, es, classes, rope, lam_samples=None):
     if model.single:
         return StrategyDecision(
             label="undetermined", probabilities={}, elasticity_v={}, elasticity_s={}, rope=rope,
@@ -870,10 +895,18 @@ def _decide(model, ev, es, classes, rope):
         "mixed": float(np.mean(~flat_v & ~flat_s)),
         "flat": float(np.mean(flat_v & flat_s)),
     }
-    label = max(("keep_velocity", "keep_amplitude", "mixed"), key=lambda k: p[k])
     note = (f"each posterior sample (pooled over regions) is classed by whether |d log v / d log R| and "
-            f"|d log s / d log R| over {model.lo:.0f}-{model.hi:.0f} syllables/min lie below {rope}; "
-            f"the label is the most probable class (P = {p[label]:.2f})")
+            f"|d log s / d log R| over {model.lo:.0f}-{model.hi:.0f} syllables/min lie below {rope}; ")
+    if p["flat"] > max(p["keep_velocity"], p["keep_amplitude"], p["mixed"]):
+        # neither s nor v changes beyond the ROPE: the force hardly varies with rate, and the
+        # label only says which of the two the speaker keeps more nearly
+        lam = float(np.mean(lam_samples))
+        label = "keep_velocity" if lam >= 0.5 else "keep_amplitude"
+        note += (f"most samples (P = {p['flat']:.2f}) keep both s and v (the force per mass hardly changes "
+                 f"with rate); the label follows the speed share (mean {lam:.2f})")
+    else:
+        label = max(("keep_velocity", "keep_amplitude", "mixed"), key=lambda k: p[k])
+        note += f"the label is the most probable class (P = {p[label]:.2f})"
     if p[label] < 0.9:
         note += "; the evidence is not decisive (P < 0.9): more gestures or a wider span of rates would help"
     return StrategyDecision(label=label, probabilities=p, elasticity_v=ev, elasticity_s=es, rope=rope, note=note)
@@ -905,7 +938,7 @@ def _validate(observations, reference_rate, valid_range, rope):
 
 
 def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walkers=None, max_steps=40000,
-          block=500, pilot_steps=1000, rope=ROPE, alpha=ve.DEFAULT_ALPHA, nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM,
+          block=250, pilot_steps=600, rope=ROPE, alpha=ve.DEFAULT_ALPHA, nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM,
           progress=None):
     """Sample the posterior of the lip parameters with emcee.
 
@@ -966,15 +999,18 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         good = cand[np.isfinite(model.log_prob(cand))]
         p0.extend(good[: nw - len(p0)])
     p0 = np.asarray(p0)
-    # Pilot run (discarded): differential-evolution moves find the posterior's scale; the
-    # chain proper then mixes those with Gaussian Metropolis moves of the pilot's covariance.
+    # Pilot run (discarded): differential-evolution moves find the posterior's location and
+    # scale; the chain proper mixes those with independence Metropolis-Hastings proposals from
+    # a Student-t fitted to the pilot (nearly independent draws where the posterior is close to
+    # it, a valid Metropolis-Hastings step wherever it is not).
     pilot = emcee.EnsembleSampler(nw, model.ndim, model.log_prob, vectorize=True,
                                   moves=[(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)])
     pilot.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
     state = pilot.run_mcmc(p0, pilot_steps, progress=False)
     chain = pilot.get_chain(discard=pilot_steps // 2, flat=True)
+    mean = chain.mean(axis=0)
     cov = np.cov(chain, rowvar=False) + np.diag((1e-3 * sc) ** 2)
-    moves = [(emcee.moves.GaussianMove(cov * 2.38**2 / model.ndim), 0.5), (emcee.moves.DEMove(), 0.5)]
+    moves = [(_independence_move(mean, cov), 0.7), (emcee.moves.DEMove(), 0.3)]
     sampler = emcee.EnsembleSampler(nw, model.ndim, model.log_prob, vectorize=True, moves=moves)
     sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
     if progress is not None:
@@ -1005,7 +1041,8 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
     samples = sampler.get_chain(discard=burn, thin=thin, flat=True)
     logp = sampler.get_log_prob(discard=burn, thin=thin, flat=True)
     est, at_rates, ev, es, classes = _summaries(model, samples)
-    decision = _decide(model, ev, es, classes, rope)
+    decision = _decide(model, ev, es, classes, rope,
+                       None if model.single else samples[:, model.idx["lambda"]])
     return Posterior(names=model.names, samples=samples, log_prob=logp, tau=np.asarray(tau, dtype=float),
                      acceptance_fraction=acc, n_steps=int(sampler.iteration), n_walkers=nw, burn=burn,
                      thin=thin, converged=True, reference_rate=ref, valid_range=vr, rates=model.rates,
