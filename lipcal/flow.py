@@ -378,8 +378,9 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, 
     opening or bright teeth, whichever is stronger). An edge's position is the
     centroid of the profile's forward differences over the step, which is exact for
     an edge blurred over a pixel (a camera's pixel integrates the light falling on
-    it). Of the strong edges, the one nearest the tracked estimate is taken, so
-    teeth and the tongue do not capture the points. Edges closer than
+    it). The search window is small (a few px around the tracked estimate) so that
+    teeth and the tongue do not capture the points; of the two readings (dark
+    opening, bright teeth) the one nearer the tracked estimate is taken. Edges closer than
     ``closed_gap`` are the two sides of the seam of closed lips: both points go to
     the seam's darkest row.
 
@@ -436,11 +437,7 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, 
         vmax = v[idx].max()
         if vmax < min_step:
             return None, 0.0
-        peaks = [j for j in idx if v[j] >= 0.35 * vmax and v[j] >= min_step
-                 and (j == 0 or v[j] >= v[j - 1]) and (j == v.size - 1 or v[j] >= v[j + 1])]
-        if not peaks:
-            peaks = [idx[np.argmax(v[idx])]]
-        j = min(peaks, key=lambda q: abs(pos[q] - y))
+        j = idx[int(np.argmax(v[idx]))]
         lo = j
         while lo - 1 >= 0 and v[lo - 1] > 0 and j - lo < 2:
             lo -= 1
@@ -514,6 +511,9 @@ class LipFlow:
         Re-register to the reference appearance every frame (default True).
     head_compensation : bool, optional
         Track rigid skin points and estimate the head's similarity transform (default True).
+    dense : bool, optional
+        Predict each frame's lip motion with DIS dense flow on the mouth's crop and
+        refine it with LK (default True); without it, LK alone (pyramidal) follows the lips.
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges on the mouth's middle
         column (default True); see :func:`refine_inner_edges`.
@@ -525,8 +525,10 @@ class LipFlow:
     """
 
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
-                 edge_refine=True):
+                 edge_refine=True, dense=True):
         self.win = win
+        self.dense = bool(dense)
+        self.dis_ = None
         self.edge_refine = bool(edge_refine)
         self.levels = int(levels)
         self.fb_max = float(fb_max)
@@ -555,6 +557,8 @@ class LipFlow:
         self.prev_ = gray
         self.points_ = p.copy()
         self.helpers0_ = [p[k] + self.offsets_[k] for k in range(6)]
+        axis = p[1] - p[0]
+        self.mid_frac_ = np.array([float((p[k] - p[0]) @ axis) / float(axis @ axis) for k in range(6)])
         # Rigid skin points: nose and upper cheeks, a band above the mouth.
         if skin_points is None and self.head_compensation:
             skin_points = self._find_skin_points(gray, p)
@@ -564,6 +568,24 @@ class LipFlow:
         self.crop_ = None
         self.n_ = 1
         return self
+
+    def _dense_displacements(self, a, b, helpers, cuts):
+        """Median DIS displacement of each point's helpers, on a crop around the mouth."""
+        import cv2
+
+        if self.dis_ is None:
+            self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+        w = self.mouth_width_
+        h_img, w_img = a.shape
+        x0 = int(max(0, helpers[:, 0].min() - 0.3 * w))
+        x1 = int(min(w_img, helpers[:, 0].max() + 0.3 * w + 1))
+        y0 = int(max(0, helpers[:, 1].min() - 0.4 * w))
+        y1 = int(min(h_img, helpers[:, 1].max() + 0.4 * w + 1))
+        fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
+        q = (helpers - [x0, y0]).astype(np.float32)
+        v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
+        return [np.median(v[cuts[k]:cuts[k + 1]], axis=0) for k in range(6)]
 
     def _track(self, a, b, points, *, init=None, **kw):
         """track_points on the smallest crop that holds the points, their guesses and a margin."""
@@ -630,15 +652,27 @@ class LipFlow:
         conf = np.zeros(6)
         corrected = np.zeros(6, bool)
         all_prev = np.vstack([self.points_[k] + self.offsets_[k] for k in range(6)])
-        all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
-        ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
         sizes = [len(o) for o in self.offsets_]
         cuts = np.cumsum([0] + sizes)
+        dense_d = None
+        if self.dense:
+            # DIS on the mouth's crop: a dense flow that follows large, fast lip motion
+            # (tens of px per frame) where LK's windows lose track; LK then refines it.
+            dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
+            all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
+            ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
+                             fb_max=self.fb_max)
+        else:
+            all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
+            ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
         chain_pos = np.empty((6, 2))
         chain_conf = np.zeros(6)
         for k in range(6):
             sl = slice(cuts[k], cuts[k + 1])
             d, c = robust_displacement(ch.points[sl] - all_prev[sl], ch.ok[sl])
+            if dense_d is not None and (not np.all(np.isfinite(d)) or c < 0.5
+                                        or np.linalg.norm(d - dense_d[k]) > 1.0):
+                d, c = dense_d[k], 0.5   # LK disagrees or lost it: the dense flow, at half confidence
             if np.all(np.isfinite(d)):
                 chain_pos[k], chain_conf[k] = self.points_[k] + d, c
             else:
@@ -656,10 +690,20 @@ class LipFlow:
                 pos = self.ref_points_[k] + d
                 # Accept the drift-free registration when it is at least half as
                 # confident as the chained one and lands within a few px of it.
-                if c >= 0.5 * chain_conf[k] and c > 0.2 and np.linalg.norm(pos - chain_pos[k]) < 0.5 * self.win_:
+                if (c >= 0.5 * chain_conf[k] and c > 0.2
+                        and np.linalg.norm(pos - chain_pos[k]) < max(1.5, 0.25 * self.win_)):
                     new[k], conf[k], corrected[k] = pos, max(c, chain_conf[k]), True
+        # The four middle points stay at their rest place along the corner-to-corner line
+        # (LK has little horizontal texture to hold on the lips' middle, and drifts there).
+        axis = new[1] - new[0]
+        length = float(np.linalg.norm(axis))
+        if length > 1e-6:
+            u = axis / length
+            for k in range(2, 6):
+                along = float((new[k] - new[0]) @ u)
+                new[k] += (self.mid_frac_[k] * length - along) * u
         if self.edge_refine:
-            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.08 * self.mouth_width_),
+            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.04 * self.mouth_width_),
                                             closed_gap=max(2.5, 0.04 * self.mouth_width_))
             if ok:
                 new[3, 1], new[4, 1] = ui, li
