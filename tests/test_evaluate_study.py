@@ -273,3 +273,24 @@ def test_browser_end_to_end(small_study):
     expected_seed, _, order = _viewer_order(m, "viewer 1")
     assert int(seed) == expected_seed
     assert shown == order
+
+
+def test_make_study_from_the_sample_videos(tmp_path, sample_videos):
+    # the bundled layout: <rate>/video.mp4 with truth.json (text, rate); an H.264+AAC file with its own time base
+    out = tmp_path / "study"
+    r = make_study(out, real=sample_videos, pairs=[("ban", "dan")], n_double=0, n_triple=0,
+                   rates={"fast": 286.0})
+    m = read_manifest(out)
+    truth = json.loads((sample_videos / "fast" / "truth.json").read_text(encoding="utf-8"))
+    dam = m["dam"][0]
+    assert (dam["reference_kind"], dam["text"], dam["rate_spm"]) == ("real", truth["text"], truth["rate"])
+    assert r.reference_kind == "mixed"          # VCMRT references are synthetic: no vcmrt/ clips there
+    import av
+
+    with av.open(str(out / dam["reference"])) as c:
+        v = c.streams.video[0]
+        assert (v.width, v.height) == (320, 240) and c.streams.audio == ()
+        n = sum(1 for _ in c.decode(v))
+    with av.open(str(sample_videos / "fast" / "video.mp4")) as c:
+        n_src = sum(1 for _ in c.decode(c.streams.video[0]))
+    assert n == n_src                           # every frame kept, none doubled

@@ -46,6 +46,7 @@ that DAM item's synthetic clip. Real clips are re-encoded to the stimulus size
 from __future__ import annotations
 
 import hashlib
+from fractions import Fraction
 import json
 import os
 import shutil
@@ -308,7 +309,7 @@ def _transcode(src, dst, *, size, max_seconds=_MAX_REAL_S):
                         enc.width, enc.height, enc.pix_fmt = w, h, "yuv420p"
                         enc.options = {"crf": "23"}
                     img = frame.reformat(width=enc.width, height=enc.height, format="yuv420p")
-                    img.pts = None
+                    img.pts, img.time_base = n, Fraction(1) / Fraction(fps)   # constant frame rate
                     for packet in enc.encode(img):
                         out.mux(packet)
                     n += 1
