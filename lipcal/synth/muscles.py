@@ -281,9 +281,9 @@ def default_muscles(half_width=25.0):
     s = half_width / 25.0
     muscles = []
     muscles += _pair("levator_labii_superioris", "levator_labii_superioris",
-                     (-13 * s, -34 * s, -3), (-9 * s, -6 * s, 0), 38, 27 * s, 50 * s, SIDE_UPPER)
+                     (-13 * s, -34 * s, -3), (-9 * s, -6 * s, 0), 45, 18 * s, 61 * s, SIDE_UPPER)
     muscles += _pair("depressor_labii_inferioris", "depressor_labii_inferioris",
-                     (-15 * s, 36 * s, -3), (-9 * s, 9 * s, 0), 38, 29 * s, 52 * s, SIDE_LOWER)
+                     (-15 * s, 36 * s, -3), (-9 * s, 9 * s, 0), 55, 24 * s, 65 * s, SIDE_LOWER)
     muscles += _pair("risorius", "risorius",
                      (-62 * s, 3 * s, -20), (-25 * s, 0, 0), 28, 37 * s, 58 * s, SIDE_BOTH)
     muscles += _pair("zygomaticus_major", "zygomaticus_major",
@@ -292,10 +292,10 @@ def default_muscles(half_width=25.0):
                      (-36 * s, 38 * s, -10), (-25 * s, 1 * s, 0), 26, 38 * s, 56 * s, SIDE_BOTH)
     muscles += _pair("mentalis", "mentalis",
                      (-5 * s, 16 * s, -10), (-5 * s, 30 * s, 0), 40, 14 * s, 30 * s, SIDE_LOWER)
-    muscles.append(SphincterMuscle("orbicularis_oris", (0.0, 0.0, 0.0), (44 * s, 22 * s),
+    muscles.append(SphincterMuscle("orbicularis_oris", (0.0, 0.0, 0.0), (44 * s, 34 * s),
                                    "contract", "orbicularis_oris", purse=1.0, flat=10.5 * s))
-    muscles.append(SphincterMuscle("orbicularis_oris_marginalis", (0.0, 0.0, 0.0), (40 * s, 18 * s),
-                                   "protrude", "orbicularis_oris_marginalis", purse=1.2,
+    muscles.append(SphincterMuscle("orbicularis_oris_marginalis", (0.0, 0.0, 0.0), (40 * s, 30 * s),
+                                   "protrude", "orbicularis_oris_marginalis", purse=2.5,
                                    flat=10.5 * s))
     return tuple(muscles)
 

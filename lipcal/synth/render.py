@@ -64,7 +64,7 @@ _SRC_CROP_HEIGHT = 150.0
 _SRC_CROP_CENTRE_Y = 115.0
 _GRID_TAPER_MM = 8.0
 _SEAM_MM = 1.0
-_INVERSE_ITERATIONS = 3
+_INVERSE_ITERATIONS = 4
 _LIP_RGB = np.array([186.0, 100.0, 102.0])
 _CAVITY_RGB = np.array([52.0, 14.0, 18.0])
 _TEETH_RGB = np.array([228.0, 224.0, 210.0])
@@ -243,6 +243,18 @@ class _Face:
             gaps = np.maximum(gaps, np.exp(-((np.abs(xm) - edge_mm) / 0.35) ** 2))
         side_dark = np.clip(1.0 - ((np.abs(xm) - 9.0) / 14.0).clip(0) ** 1.5, 0.15, 1.0)
         self.teeth_col = (side_dark * (1.0 - 0.45 * gaps)).astype(np.float32)
+        # teeth and cavity colours over the ROI (mm grids); only the lower teeth move, with the jaw
+        xm2, ym2 = self.roi_xmm, self.roi_ymm
+        kk = 0.8 * k
+        arch = 2.4 * (xm2 / 22.0) ** 2
+        # upper incisal edge 1.2 mm below the rest mouth line, lower edge at 0.7 jaw - 1.2 mm,
+        # both curving away toward the sides (soft over about a pixel)
+        self.upper_teeth = np.clip((1.2 - arch - ym2) * kk + 0.5, 0.0, 1.0).astype(np.float32)
+        self.lower_teeth0 = ((ym2 + 1.2 - arch) * kk + 0.5).astype(np.float32)
+        depth = np.clip(1.0 - np.abs(xm2) / 30.0, 0.3, 1.0)
+        self.cavity_rgb = (_CAVITY_RGB[None, None, :] * (1.3 - 0.5 * depth[..., None])).astype(np.float32)
+        self.teeth_delta = (_TEETH_RGB[None, None, :] * self.teeth_col[None, :, None]
+                            - self.cavity_rgb).astype(np.float32)
 
     def _paint_lips(self, base, rng):
         import cv2
@@ -287,24 +299,42 @@ class _Face:
         return np.clip(out, 0, 255).astype(np.uint8)
 
     # ---------------------------------------------------------- per frame
-    def _inverse_source(self, c, side):
-        """Source px (ny, nx, 2) for each output grid node: p with p + d(p) = q."""
+    def _inverse_source(self, c, side, rows):
+        """Source px for the output grid nodes of ``rows``: the rest point p with p + d(p) = q.
+
+        Newton's method on the bilinearly interpolated grid field, starting from
+        ``q - d(q)``, with the Jacobian from the field's finite differences; it
+        stops when every residual is below 0.005 mm (at most
+        ``_INVERSE_ITERATIONS`` steps).
+        """
         import cv2
 
         ny, nx = self.grid_shape
         D = (self.grid_basis[side] @ c.astype(np.float32)).reshape(ny, nx, 2)   # mm
-        q = self.grid_q
-        p = q - D
         inv_h = np.float32(1.0 / self.grid_h)
+        G = np.empty((ny, nx, 4), np.float32)
+        G[..., 0], G[..., 1] = np.gradient(D[..., 0], axis=(1, 0))
+        G[..., 2], G[..., 3] = np.gradient(D[..., 1], axis=(1, 0))
+        G *= inv_h
+        G[..., 0] += 1.0
+        G[..., 3] += 1.0
+        q = self.grid_q[rows]
+        p = q - D[rows]
+        kw = dict(interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         for _ in range(_INVERSE_ITERATIONS):
             m = (p - self.grid_index_origin) * inv_h
-            d = cv2.remap(D, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-            p = q - d
+            r = p + cv2.remap(D, m, None, **kw) - q
+            if float(np.abs(r).max()) < 0.005:
+                break
+            g = cv2.remap(G, m, None, **kw)
+            a, b, cc, e = g[..., 0], g[..., 1], g[..., 2], g[..., 3]
+            det = np.maximum(a * e - b * cc, np.float32(0.05))
+            p[..., 0] -= (e * r[..., 0] - b * r[..., 1]) / det
+            p[..., 1] -= (a * r[..., 1] - cc * r[..., 0]) / det
         lay = self.layout
-        src = np.empty_like(p)
-        src[..., 0] = lay.origin[0] + lay.px_per_mm * p[..., 0]
-        src[..., 1] = lay.origin[1] + lay.px_per_mm * p[..., 1]
-        return src
+        p *= np.float32(lay.px_per_mm)
+        p += np.array(lay.origin, np.float32)
+        return p
 
     def draw(self, c, jaw_mm):
         """The face (h, w, 3) for contraction vector ``c``; returns (image, contours mm)."""
@@ -316,15 +346,25 @@ class _Face:
         slit_y = 0.5 * (ui[:, 1] + li[:, 1])
         # the upper field above the deformed mouth line, the lower below, blended across one grid cell
         slit = np.interp(self.grid_x, slit_x, slit_y).astype(np.float32)
-        wgt = np.clip(0.5 - (self.grid_q[..., 1] - slit[None, :]) / _SEAM_MM, 0.0, 1.0)[..., None]
-        src_up = self._inverse_source(c, 1)
-        src_lo = self._inverse_source(c, -1)
-        src = src_lo + (src_up - src_lo) * wgt
+        # rows [0, r_up) need the upper field, rows [r_lo, ny) the lower; the band between blends them
+        gy = self.grid_q[:, 0, 1]
+        ny = len(gy)
+        r_up = min(ny, int(np.searchsorted(gy, slit.max() + 0.5 * _SEAM_MM)) + 1)
+        r_lo = max(0, int(np.searchsorted(gy, slit.min() - 0.5 * _SEAM_MM)) - 1)
+        up = self._inverse_source(c, 1, slice(0, r_up))
+        lo = self._inverse_source(c, -1, slice(r_lo, ny))
+        src = np.empty(self.grid_q.shape, np.float32)
+        src[:r_lo] = up[:r_lo]
+        src[r_up:] = lo[r_up - r_lo:]
+        wgt = np.clip(0.5 - (gy[r_lo:r_up, None] - slit[None, :]) / _SEAM_MM, 0.0, 1.0)[..., None]
+        band = lo[: r_up - r_lo]
+        src[r_lo:r_up] = band + (up[r_lo:r_up] - band) * wgt
         roi_w, roi_h = self.roi_size
         mp = cv2.warpAffine(src, self.grid_affine, (roi_w, roi_h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                             borderMode=cv2.BORDER_REPLICATE)
         x0, y0, x1, y1 = self.layout.roi
-        roi = cv2.remap(self.base, mp, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        m1, m2 = cv2.convertMaps(mp, None, cv2.CV_16SC2)      # fixed point, as remap uses internally
+        roi = cv2.remap(self.base, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         self._draw_cavity(roi, ui, li, jaw_mm)
         face = self.canvas
         face[y0:y1, x0:x1] = roi
@@ -350,20 +390,14 @@ class _Face:
         poly = np.round((pts - np.array([bx0, by0])) * (1 << shift)).astype(np.int32)
         cv2.fillPoly(mask, [poly], 255, cv2.LINE_AA, shift)
         a = mask.astype(np.float32)[..., None] / 255.0
-        xm = self.roi_xmm[by0:by1, bx0:bx1]
-        ym = self.roi_ymm[by0:by1, bx0:bx1]
-        shade_col = self.teeth_col[bx0:bx1][None, :]
-        # upper teeth: incisal edge 1.2 mm below the rest mouth line, rising toward the sides
-        up_edge = 1.2 - 2.4 * (xm / 22.0) ** 2
-        lo_edge = 0.7 * jaw_mm - 1.2 + 2.4 * (xm / 22.0) ** 2
-        up_t = np.clip((up_edge - ym) * lay.px_per_mm * 0.8 + 0.5, 0, 1)
-        lo_t = np.clip((ym - lo_edge) * lay.px_per_mm * 0.8 + 0.5, 0, 1) * 0.85
-        teeth = np.clip(up_t + lo_t, 0, 1) * shade_col
-        depth = np.clip(1.0 - np.abs(xm) / 30.0, 0.3, 1.0)
-        cav = _CAVITY_RGB[None, None, :] * (1.3 - 0.5 * depth[..., None])
-        col = cav * (1 - teeth[..., None]) + _TEETH_RGB[None, None, :] * (teeth * shade_col)[..., None]
-        patch = roi[by0:by1, bx0:bx1].astype(np.float32)
-        roi[by0:by1, bx0:bx1] = np.clip(patch * (1 - a) + col * a, 0, 255).astype(np.uint8)
+        a = mask.astype(np.float32) * np.float32(1.0 / 255.0)
+        sl = (slice(by0, by1), slice(bx0, bx1))
+        k = np.float32(0.8 * lay.px_per_mm)
+        lo_t = np.clip(self.lower_teeth0[sl] - np.float32(0.7 * jaw_mm) * k, 0.0, 1.0)
+        teeth = np.clip(self.upper_teeth[sl] + np.float32(0.85) * lo_t, 0.0, 1.0) * self.teeth_col[bx0:bx1][None, :]
+        col = self.cavity_rgb[sl] + self.teeth_delta[sl] * teeth[..., None]
+        patch = roi[sl]
+        roi[sl] = cv2.blendLinear(patch.astype(np.float32), col, 1.0 - a, a).astype(np.uint8)
 
 
 @lru_cache(maxsize=4)
@@ -400,15 +434,25 @@ def head_motion(n, *, fps, amplitude_px, seed=0):
 
 
 class _NoiseBank:
-    def __init__(self, shape, sd, seed, n=12):
+    """Gaussian sensor noise: a few noise images larger than the frame, read at random offsets.
+
+    Four padded images with 32 x 32 offsets give 4096 distinct noise frames; every
+    pixel's noise is an independent rounded Gaussian of sd ``sd`` (8-bit levels).
+    """
+
+    _PAD = 32
+
+    def __init__(self, shape, sd, seed, n=4):
         self.sd = float(sd)
         if self.sd <= 0:
             self.pos = None
             return
         rng = np.random.default_rng([int(seed), 11])
+        h, w, ch = shape
+        self.shape = (h, w)
         self.pos, self.neg = [], []
         for _ in range(n):
-            z = np.rint(rng.standard_normal(shape) * self.sd)
+            z = np.rint(rng.standard_normal((h + self._PAD, w + self._PAD, ch), dtype=np.float32) * self.sd)
             self.pos.append(np.clip(z, 0, 255).astype(np.uint8))
             self.neg.append(np.clip(-z, 0, 255).astype(np.uint8))
         self.rng = np.random.default_rng([int(seed), 13])
@@ -418,9 +462,10 @@ class _NoiseBank:
 
         if self.pos is None:
             return img
-        i = int(self.rng.integers(len(self.pos)))
-        cv2.add(img, self.pos[i], dst=img)
-        cv2.subtract(img, self.neg[i], dst=img)
+        i, dy, dx = (int(v) for v in self.rng.integers([len(self.pos), self._PAD, self._PAD]))
+        h, w = self.shape
+        cv2.add(img, self.pos[i][dy:dy + h, dx:dx + w], dst=img)
+        cv2.subtract(img, self.neg[i][dy:dy + h, dx:dx + w], dst=img)
         return img
 
 
