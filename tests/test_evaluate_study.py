@@ -179,11 +179,12 @@ def _viewer_order(manifest, viewer):
     return seed, dam, vc
 
 
-def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer="viewer 2"):
+def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer="viewer 2", reload_after=2):
     """Open the study in headless Chromium, answer every item, return the downloaded CSV's path.
 
     The clips play at 4x (the videos' defaultPlaybackRate) to keep the test short; the page's
-    logic (each clip must end before the answer opens) is unchanged.
+    logic (each clip must end before the answer opens) is unchanged. After ``reload_after``
+    answered items the page is reloaded, as a viewer's browser might be: the study must resume.
     """
     from playwright.sync_api import sync_playwright
 
@@ -206,7 +207,14 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer
             seed_line = page.text_content("#seed-line")
             page.click("#start")
             shown = []
-            for _ in range(len(m["vcmrt"]) + len(m["dam"])):
+            for step in range(len(m["vcmrt"]) + len(m["dam"])):
+                if step == reload_after:
+                    page.reload()
+                    page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+                    page.fill("#viewer", viewer)
+                    page.click("#start")
+                    assert page.is_visible("#resumed")
+                    assert f"your {reload_after} answered" in page.text_content("#resumed")
                 page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
                 if page.is_visible("#dam"):
                     page.wait_for_selector("#d-answer:not([disabled])", timeout=20000)

@@ -187,7 +187,7 @@ def _clip_name(kind, label, text, rate):
 
 
 def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CARRIER, seed=0, title=None,
-               tree=None):
+               tree=None, about=None):
     """The page's manifest and the clips it needs, for given items.
 
     Parameters
@@ -204,6 +204,8 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CA
         The study seed (mixed with each viewer's ID by the page).
     tree : ConfusionTree, optional
         Tree of the item weights recorded in the manifest.
+    about : dict, optional
+        Provenance recorded in the manifest (profiles, lipcal version, real videos).
 
     Returns
     -------
@@ -259,12 +261,15 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CA
     note = None
     if "synthetic" in kinds:
         note = SYNTHETIC_NOTE if "real" not in kinds else PARTIAL_NOTE
+    content = json.dumps([v_out, d_out, carrier, int(seed)], sort_keys=True, ensure_ascii=True)
     manifest = {
-        "format": STUDY_FORMAT, "version": 1, "seed": int(seed) & 0xFFFFFFFF,
+        "format": STUDY_FORMAT, "version": 1, "id": hashlib.sha1(content.encode()).hexdigest()[:12],
+        "seed": int(seed) & 0xFFFFFFFF,
         "title": title or "Lip-animation study (lipcal)",
         "reference_note": note,
         "carrier": carrier,
         "features": dict(DAM_FEATURES),
+        "about": dict(about or {}),
         "vcmrt": v_out, "dam": d_out,
     }
     return StudyPlan(manifest, tuple(stimuli.values()))
@@ -401,8 +406,13 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
     d_items = dam_items(rates=rates, texts=texts)
     real_dam, real_vcmrt = ({}, {}) if real is None else find_real(real, rates=rates, real_text=real_text,
                                                                    real_rate=real_rate)
+    from .._version import __version__
+
+    about = {"lipcal": __version__, "profile": profile.data.get("name", ""),
+             "reference_profile": reference_profile.data.get("name", ""),
+             "real": None if real is None else str(real), "size": [w, h], "fps": fps}
     plan = plan_study(vcmrt=v_items, dam=d_items, real_dam=real_dam, real_vcmrt=real_vcmrt, carrier=carrier,
-                      seed=seed, tree=tree)
+                      seed=seed, tree=tree, about=about)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

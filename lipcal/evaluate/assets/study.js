@@ -61,9 +61,31 @@
     });
     steps = dam.concat(vc);
     pos = 0; answers = [];
+    var kept = load();
+    if (kept) {
+      pos = kept.pos; answers = kept.answers;
+      $("resumed").textContent = "Welcome back: your " + pos + " answered item(s) were kept; continuing.";
+      $("resumed").hidden = false;
+    }
     $("intro").hidden = true;
     window.addEventListener("beforeunload", warnUnsaved);
     show();
+  }
+
+  // ---- progress kept in the browser (localStorage), so that a reload does not lose answers
+  function storeKey() { return "lipcal-study:" + S.id + ":" + seed + ":" + viewer; }
+  function load() {
+    try {
+      var raw = window.localStorage.getItem(storeKey());
+      if (!raw) { return null; }
+      var st = JSON.parse(raw);
+      if (st.n !== steps.length || !(st.pos >= 0 && st.pos <= steps.length) || !Array.isArray(st.answers)) { return null; }
+      return st;
+    } catch (e) { return null; }
+  }
+  function save() {
+    try { window.localStorage.setItem(storeKey(), JSON.stringify({ n: steps.length, pos: pos, answers: answers })); }
+    catch (e) { /* storage unavailable (private mode): answers live until the page is closed */ }
   }
 
   // ---- playing clips in turn
@@ -102,6 +124,7 @@
 
   function show() {
     ["vcmrt", "dam", "done"].forEach(function (id) { $(id).hidden = true; });
+    if (pos > 0 && answers.length) { window.scrollTo(0, 0); }
     if (pos >= steps.length) { finish(); return; }
     var step = steps[pos];
     played = false;
@@ -145,7 +168,7 @@
     var chosen = (pickedA === step.targetIsA) ? it.target : it.foil;
     answers.push({ viewer: viewer, test: "vcmrt", item: it.id, rate: it.rate, syllables: it.syllables,
       target: it.target, foil: it.foil, chosen: chosen, rating: ratingOf($("v-rating")), feature: "" });
-    pos += 1; show();
+    pos += 1; save(); show();
   });
 
   // ---- DAM
@@ -187,7 +210,7 @@
       answers.push({ viewer: viewer, test: "dam", item: it.id, rate: it.rate, syllables: it.syllables,
         target: "", foil: "", chosen: "", rating: ratingOf(featureInputs[code]), feature: code });
     });
-    pos += 1; show();
+    pos += 1; save(); show();
   });
 
   // ---- CSV
