@@ -49,6 +49,8 @@ def test_dtw_rejects_bad_input():
         dtw(np.zeros((3, 2)), np.zeros((3, 3)))
     with pytest.raises(ParameterError, match="NaN"):
         dtw([0.0, np.nan], [0.0])
+    with pytest.raises(ParameterError, match="too long"):
+        dtw(np.zeros(5000), np.zeros(5000))
 
 
 TEXT = "八百标兵奔北坡"

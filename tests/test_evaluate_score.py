@@ -134,3 +134,10 @@ def test_missing_columns_are_named(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(ParameterError, match="does not exist"):
         read_responses(tmp_path / "none.csv")
+
+
+def test_a_file_without_answers(tmp_path):
+    path = tmp_path / "empty.csv"
+    path.write_text(HEADER + "\n", encoding="utf-8")
+    with pytest.raises(ParameterError, match="no responses"):
+        score_responses(read_responses(path))

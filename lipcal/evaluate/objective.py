@@ -72,6 +72,7 @@ __all__ = ["DtwResult", "Agreement", "Curves", "ItemResult", "MachineVcmrt", "dt
            "read_tracks_curves", "trajectory_agreement", "machine_vcmrt"]
 
 CHANNELS = ("upper_lip", "lower_lip", "width")
+_MAX_CELLS = 16_000_000  # frame pairs DTW will hold in memory (two float arrays: about 256 MB)
 
 
 # ------------------------------------------------------------------- DTW
@@ -161,6 +162,9 @@ def dtw(a, b):
     a, b = _as_sequence(a, "a"), _as_sequence(b, "b")
     if a.shape[1] != b.shape[1]:
         raise ParameterError(f"sequences have {a.shape[1]} and {b.shape[1]} channels; they must match")
+    if a.shape[0] * b.shape[0] > _MAX_CELLS:
+        raise ParameterError(f"sequences of {a.shape[0]} and {b.shape[0]} frames are too long to align "
+                             f"(over {_MAX_CELLS:.0e} frame pairs); cut the video to one utterance")
     cost = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2))
     acc = _cost_matrix_dtw(cost)
     return DtwResult(float(acc[-1, -1]), _backtrack(acc))

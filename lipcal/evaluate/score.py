@@ -235,6 +235,9 @@ def score_responses(responses, *, tree=None):
     -------
     Scores
     """
+    responses = tuple(responses)
+    if not responses:
+        raise ParameterError("no responses to score: the file(s) hold a header but no answers")
     tree = tree or default_tree()
     weight_cache = {}
     num, den = {}, {}
