@@ -554,8 +554,78 @@ def _run_synth(args):
     return 0
 
 
+# ------------------------------------------------------------------- fit
+def _add_fit(sub):
+    p = sub.add_parser(
+        "fit", help="fit a speaker profile to video(s): SINDy/step-response identification + emcee",
+        description=("Track the lips, measure the speech rate, find the gestures, identify the lip dynamics "
+                     "and sample the posterior of the speaker's parameters; write the profile JSON (every "
+                     "number with mean, sd and 95% interval) and, with --report, an HTML uncertainty report. "
+                     "Give one video with several rates separated by pauses, or one video per rate."))
+    p.add_argument("videos", nargs="+", metavar="VIDEO", help="video file(s)")
+    p.add_argument("-o", "--output", required=True, help="profile JSON to write")
+    p.add_argument("--report", metavar="DIR", help="also write report.html and its PNG figures into DIR")
+    text = p.add_mutually_exclusive_group()
+    text.add_argument("--text", help="transcript (Chinese characters or pinyin): syllables counted from it")
+    text.add_argument("--transcript", metavar="FILE", help="transcript in a UTF-8 file")
+    scale = p.add_mutually_exclusive_group()
+    scale.add_argument("--mm-per-px", type=float, metavar="X", help="millimetres per pixel at the lips")
+    scale.add_argument("--mouth-width-mm", type=float, metavar="W",
+                       help="the speaker's mouth width at rest (mm) to scale pixels (default: adult mean 52 mm)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampler (same seed, same profile)")
+
+
+def _run_fit(args):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from .fit import fit_videos
+    from .profile import atomic_write_bytes
+
+    names = {"track": "tracking", "rate": "speech rate", "gestures": "gestures", "identify": "identification",
+             "posterior": "posterior (emcee)"}
+    with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                  TimeElapsedColumn(), console=_console(stderr=True), transient=True) as bar:
+        tasks = {}
+
+        def progress(stage, done, total):
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(names.get(stage, stage), total=total)
+            bar.update(tasks[stage], completed=min(done, total), total=total)
+
+        res = fit_videos(args.videos, text=args.text, transcript=args.transcript, mm_per_px=args.mm_per_px,
+                         mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress)
+        if args.report:
+            from .report import write_report
+
+            report = write_report(res, args.report)
+    atomic_write_bytes(args.output, res.profile.to_json().encode("utf-8"))
+    post = res.posterior
+    con = _console()
+    table = Table(title=f"lipcal fit: {args.output}")
+    for col in ("rate group", "rate (syl/min)", "region", "s (mm)", "v (mm/s)", "wn (rad/s)"):
+        table.add_column(col)
+    for i, g in enumerate(res.groups):
+        for r in post.regions:
+            at = post.at_rates[r][i]
+            table.add_row(g.label, _fmt(g.rate), r, _fmt(at["s"]), _fmt(at["v"]), _fmt(at["wn"]))
+    con.print(table)
+    est = post.estimates
+    con.print("damping ratio: " + ", ".join(f"{r} {_fmt(est[r + '.xi'])}" for r in post.regions))
+    line = f"strategy: {post.strategy.label}"
+    if "lambda" in est:
+        line += f" (speed share {_fmt(est['lambda'])}, P = {post.strategy.probabilities[post.strategy.label]:.2f})"
+    con.print(line)
+    con.print(f"MCMC: {post.n_steps} steps, max tau {post.tau.max():.0f}, acceptance {post.acceptance_fraction:.2f}")
+    for w in res.warnings:
+        con.print(f"[yellow]warning:[/yellow] {w}")
+    if args.report:
+        con.print(f"report: {report.html}")
+    return 0
+
+
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth")
+_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit")
 
 
 def build_parser():

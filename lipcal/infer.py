@@ -52,9 +52,10 @@ who keeps speed exactly has ``lambda = 1``, which no central interval contains).
 Noise model
 -----------
 ``(log s_k, log v_k)`` of each region at each rate is bivariate Student-t with
-``n_k - 1`` degrees of freedom around the prediction, scaled by the sample
-covariance of the mean (the gestures' own spread; Student-t because that
-covariance is itself estimated from ``n_k`` gestures): log-normal errors on
+``n_k - 2`` degrees of freedom around the prediction, scaled by the sample
+covariance of the mean times ``(n_k - 1) / (n_k - 2)`` (the gestures' own
+spread; Student-t because that covariance is itself estimated from ``n_k``
+gestures, with Hotelling's T^2 for its degrees of freedom): log-normal errors on
 ``s`` and ``v`` per rate, correlated as they are. The damping ratio identified at
 rate ``k`` is normal around ``xi`` with variance ``se_k^2 + tau_xi^2``.
 
@@ -145,7 +146,7 @@ class Observation:
     s_se, v_se : float
         Their standard errors (mm, mm/s).
     n : int
-        Number of gestures (the Student-t has ``n - 1`` degrees of freedom).
+        Number of gestures (the Student-t has ``n - 2`` degrees of freedom).
     corr : float
         Correlation of the errors of ``s`` and ``v`` (in [-1, 1]).
     xi, xi_se : float, optional
@@ -172,9 +173,9 @@ class Observation:
             if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) or value <= 0:
                 raise ParameterError(f"observation {name} must be a positive finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
-        if int(self.n) < 2:
-            raise NotEnoughDataError(f"an observation needs at least 2 gestures to have an error, got {self.n}",
-                                     found=int(self.n), needed=2)
+        if int(self.n) < 3:
+            raise NotEnoughDataError(f"an observation needs at least 3 gestures to have an error, got {self.n}",
+                                     found=int(self.n), needed=3)
         object.__setattr__(self, "n", int(self.n))
         if not -1.0 <= float(self.corr) <= 1.0:
             raise ParameterError(f"corr must be in [-1, 1], got {self.corr!r}")
@@ -198,9 +199,9 @@ class Observation:
         v = np.asarray(v, dtype=float)
         if s.shape != v.shape or s.ndim != 1:
             raise ParameterError("s and v must be 1-D arrays of the same length")
-        if s.size < 2:
+        if s.size < 3:
             raise NotEnoughDataError(f"{region} at {rate:.0f} syllables/min has {s.size} gesture(s); "
-                                     "at least 2 are needed", found=int(s.size), needed=2)
+                                     "at least 3 are needed", found=int(s.size), needed=3)
         if np.any(~np.isfinite(s)) or np.any(~np.isfinite(v)) or np.any(s <= 0) or np.any(v <= 0):
             raise ParameterError("gesture s and v must be positive finite numbers")
         ms, mv = s.mean(), v.mean()
@@ -599,8 +600,12 @@ class _Model:
             ls, lv = np.array([o.s_se / o.s for o in os_]), np.array([o.v_se / o.v for o in os_])
             rho = np.array([o.corr for o in os_])
             cov = np.stack([np.array([[a * a, p * a * b], [p * a * b, b * b]]) for a, b, p in zip(ls, lv, rho)])
+            # Hotelling: n (m - mu)' S^-1 (m - mu) ~ 2 (n - 1) / (n - 2) F(2, n - 2), i.e. a bivariate
+            # Student-t with n - 2 degrees of freedom and the covariance of the mean times (n - 1) / (n - 2)
+            n_g = np.array([o.n for o in os_], dtype=float)
+            nu = np.maximum(n_g - 2.0, 1.0)
+            cov = cov * (np.maximum(n_g - 1.0, 1.0) / nu)[:, None, None]
             icov = np.linalg.inv(cov)
-            nu = np.array([max(o.n - 1, 2) for o in os_], dtype=float)
             xi_obs = np.array([o.xi for o in os_ if o.xi is not None])
             xi_se = np.array([o.xi_se for o in os_ if o.xi is not None])
             tau_xi = _between_rate_spread(xi_obs, xi_se)

@@ -125,11 +125,11 @@ def test_observation_validation():
     with pytest.raises(ParameterError):
         Observation(region="lower_lip", rate=190, s=-1, v=10, s_se=0.1, v_se=1, n=10)
     with pytest.raises(NotEnoughDataError):
-        Observation(region="lower_lip", rate=190, s=1, v=10, s_se=0.1, v_se=1, n=1)
+        Observation(region="lower_lip", rate=190, s=1, v=10, s_se=0.1, v_se=1, n=2)
     with pytest.raises(ParameterError):
         Observation(region="lower_lip", rate=190, s=1, v=10, s_se=0.1, v_se=1, n=5, xi=0.3)
     with pytest.raises(NotEnoughDataError):
-        Observation.from_gestures("lower_lip", 190, [1.0], [10.0])
+        Observation.from_gestures("lower_lip", 190, [1.0, 2.0], [10.0, 20.0])
     o = Observation.from_gestures("lower_lip", 190, [1.0, 2.0, 3.0], [10.0, 20.0, 30.0])
     assert o.s == 2.0 and o.corr > 0.99
     with pytest.raises(ParameterError):

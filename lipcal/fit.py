@@ -1,0 +1,693 @@
+"""The ``lipcal fit`` pipeline: video -> tracks -> rate -> gestures -> identification -> posterior -> profile.
+
+Stages, each its own module:
+
+1. :func:`lipcal.track.track_video`: the six lip points, head-compensated lip
+   displacements in pixels;
+2. :func:`lipcal.rate.measure_rate`: utterances and their rates (from the audio,
+   or the transcript aligned to it);
+3. pixels to millimetres (:func:`lipcal.gestures.pixel_scale`: given, or from the
+   rest mouth width), then :func:`lipcal.gestures.fit_gestures` per lip region,
+   frames where the lips touch censored; gestures assigned to utterances;
+4. utterances grouped by rate (a new group where the rate jumps by more than
+   12%); per group and region :class:`lipcal.identify.LipDynamicsIdentifier`
+   (pooled step-response least squares over the group's runs, switch times from
+   the gestures, refined) gives ``xi`` and ``wn`` with standard errors;
+   :func:`lipcal.identify.compare_libraries` asks whether a cubic stiffness is
+   needed. The damping ratio does not change with rate (the model), so the
+   gestures are refitted with the pooled ``xi`` held fixed: at 30 fps and fast
+   rates the frames alone cannot separate ``xi`` from the step size (see
+   :func:`lipcal.gestures.fit_gestures`, Notes);
+5. :func:`lipcal.infer.infer` on the opening gestures' ``(s, v)`` per group and
+   the identified ``xi``;
+6. a :class:`lipcal.profile.Profile`, validated, with diagnostics and provenance.
+
+:func:`fit_from_gestures` starts at stage 4 with gestures already measured
+(tests, corpora), :func:`fit_videos` runs everything.
+
+The same inputs and seed give the same profile (except ``provenance.created``).
+
+Examples
+--------
+>>> from lipcal.profile import default_profile
+>>> from lipcal.infer import observations_from_profile
+>>> res = fit_observations(observations_from_profile(default_profile(), [190.0], n=20), seed=0)
+>>> res.profile.strategy.label, res.profile.region("lower_lip").force_block["model"]
+('undetermined', 'constant')
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import viscoelastic as ve
+from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
+from .profile import REGIONS, Estimate, Profile, default_profile, provenance
+
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "FitResult", "group_utterances", "fit_observations",
+           "fit_from_gestures", "fit_videos"]
+
+MIN_GESTURES = 5
+"""Fewest opening gestures per region in a rate group for it to enter the fit."""
+
+RATE_JUMP = 1.12
+"""A rate more than 12% above the previous utterance's starts a new rate group."""
+
+_LABELS = {1: ("single",), 2: ("slow", "fast"), 3: ("slow", "habitual", "fast")}
+
+
+@dataclass(frozen=True)
+class RateGroup:
+    """Utterances read at one rate, and what their gestures measured.
+
+    Attributes
+    ----------
+    label : str
+        ``slow``, ``habitual``, ``fast`` (or ``rate1``...).
+    utterances : tuple of (int, Utterance)
+        ``(video index, utterance)``.
+    rate : Estimate
+        Syllables/min over the group (total syllables over total duration).
+    start, end : float
+        First start and last end (s, in each video's own time).
+    syllables : int
+    gestures : dict of str to tuple of Gesture
+        Accepted opening gestures per region.
+    """
+
+    label: str
+    utterances: tuple
+    rate: Estimate
+    start: float
+    end: float
+    syllables: int
+    gestures: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Everything ``lipcal fit`` found; :attr:`profile` is the answer.
+
+    Attributes
+    ----------
+    profile : Profile
+    posterior : lipcal.infer.Posterior
+    groups : tuple of RateGroup
+    observations : tuple of lipcal.infer.Observation
+    identification : dict
+        ``identification[(group label, region)]`` = fitted
+        :class:`~lipcal.identify.LipDynamicsIdentifier` (video or trajectories only).
+    sindy : dict
+        ``sindy[region]`` = discrete SINDy fit of the pooled trajectories (equation text).
+    libraries : dict
+        ``libraries[region]`` = :class:`~lipcal.identify.LibraryComparison`.
+    trajectories : dict
+        ``trajectories[(group label, region)]`` = list of Trajectory used.
+    gesture_fits : tuple
+        Per video: ``{region: GestureFit}`` of the final pass.
+    tracks : tuple
+        Per video: :class:`~lipcal.track.Tracks` (video only).
+    rejected : dict
+        Per region: counts of rejected gestures by reason.
+    warnings : tuple of str
+    timings : dict of str to float
+        Wall time per stage (s).
+    """
+
+    profile: Profile
+    posterior: object
+    groups: tuple
+    observations: tuple
+    identification: dict = field(default_factory=dict)
+    sindy: dict = field(default_factory=dict)
+    libraries: dict = field(default_factory=dict)
+    trajectories: dict = field(default_factory=dict)
+    gesture_fits: tuple = ()
+    tracks: tuple = ()
+    rejected: dict = field(default_factory=dict)
+    warnings: tuple = ()
+    timings: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------- grouping
+def _group_rate(utts, fps=30.0):
+    syl = sum(u.syllables for _, u in utts)
+    dur = sum(u.end - u.start for _, u in utts)
+    rate = 60.0 * syl / dur
+    rates = np.array([u.rate for _, u in utts])
+    # spread between utterances, or (one utterance) a frame of timing error at each end
+    timing = rate * math.sqrt(2.0) / (fps * dur)
+    sd = max(float(rates.std(ddof=1) / math.sqrt(rates.size)) if rates.size > 1 else 0.0, timing)
+    return Estimate.normal(rate, sd)
+
+
+def group_utterances(utterances, *, jump=RATE_JUMP, fps=30.0):
+    """Group utterances ``(video index, Utterance)`` by rate.
+
+    Sorted by rate, a new group starts where an utterance's rate exceeds the
+    previous one's by more than ``jump`` (a factor).
+
+    Returns
+    -------
+    list of tuple of (int, Utterance)
+
+    Examples
+    --------
+    >>> from lipcal.rate import Utterance
+    >>> u = [Utterance(0, 5, 14, 168, "audio"), Utterance(6, 10, 14, 210, "audio"),
+    ...      Utterance(11, 14, 14, 280, "audio"), Utterance(15, 18, 14, 290, "audio")]
+    >>> [[x.rate for _, x in g] for g in group_utterances([(0, x) for x in u])]
+    [[168], [210], [280, 290]]
+    """
+    items = sorted(utterances, key=lambda vu: vu[1].rate)
+    if not items:
+        raise NotEnoughDataError("no utterances: no speech was found to measure a rate", found=0, needed=1)
+    groups = [[items[0]]]
+    for vu in items[1:]:
+        if vu[1].rate > jump * groups[-1][-1][1].rate:
+            groups.append([vu])
+        else:
+            groups[-1].append(vu)
+    return groups
+
+
+def _labels(n):
+    return _LABELS.get(n, tuple(f"rate{i + 1}" for i in range(n)))
+
+
+# -------------------------------------------------------------- profile
+def _force_block(post, region):
+    est = post.estimates
+    lo, hi = post.valid_range
+    if post.single_rate:
+        return {"model": "constant", "value": est[f"{region}.value"].to_dict(), "valid_range": [lo, hi],
+                "note": (f"all gestures come from one rate ({post.rates[0]:.0f} syllables/min): the force per "
+                         "mass there; its change with rate is not identifiable")}
+    if region == "upper_lip":
+        return {"model": "piecewise_linear", "knee": est[f"{region}.knee"].to_dict(),
+                "at_knee": est[f"{region}.at_knee"].to_dict(), "slope_low": est[f"{region}.slope_low"].to_dict(),
+                "slope_high": est[f"{region}.slope_high"].to_dict(), "valid_range": [lo, hi]}
+    return {"model": "linear", "slope": est[f"{region}.slope"].to_dict(),
+            "intercept": est[f"{region}.intercept"].to_dict(), "valid_range": [lo, hi]}
+
+
+def _build_profile(post, groups, *, scale, diagnostics, sources, seed, rate_source):
+    base = default_profile().to_dict()
+    est = post.estimates
+    regions = {}
+    for r in post.regions:
+        regions[r] = {k: est[f"{r}.{k}"].to_dict() for k in ("xi", "wn", "s_ref", "v_ref")}
+        regions[r]["force"] = _force_block(post, r)
+    rates = []
+    for i, g in enumerate(groups):
+        rec = {"label": g.label, "source": "lipcal fit", "start": float(g.start), "end": float(g.end),
+               "syllables": int(g.syllables), "rate": g.rate.to_dict(), "rate_source": rate_source}
+        for r in post.regions:
+            at = post.at_rates[r][i]
+            rec[r] = {"s": at["s"].to_dict(), "v": at["v"].to_dict(), "wn": at["wn"].to_dict(),
+                      "gestures": len(g.gestures.get(r, ()))}
+        rates.append(rec)
+    strategy = {"label": post.strategy.label, "evidence": post.strategy.evidence()}
+    if not post.single_rate:
+        strategy["speed_share"] = est["lambda"].to_dict()
+    mm = {"value": None, "method": "none"}
+    geometry = dict(base.get("geometry", {}))
+    if scale is not None:
+        mm = {"value": float(scale["mm_per_px"]), "method": scale["method"]}
+        if scale.get("mouth_width_mm") is not None:
+            mm["mouth_width_mm"] = float(scale["mouth_width_mm"])
+        if scale.get("rest_width_mm") is not None:
+            geometry["mouth_width_mm"] = float(scale["rest_width_mm"])
+    data = {
+        "format": "lipcal-profile",
+        "version": 1,
+        "name": "fitted speaker",
+        "description": ("Fitted by lipcal fit: identification by step-response least squares, posterior by "
+                        "emcee; every number is a posterior mean, sd and 95% interval."),
+        "units": base["units"],
+        "mm_per_px": mm,
+        "model": {"alpha": post.alpha, "reference_rate": post.reference_rate, "eq12": "corrected"},
+        "geometry": geometry,
+        "regions": regions,
+        "rates": rates,
+        "strategy": strategy,
+        "diagnostics": diagnostics,
+        "provenance": provenance(seed=int(seed), sources=sources),
+    }
+    try:
+        return Profile.from_dict(data)
+    except ProfileError as exc:
+        raise ProfileError(f"the fitted parameters do not make a valid profile ({exc}); the data may hold "
+                           "too few gestures, or rates the model cannot describe") from None
+
+
+def _posterior_diagnostics(post):
+    return {
+        "sampler": "emcee EnsembleSampler (independence Metropolis-Hastings + differential evolution)",
+        "tau": {n: float(t) for n, t in zip(post.names, post.tau)},
+        "acceptance_fraction": post.acceptance_fraction,
+        "n_steps": post.n_steps, "n_walkers": post.n_walkers, "burn": post.burn, "thin": post.thin,
+        "n_samples": int(post.samples.shape[0]),
+        "converged": "chain >= 50 tau and tau stable to 5%",
+        "seed": post.seed,
+        "tau_xi": {r: post.estimates[f"{r}.tau_xi"].mean for r in post.regions},
+    }
+
+
+def _range_warnings(groups):
+    lo, hi = default_profile().valid_range
+    out = []
+    for g in groups:
+        if not lo <= g.rate.mean <= hi:
+            out.append(f"rate group {g.label} at {g.rate.mean:.0f} syllables/min lies outside the model's "
+                       f"literature range {lo:.0f}-{hi:.0f}; the fit there is an extrapolation of the model")
+    return out
+
+
+# --------------------------------------------------------- observations
+def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(), extra_diagnostics=None,
+                     rate_source="given", progress=None, **infer_options):
+    """Posterior and profile from :class:`lipcal.infer.Observation` items (stage 5-6).
+
+    Parameters
+    ----------
+    observations : sequence of Observation
+    groups : sequence of RateGroup, optional
+        For the profile's ``rates`` records; default: one per observed rate.
+    seed : int
+    scale : dict, optional
+        ``{"mm_per_px", "method", "mouth_width_mm", "rest_width_mm"}``.
+    sources : sequence of path
+        Files hashed into the provenance.
+    extra_diagnostics : dict, optional
+    rate_source : str
+        ``audio``, ``transcript``, ``given`` or ``synthetic``.
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    **infer_options
+        Passed to :func:`lipcal.infer.infer`.
+
+    Returns
+    -------
+    FitResult
+    """
+    from .infer import infer
+
+    obs = tuple(observations)
+    if groups is None:
+        rates = sorted({o.rate for o in obs})
+        labels = _labels(len(rates))
+        groups = tuple(RateGroup(label=lab, utterances=(), rate=Estimate.exact(r), start=0.0, end=1.0,
+                                 syllables=1, gestures={}) for lab, r in zip(labels, rates))
+    cb = None if progress is None else (lambda done, total: progress("posterior", done, total))
+    t0 = time.perf_counter()
+    post = infer(obs, seed=seed, progress=cb, **infer_options)
+    diag = {"posterior": _posterior_diagnostics(post),
+            "observations": [{"region": o.region, "rate": o.rate, "s": o.s, "v": o.v, "s_se": o.s_se,
+                              "v_se": o.v_se, "corr": o.corr, "n": o.n, "xi": o.xi, "xi_se": o.xi_se}
+                             for o in obs]}
+    warnings = _range_warnings(groups)
+    if post.single_rate:
+        warnings.append(post.strategy.note)
+    if extra_diagnostics:
+        diag.update(extra_diagnostics)
+        warnings = list(extra_diagnostics.get("warnings", [])) + warnings
+    diag["warnings"] = warnings
+    profile = _build_profile(post, groups, scale=scale, diagnostics=diag, sources=list(sources), seed=seed,
+                             rate_source=rate_source)
+    return FitResult(profile=profile, posterior=post, groups=tuple(groups), observations=obs,
+                     warnings=tuple(warnings), timings={"posterior": time.perf_counter() - t0})
+
+
+# ------------------------------------------------------------- gestures
+def _observations_for(groups, xi_obs):
+    from .infer import Observation
+
+    obs = []
+    for g in groups:
+        for r in REGIONS:
+            gs = g.gestures[r]
+            xi, xi_se = xi_obs.get((g.label, r), (None, None))
+            obs.append(Observation.from_gestures(r, g.rate.mean, [x.s for x in gs], [x.v for x in gs],
+                                                 xi=xi, xi_se=xi_se, label=g.label))
+    return obs
+
+
+def _gesture_xi(gs):
+    """xi and its standard error from gestures' own fits (the "local" ones if there are enough)."""
+    local = [g.xi for g in gs if g.dynamics == "local"]
+    vals = np.asarray(local if len(local) >= 3 else [g.xi for g in gs], dtype=float)
+    if vals.size < 2 or np.ptp(vals) == 0:
+        return None, None
+    return float(np.clip(vals.mean(), 0.02, 0.98)), float(max(vals.std(ddof=1) / math.sqrt(vals.size), 1e-3))
+
+
+def _make_groups(gestures_by_video, utterances_by_video, *, fps=30.0, min_gestures=MIN_GESTURES):
+    """RateGroups with their opening gestures; groups with too few gestures are dropped (with a warning)."""
+    from .gestures import assign_utterances
+
+    items = [(vi, u) for vi, utts in enumerate(utterances_by_video) for u in utts]
+    raw = group_utterances(items, fps=fps)
+    labels = _labels(len(raw))
+    groups, warnings, counts = [], [], []
+    for lab, members in zip(labels, raw):
+        gests = {}
+        for r in REGIONS:
+            sel = []
+            for vi in {v for v, _ in members}:
+                utts = list(utterances_by_video[vi])
+                wanted = {utts.index(u) for v, u in members if v == vi}
+                assigned = assign_utterances(gestures_by_video[vi].get(r, ()), utts)
+                sel += [g for g in assigned if g.utterance in wanted and g.kind == "opening" and g.s > 0
+                        and g.v > 0]
+            gests[r] = tuple(sel)
+        n = min(len(v) for v in gests.values())
+        counts.append(n)
+        g = RateGroup(label=lab, utterances=tuple(members), rate=_group_rate(members, fps),
+                      start=min(u.start for _, u in members), end=max(u.end for _, u in members),
+                      syllables=sum(u.syllables for _, u in members), gestures=gests)
+        if n < min_gestures:
+            warnings.append(f"rate group {lab} ({g.rate.mean:.0f} syllables/min) has {n} opening gestures "
+                            f"in a region; {min_gestures} are needed: left out")
+            continue
+        groups.append(g)
+    if not groups:
+        found = max(counts) if counts else 0
+        raise NotEnoughDataError(
+            f"too few gestures: the best rate group has {found} opening gestures per lip region, "
+            f"{min_gestures} are needed; record longer speech (a few sentences per rate) or check the tracking",
+            found=found, needed=min_gestures)
+    if len(groups) < len(raw):
+        groups = [RateGroup(label=lab, utterances=g.utterances, rate=g.rate, start=g.start, end=g.end,
+                            syllables=g.syllables, gestures=g.gestures)
+                  for lab, g in zip(_labels(len(groups)), groups)]
+    return groups, warnings
+
+
+def fit_from_gestures(gestures, utterances, *, trajectories=None, seed=0, fps=30.0, scale=None, sources=(),
+                      rate_source="given", progress=None, **infer_options):
+    """Fit from measured gestures and utterances (stages 4-6), no video needed.
+
+    Parameters
+    ----------
+    gestures : sequence of Gesture, or a list of them per video
+        From :func:`lipcal.gestures.fit_gestures` (both regions).
+    utterances : sequence of Utterance, or a list of them per video
+    trajectories : dict, optional
+        ``{(group label, region): [Trajectory]}`` to identify ``xi`` from; without
+        them ``xi`` comes from the gestures' own fits.
+    seed : int
+    fps : float
+        Frame rate (timing error of a single utterance's rate).
+    scale, sources, rate_source, progress, **infer_options
+        As :func:`fit_observations`.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    NotEnoughDataError
+        Fewer than :data:`MIN_GESTURES` opening gestures per region at every rate.
+    """
+    gv, uv = _per_video(gestures, utterances)
+    groups, warnings = _make_groups(gv, uv, fps=fps)
+    xi_obs, ident = {}, {}
+    for g in groups:
+        for r in REGIONS:
+            xi_obs[(g.label, r)] = _gesture_xi(g.gestures[r])
+    if trajectories:
+        ident = _identify(groups, trajectories)
+        for key, est in ident.items():
+            xi_obs[key] = (float(np.clip(est.xi_, 0.02, 0.98)), float(max(est.xi_sd_, 1e-3)))
+    obs = _observations_for(groups, xi_obs)
+    extra = {"warnings": warnings, "gestures": _gesture_diagnostics(groups)}
+    res = fit_observations(obs, groups=groups, seed=seed, scale=scale, sources=sources, extra_diagnostics=extra,
+                           rate_source=rate_source, progress=progress, **infer_options)
+    return _replace(res, identification=ident)
+
+
+def _replace(res, **kw):
+    from dataclasses import replace
+
+    return replace(res, **kw)
+
+
+def _per_video(gestures, utterances):
+    gestures, utterances = list(gestures), list(utterances)
+    nested = bool(utterances) and isinstance(utterances[0], (list, tuple))
+    if not nested:
+        gestures, utterances = [gestures], [utterances]
+    gv = []
+    for gs in gestures:
+        if isinstance(gs, dict):
+            gv.append({r: tuple(v) for r, v in gs.items()})
+        else:
+            gv.append({r: tuple(g for g in gs if g.region == r) for r in REGIONS})
+    if len(gv) != len(utterances):
+        raise ParameterError(f"{len(gv)} gesture lists for {len(utterances)} utterance lists; give one per video")
+    return gv, [tuple(u) for u in utterances]
+
+
+def _gesture_diagnostics(groups):
+    return {g.label: {r: len(g.gestures[r]) for r in REGIONS} for g in groups}
+
+
+def _identify(groups, trajectories):
+    from .identify import LipDynamicsIdentifier
+
+    out = {}
+    for g in groups:
+        for r in REGIONS:
+            trajs = trajectories.get((g.label, r))
+            if not trajs:
+                continue
+            try:
+                out[(g.label, r)] = LipDynamicsIdentifier(refine_switches=True, max_shift=0.02).fit(trajs)
+            except LipcalError:
+                continue
+    return out
+
+
+# ---------------------------------------------------------------- video
+def _runs(t, x, ok, gestures, rejected, *, min_frames=8):
+    """Trajectories for identification: runs of usable frames, switches at the gestures' onsets."""
+    from .identify import Trajectory
+
+    onsets = np.sort(np.array([g.onset for g in gestures] + [g.onset for g in rejected], dtype=float))
+    good = np.isfinite(x)
+    out = []
+    idx = np.flatnonzero(good)
+    if idx.size == 0:
+        return out
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    for seg in np.split(idx, breaks + 1):
+        if seg.size < min_frames:
+            continue
+        tt, xx, mm = t[seg], x[seg], ok[seg]
+        sw = tuple(float(o) for o in onsets if tt[0] < o < tt[-1])
+        if mm.sum() < 3 + len(sw) + 2:
+            continue
+        out.append(Trajectory(tt, xx, switches=sw, mask=mm))
+    return out
+
+
+def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
+               progress=None, contact_mm=0.5, **infer_options):
+    """Run the whole ``lipcal fit`` pipeline on one or more videos.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        One video with several rates separated by pauses, or one video per rate.
+    text : str, optional
+        Transcript (all videos read the same text, or one video).
+    transcript : path, optional
+        File holding the transcript (UTF-8), instead of ``text``.
+    mm_per_px : float, optional
+        Known scale; else from the rest mouth width and ``mouth_width_mm``
+        (default :data:`lipcal.gestures.DEFAULT_MOUTH_WIDTH_MM`).
+    seed : int
+    progress : callable, optional
+        ``progress(stage, done, total)`` with stage ``track``, ``rate``,
+        ``gestures``, ``identify``, ``posterior``.
+    contact_mm : float
+        Aperture (mm) below which the lips are taken to touch (censored frames).
+    **infer_options
+        Passed to :func:`lipcal.infer.infer`.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    NotEnoughDataError, ConvergenceError, VideoError, NoFaceFoundError, ...
+    """
+    from . import gestures as G
+    from .identify import LipDynamicsIdentifier, compare_libraries
+    from .rate import measure_rate
+    from .track import track_video
+
+    paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
+    if not paths:
+        raise ParameterError("give at least one video")
+    for p in paths:
+        if not p.is_file():
+            raise ParameterError(f"{p}: no such video file")
+    if text is not None and transcript is not None:
+        raise ParameterError("give the transcript as text or as a file, not both")
+    if transcript is not None:
+        try:
+            text = Path(transcript).read_text("utf-8").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"cannot read the transcript {transcript}: {exc}") from None
+    if mm_per_px is not None and mouth_width_mm is not None:
+        raise ParameterError("give --mm-per-px or --mouth-width-mm, not both")
+    timings = {k: 0.0 for k in ("track", "rate", "gestures", "identify", "posterior")}
+
+    def stage_cb(stage, i):
+        if progress is None:
+            return None
+        return lambda done, total: progress(stage, done + i * total, total * len(paths))
+
+    tracks, utterances, rate_sources = [], [], []
+    for i, p in enumerate(paths):
+        t0 = time.perf_counter()
+        tracks.append(track_video(p, progress=stage_cb("track", i)))
+        timings["track"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rep = measure_rate(p, text=text)
+        utterances.append(tuple(rep.utterances))
+        rate_sources.append(rep.utterances[0].source if rep.utterances else "audio")
+        timings["rate"] += time.perf_counter() - t0
+        if progress is not None:
+            progress("rate", i + 1, len(paths))
+
+    # --- scale and gestures (pass 1: free dynamics)
+    t0 = time.perf_counter()
+    series, scales = [], []
+    for tr in tracks:
+        ap_px = tr.upper_lip_px + tr.lower_lip_px
+        if mm_per_px is not None:
+            sc = G.pixel_scale(mm_per_px=mm_per_px)
+        else:
+            sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px), mouth_width_mm=mouth_width_mm)
+        scales.append(sc)
+        valid = tr.valid
+        up = np.where(valid, G.px_to_mm(tr.upper_lip_px, sc), np.nan)
+        lo = np.where(valid, G.px_to_mm(tr.lower_lip_px, sc), np.nan)
+        contact = (up + lo) < contact_mm
+        series.append((tr.t, {"upper_lip": up, "lower_lip": lo}, contact))
+
+    def gesture_pass(xi_fixed):
+        fits = []
+        for vi, (t, xs, contact) in enumerate(series):
+            fits.append({r: G.fit_gestures(t, xs[r], region=r, contact=contact,
+                                           xi=None if xi_fixed is None else xi_fixed[r])
+                         for r in REGIONS})
+            if progress is not None:
+                progress("gestures", vi + 1 + (0 if xi_fixed is None else len(series)), 2 * len(series))
+        return fits
+
+    fits1 = gesture_pass(None)
+    timings["gestures"] += time.perf_counter() - t0
+
+    # --- identification per rate group, pooled xi
+    t0 = time.perf_counter()
+    gv1 = [{r: f[r].gestures for r in REGIONS} for f in fits1]
+    groups1, _ = _make_groups(gv1, utterances, fps=float(np.median([tr.fps for tr in tracks])))
+    trajectories = _video_trajectories(groups1, series, fits1, utterances)
+    ident = _identify(groups1, trajectories)
+    if progress is not None:
+        progress("identify", 1, 2)
+    xi_pooled = {}
+    for r in REGIONS:
+        est = [(e.xi_, e.xi_sd_) for (lab, rr), e in ident.items() if rr == r and e.xi_sd_ > 0]
+        if est:
+            w = np.array([1.0 / s**2 for _, s in est])
+            xi_pooled[r] = float(np.clip(np.sum(w * np.array([x for x, _ in est])) / w.sum(), 0.03, 0.97))
+    libraries, sindy = {}, {}
+    for r in REGIONS:
+        pooled = [tr for (lab, rr), trs in trajectories.items() if rr == r for tr in trs]
+        try:
+            libraries[r] = compare_libraries(pooled, folds=min(5, max(2, len(pooled))))
+            sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
+        except LipcalError as exc:
+            sindy[r] = f"not identified: {exc}"
+    timings["identify"] += time.perf_counter() - t0
+    if progress is not None:
+        progress("identify", 2, 2)
+
+    # --- gestures, pass 2 with the pooled xi held fixed
+    t0 = time.perf_counter()
+    fits = gesture_pass(xi_pooled if len(xi_pooled) == len(REGIONS) else None)
+    timings["gestures"] += time.perf_counter() - t0
+    gv = [{r: f[r].gestures for r in REGIONS} for f in fits]
+    fps = float(np.median([tr.fps for tr in tracks]))
+    groups, warnings = _make_groups(gv, utterances, fps=fps)
+    # identification is per group; keep the pass-1 results under the final labels
+    by_rate = {round(g.rate.mean, 6): g.label for g in groups1}
+    relabel = {by_rate.get(round(g.rate.mean, 6)): g.label for g in groups}
+    ident = {(relabel[lab], r): e for (lab, r), e in ident.items() if lab in relabel}
+    trajectories = {(relabel[lab], r): v for (lab, r), v in trajectories.items() if lab in relabel}
+    xi_obs = {}
+    for g in groups:
+        for r in REGIONS:
+            e = ident.get((g.label, r))
+            xi_obs[(g.label, r)] = ((float(np.clip(e.xi_, 0.02, 0.98)), float(max(e.xi_sd_, 1e-3)))
+                                    if e is not None else _gesture_xi(fits1[0][r].gestures))
+    obs = _observations_for(groups, xi_obs)
+    rejected = {}
+    for f in fits:
+        for r in REGIONS:
+            for why, n in f[r].reasons().items():
+                rejected.setdefault(r, {}).setdefault(why, 0)
+                rejected[r][why] += n
+    sc0 = scales[0]
+    rest_mm = (sc0.rest_width_px * sc0.mm_per_px) if sc0.rest_width_px else None
+    scale = {"mm_per_px": sc0.mm_per_px, "method": "given" if sc0.source == "given" else "mouth_width",
+             "mouth_width_mm": sc0.mouth_width_mm, "rest_width_mm": rest_mm}
+    extra = {
+        "warnings": warnings,
+        "gestures": {"used": _gesture_diagnostics(groups), "rejected": rejected},
+        "identification": {f"{lab}.{r}": {"method": "step", "xi": e.xi_, "xi_sd": e.xi_sd_, "wn": e.wn_,
+                                          "wn_sd": e.wn_sd_, "rmse_mm": e.rmse_, "trajectories": e.n_trajectories_,
+                                          "samples": e.n_samples_}
+                           for (lab, r), e in ident.items()},
+        "xi_held_fixed_in_gestures": xi_pooled,
+        "libraries": {r: {"chosen": c.chosen, "bic_linear": c.bic_linear, "bic_cubic": c.bic_cubic,
+                          "heldout_linear_mm": c.heldout_linear, "heldout_cubic_mm": c.heldout_cubic,
+                          "cubic_coefficient": c.cubic_coefficient} for r, c in libraries.items()},
+        "sindy": sindy,
+    }
+    rate_source = rate_sources[0] if rate_sources[0] in ("audio", "transcript", "given") else "audio"
+    res = fit_observations(obs, groups=groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
+                           rate_source=rate_source, progress=progress, **infer_options)
+    timings["posterior"] = res.timings["posterior"]
+    return _replace(res, identification=ident, sindy=sindy, libraries=libraries, trajectories=trajectories,
+                    gesture_fits=tuple(fits), tracks=tuple(tracks), rejected=rejected, timings=timings)
+
+
+def _video_trajectories(groups, series, fits, utterances):
+    """Per (group, region): the runs of frames inside the group's utterances, with switch times."""
+    out = {}
+    for g in groups:
+        for r in REGIONS:
+            trajs = []
+            for vi, u in g.utterances:
+                t, xs, contact = series[vi]
+                sel = (t >= u.start - 0.3) & (t <= u.end + 0.3)
+                x = np.where(sel, xs[r], np.nan)
+                f = fits[vi][r]
+                gs = [h for h in f.gestures if u.start - 0.3 <= h.onset <= u.end + 0.3]
+                rj = [h for h in f.rejected if u.start - 0.3 <= h.onset <= u.end + 0.3]
+                trajs += _runs(t, x, ~contact, gs, rj)
+            out[(g.label, r)] = trajs
+    return out
