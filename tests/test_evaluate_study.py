@@ -302,3 +302,45 @@ def test_make_study_from_the_sample_videos(tmp_path, sample_videos):
     with av.open(str(sample_videos / "fast" / "video.mp4")) as c:
         n_src = sum(1 for _ in c.decode(c.streams.video[0]))
     assert n == n_src                           # every frame kept, none doubled
+
+
+@pytest.mark.browser
+def test_page_works_from_a_static_server(small_study):
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium is not installed at /usr/bin/chromium (apt-get install chromium)")
+    import functools
+    import http.server
+    import threading
+
+    from playwright.sync_api import sync_playwright
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(small_study)))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page()
+                errors, requests = [], []
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.on("request", lambda r: requests.append(r.url))
+                page.goto(f"http://127.0.0.1:{server.server_address[1]}/index.html")
+                page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+                page.fill("#viewer", "served")
+                page.click("#start")
+                # the first item's clips load and play through over HTTP
+                page.wait_for_selector("#d-answer:not([disabled]), #v-answer:not([disabled])", timeout=20000)
+                assert not errors, errors
+                assert page.is_hidden("#error")
+                # nothing is fetched from anywhere but the study's own server
+                assert all(u.startswith(f"http://127.0.0.1:{server.server_address[1]}/") for u in requests), requests
+            finally:
+                browser.close()
+    finally:
+        server.shutdown()
+        server.server_close()
