@@ -356,6 +356,8 @@ def _run_eval_make(args):
     print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items, {result.n_stimuli} clips, "
           f"study seed {result.seed}, reference clips {result.reference_kind}; open "
           f"{result.path / 'index.html'} in a browser")
+    for warning in result.warnings:
+        print(f"lipcal: warning: {warning}", file=sys.stderr)
     return 0
 
 

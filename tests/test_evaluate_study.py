@@ -51,6 +51,8 @@ def small_study(tmp_path_factory):
     result = make_study(folder, pairs=[("ban", "dan"), ("zai", "zhai")], n_double=1, n_triple=0,
                         rates={"habitual": 190.0}, seed=5)
     assert result.n_vcmrt == 3 and result.n_dam == 1 and result.reference_kind == "synthetic"
+    # the default profile against itself: said plainly
+    assert len(result.warnings) == 1 and "identical" in result.warnings[0]
     return folder
 
 
@@ -293,6 +295,7 @@ def test_make_study_from_the_sample_videos(tmp_path, sample_videos):
     dam = m["dam"][0]
     assert (dam["reference_kind"], dam["text"], dam["rate_spm"]) == ("real", truth["text"], truth["rate"])
     assert r.reference_kind == "mixed"          # VCMRT references are synthetic: no vcmrt/ clips there
+    assert r.warnings                           # ... from the profile under test
     import av
 
     with av.open(str(out / dam["reference"])) as c:

@@ -116,6 +116,7 @@ class StudyResult:
     n_stimuli: int
     seed: int
     reference_kind: str
+    warnings: tuple = ()
 
 
 # ------------------------------------------------------------- real videos
@@ -381,6 +382,8 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
     Returns
     -------
     StudyResult
+        With a warning when the reference clips are synthetic and come from the
+        profile under test itself (the targets then match them exactly).
     """
     from ..profile import default_profile
 
@@ -440,5 +443,10 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
         raise
     kinds = {it["reference_kind"] for it in plan.manifest["vcmrt"] + plan.manifest["dam"]}
     ref_kind = "mixed" if len(kinds) > 1 else (kinds.pop() if kinds else "synthetic")
+    warnings = ()
+    if ref_kind != "real" and profile == reference_profile:
+        warnings = ("the profile under test is the reference profile: each synthetic reference clip is "
+                    "identical to its target's animation, so those items test nothing about the profile; "
+                    "give --real videos or another --profile / --reference-profile",)
     return StudyResult(out, len(plan.manifest["vcmrt"]), len(plan.manifest["dam"]), len(plan.stimuli),
-                       plan.manifest["seed"], ref_kind)
+                       plan.manifest["seed"], ref_kind, warnings)
