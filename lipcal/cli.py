@@ -271,11 +271,14 @@ def _add_eval(sub):
                      "video's points.csv); (b) with --machine: a nearest-template classifier on synthesized "
                      "lip curves per VCMRT item, weighted as for viewers."))
     obj.add_argument("--profile", help="profile of the synthesizer (default: the default profile)")
-    obj.add_argument("--tracks", help="tracks CSV of a real video (px) or a points.csv (mm)")
+    what = obj.add_mutually_exclusive_group()
+    what.add_argument("--tracks", help="tracks CSV of a real video (px) or a points.csv (mm)")
+    what.add_argument("--video", help="a real video: tracked with 'lipcal track' first")
     obj.add_argument("--text", help="what the tracked video says (default: truth.json beside --tracks)")
     obj.add_argument("--rate", type=float,
                      help="its rate, syllables/min (default: truth.json's, else the profile's reference rate)")
-    obj.add_argument("--mm-per-px", type=float, help="scale of the tracks (else from --mouth-width-mm)")
+    obj.add_argument("--mm-per-px", type=float,
+                     help="scale of the tracks (else truth.json's mm_per_px, else from --mouth-width-mm)")
     obj.add_argument("--mouth-width-mm", type=float,
                      help="rest mouth width in mm to scale px tracks (default: the profile's, 50 mm)")
     obj.add_argument("--machine", action="store_true", help="run the machine VCMRT")
@@ -366,30 +369,39 @@ def _run_eval_objective(args):
 
     from .evaluate import objective as ob
 
-    if not args.tracks and not args.machine:
-        raise ParameterError("give --tracks (trajectory agreement) and/or --machine (machine VCMRT)")
+    if not args.tracks and not args.video and not args.machine:
+        raise ParameterError("give --tracks or --video (trajectory agreement) and/or --machine (machine VCMRT)")
     profile = _load_profile_arg(args.profile)
     out, con = {}, _console()
     from rich.table import Table
 
-    if args.tracks:
-        from .synth import animate
-
+    if args.tracks or args.video:
         from pathlib import Path
 
-        text, rate = args.text, args.rate
-        truth = Path(args.tracks).parent / "truth.json"
-        if text is None and truth.is_file():
+        from .synth import animate
+
+        source = args.tracks or args.video
+        text, rate, mm_per_px = args.text, args.rate, args.mm_per_px
+        truth = Path(source).parent / "truth.json"
+        if truth.is_file():
             try:
                 info = json.loads(truth.read_text(encoding="utf-8"))
-                text = info["text"]
-                rate = rate if rate is not None else float(info["rate"])
+                if text is None:
+                    text = info["text"]
+                    rate = rate if rate is not None else float(info["rate"])
+                if mm_per_px is None and isinstance(info.get("mm_per_px"), (int, float)):
+                    mm_per_px = float(info["mm_per_px"])
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise ParameterError(f"cannot read text and rate from {truth}: {exc}; give --text") from None
         if not text:
-            raise ParameterError("--tracks needs --text: what the tracked video says (or a truth.json beside it)")
+            raise ParameterError("trajectory agreement needs --text: what the video says (or a truth.json beside it)")
         width = args.mouth_width_mm or profile.geometry.get("mouth_width_mm", 50.0)
-        real, scale = ob.read_tracks_curves(args.tracks, mm_per_px=args.mm_per_px, mouth_width_mm=width)
+        if args.video:
+            from .track import track_video
+
+            real, scale = ob.curves_from_tracks(track_video(args.video), mm_per_px=mm_per_px, mouth_width_mm=width)
+        else:
+            real, scale = ob.read_tracks_curves(args.tracks, mm_per_px=mm_per_px, mouth_width_mm=width)
         dt = float(np.median(np.diff(real.t))) if real.t.size > 1 else 0.0
         if not dt > 0:
             raise ParameterError(f"{args.tracks}: frame times t do not increase")

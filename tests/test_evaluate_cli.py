@@ -76,3 +76,21 @@ def test_make_a_small_study(tmp_path, capsys):
     assert "study seed 7" in capsys.readouterr().out
     assert main(["eval", "make", "-o", str(out), "--items", "ban/dan", "--rates", "fast=286"]) == 2
     assert main(["eval", "make", "-o", str(tmp_path / "x"), "--items", "ban-dan"]) == 2
+
+
+def test_objective_tracks_a_video(tmp_path):
+    from lipcal.synth.render import render_video
+
+    anim = animate("八百标兵", rate=190.0)
+    video = tmp_path / "video.mp4"
+    res = render_video(anim, video, size=(640, 480))
+    (tmp_path / "truth.json").write_text(json.dumps({"text": "八百标兵", "rate": 190.0,
+                                                    "mm_per_px": res.mm_per_px}), encoding="utf-8")
+    out = tmp_path / "objective.json"
+    assert main(["eval", "objective", "--video", str(video), "-o", str(out)]) == 0
+    d = json.loads(out.read_text())["trajectory"]
+    assert d["mm_per_px"] == pytest.approx(res.mm_per_px)      # the scale from truth.json
+    assert d["text"] == "八百标兵" and d["rate"] == 190.0
+    # the tracker follows the rendered lips: lower-lip gestures of ~6 mm against its sub-mm error
+    assert d["correlation"]["lower_lip"] > 0.8
+    assert d["lip_vertex_error_mm"] < 2.0

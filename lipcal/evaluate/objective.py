@@ -69,7 +69,7 @@ from .distance import item_weight
 from .items import DEFAULT_CARRIER, check_carrier, in_carrier
 
 __all__ = ["DtwResult", "Agreement", "Curves", "ItemResult", "MachineVcmrt", "dtw", "curves_from_animation",
-           "read_tracks_curves", "trajectory_agreement", "machine_vcmrt"]
+           "read_tracks_curves", "curves_from_tracks", "trajectory_agreement", "machine_vcmrt"]
 
 CHANNELS = ("upper_lip", "lower_lip", "width")
 _MAX_CELLS = 16_000_000  # frame pairs DTW will hold in memory (two float arrays: about 256 MB)
@@ -256,6 +256,10 @@ def read_tracks_curves(path, *, mm_per_px=None, mouth_width_mm=50.0):
     t, up, lo, w = data.T
     if in_mm:
         return Curves(t, up, lo, w, str(path)), 1.0
+    return _px_curves(t, up, lo, w, mm_per_px=mm_per_px, mouth_width_mm=mouth_width_mm, source=str(path))
+
+
+def _px_curves(t, up, lo, w, *, mm_per_px, mouth_width_mm, source):
     aperture = up + lo
     rest = aperture <= np.quantile(aperture, 0.1)
     rest_w = float(np.median(w[rest]))
@@ -263,12 +267,29 @@ def read_tracks_curves(path, *, mm_per_px=None, mouth_width_mm=50.0):
         if not (isinstance(mouth_width_mm, (int, float)) and 10 <= mouth_width_mm <= 100):
             raise ParameterError(f"mouth width {mouth_width_mm!r} mm is not a plausible mouth (10-100 mm)")
         if rest_w <= 0:
-            raise ParameterError(f"{path}: the rest mouth width is {rest_w:g} px; give --mm-per-px")
+            raise ParameterError(f"{source}: the rest mouth width is {rest_w:g} px; give --mm-per-px")
         mm_per_px = mouth_width_mm / rest_w
     elif not (isinstance(mm_per_px, (int, float)) and math.isfinite(mm_per_px) and mm_per_px > 0):
         raise ParameterError(f"mm per px must be a positive number, got {mm_per_px!r}")
     s = float(mm_per_px)
-    return Curves(t, up * s, lo * s, (w - rest_w) * s, str(path), width_offset_known=False), s
+    return Curves(t, up * s, lo * s, (w - rest_w) * s, source, width_offset_known=False), s
+
+
+def curves_from_tracks(tracks, *, mm_per_px=None, mouth_width_mm=50.0):
+    """Lip curves (mm) of a :class:`lipcal.track.Tracks` result (see :func:`read_tracks_curves` for the scale).
+
+    Returns
+    -------
+    Curves, float
+        The curves and the mm-per-px scale used.
+    """
+    data = np.column_stack([tracks.t, tracks.upper_lip_px, tracks.lower_lip_px, tracks.width_px]).astype(float)
+    if data.shape[0] < 3:
+        raise ParameterError(f"the tracks have {data.shape[0]} frames; need at least 3")
+    if not np.all(np.isfinite(data)):
+        raise ParameterError("the tracks hold NaN or infinite values (a lost track?); drop those frames")
+    t, up, lo, w = data.T
+    return _px_curves(t, up, lo, w, mm_per_px=mm_per_px, mouth_width_mm=mouth_width_mm, source="tracks")
 
 
 # --------------------------------------------------------- agreement
