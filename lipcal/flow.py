@@ -502,7 +502,7 @@ class LipFlow:
     Parameters
     ----------
     win : int, optional
-        LK window (px); default: a fifth of the mouth width, odd, at least 9.
+        LK window (px); default: an eighth of the mouth width, odd, in [9, 21].
     levels : int, optional
         Pyramid levels (default 3).
     fb_max : float, optional
@@ -511,9 +511,11 @@ class LipFlow:
         Re-register to the reference appearance every frame (default True).
     head_compensation : bool, optional
         Track rigid skin points and estimate the head's similarity transform (default True).
-    dense : bool, optional
+    dense : bool or "auto", optional
         Predict each frame's lip motion with DIS dense flow on the mouth's crop and
-        refine it with LK (default True); without it, LK alone (pyramidal) follows the lips.
+        refine it with LK (default True); ``"auto"`` only where LK is unsure or the
+        lips move fast (faster, but LK's confident mistakes on the sample videos go
+        uncorrected); False: LK alone (pyramidal).
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges on the mouth's middle
         column (default True); see :func:`refine_inner_edges`.
@@ -527,9 +529,11 @@ class LipFlow:
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
                  edge_refine=True, dense=True):
         self.win = win
-        self.dense = bool(dense)
+        self.dense = dense if dense in ("always", "auto") else bool(dense)
         self.dis_ = None
         self.edge_refine = bool(edge_refine)
+        self.edge_radius = 0.04
+        self.edge_gate = 0.011
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -546,7 +550,7 @@ class LipFlow:
         p = validate_points(points, shape=gray.shape)
         width = float(np.linalg.norm(p[1] - p[0]))
         self.mouth_width_ = width
-        win = self.win if self.win is not None else max(9, int(round(width / 5.0)) | 1)
+        win = self.win if self.win is not None else max(9, min(21, int(round(width / 8.0)) | 1))
         self.win_ = int(win)
         radius = max(2.0, width / 12.0)
         step = max(1.0, radius / 2.0)
@@ -632,13 +636,15 @@ class LipFlow:
         head_conf = 0.0
         prev_head = self.head_
         if self.skin0_.shape[0] >= 3:
-            ch = self._track(prev_img, gray, self.skin_, **kw)
-            rf = self._track(ref_img, gray, self.skin0_, init=np.where(ch.ok[:, None], ch.points,
-                                                                           apply_similarity(self.head_, self.skin0_)),
-                              **kw)
-            use = rf.ok
-            skin = np.where(use[:, None], rf.points, ch.points)
-            good = use | ch.ok
+            # Registered to the reference directly (from the last transform); chained
+            # frame to frame only where that fails.
+            guess = apply_similarity(self.head_, self.skin0_)
+            rf = self._track(ref_img, gray, self.skin0_, init=guess, **kw)
+            skin, good = rf.points, rf.ok
+            if good.mean() < 0.5:
+                ch = self._track(prev_img, gray, self.skin_, **kw)
+                skin = np.where(good[:, None], rf.points, ch.points)
+                good = good | ch.ok
             if good.sum() >= 3:
                 M, inl = fit_similarity(self.skin0_[good], skin[good], threshold=max(0.5, self.fb_max))
                 head_conf = float(inl.sum()) / max(1, self.skin0_.shape[0])
@@ -655,16 +661,23 @@ class LipFlow:
         sizes = [len(o) for o in self.offsets_]
         cuts = np.cumsum([0] + sizes)
         dense_d = None
+        all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
+        ch = None if self.dense is True else self._track(prev_img, gray, all_prev, init=all_init, **kw)
         if self.dense:
-            # DIS on the mouth's crop: a dense flow that follows large, fast lip motion
-            # (tens of px per frame) where LK's windows lose track; LK then refines it.
-            dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
-            all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
-            ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
-                             fb_max=self.fb_max)
-        else:
-            all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
-            ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
+            # Where LK is unsure or the lips move fast (more than a third of its window),
+            # DIS on the mouth's crop predicts the motion (it follows tens of px per frame,
+            # where LK's windows lose track) and LK refines it.
+            fast = True
+            if ch is not None:
+                lk = [robust_displacement(ch.points[cuts[k]:cuts[k + 1]] - all_prev[cuts[k]:cuts[k + 1]],
+                                          ch.ok[cuts[k]:cuts[k + 1]]) for k in range(6)]
+                fast = any((not np.all(np.isfinite(d))) or c < 0.6 or np.linalg.norm(d) > self.win_ / 3.0
+                           for d, c in lk)
+            if fast:
+                dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
+                all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
+                ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
+                                 fb_max=self.fb_max)
         chain_pos = np.empty((6, 2))
         chain_conf = np.zeros(6)
         for k in range(6):
@@ -681,7 +694,8 @@ class LipFlow:
         if self.drift_correction:
             ref_h = np.vstack(self.helpers0_)
             init = np.vstack([chain_pos[k] + self.offsets_[k] for k in range(6)])
-            rf = self._track(ref_img, gray, ref_h, init=init, **kw)
+            rf = self._track(ref_img, gray, ref_h, init=init, win=self.win_, levels=min(2, self.levels),
+                             fb_max=self.fb_max)
             for k in range(6):
                 sl = slice(cuts[k], cuts[k + 1])
                 d, c = robust_displacement(rf.points[sl] - ref_h[sl], rf.ok[sl])
@@ -703,12 +717,23 @@ class LipFlow:
                 along = float((new[k] - new[0]) @ u)
                 new[k] += (self.mid_frac_[k] * length - along) * u
         if self.edge_refine:
-            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, 0.04 * self.mouth_width_),
+            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, self.edge_radius * self.mouth_width_),
                                             closed_gap=max(2.5, 0.04 * self.mouth_width_))
-            if ok:
-                new[3, 1], new[4, 1] = ui, li
+            # Taken only where it moves a point by little: the flow is right to a pixel or
+            # so, and a bigger jump means the search found another edge (teeth, tongue).
+            gate = max(1.5, self.edge_gate * self.mouth_width_)
+            if ok and abs(ui - new[3, 1]) <= gate:
+                new[3, 1] = ui
                 conf[3] = max(conf[3], 0.8)
+            if ok and abs(li - new[4, 1]) <= gate:
+                new[4, 1] = li
                 conf[4] = max(conf[4], 0.8)
+        # Order along the mouth's vertical: outer above inner on each lip, and the inner
+        # points never cross (crossed inner points are closed lips: both on the seam).
+        if new[3, 1] > new[4, 1]:
+            new[3, 1] = new[4, 1] = 0.5 * (new[3, 1] + new[4, 1])
+        new[2, 1] = min(new[2, 1], new[3, 1])
+        new[5, 1] = max(new[5, 1], new[4, 1])
         self.points_ = new
         self.prev_ = gray
         self.n_ += 1

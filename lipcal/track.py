@@ -157,14 +157,15 @@ class Tracks:
 
 # ------------------------------------------------------------------ tracking
 def _plausible(points, rest_width):
-    """Whether six points still look like a mouth (ordering and size)."""
+    """Whether six points still look like a mouth (corners in order, width within reason).
+
+    (The vertical order of the middle points is enforced by the tracker itself.)
+    """
     p = points
     width = np.linalg.norm(p[1] - p[0])
     if not np.all(np.isfinite(p)) or p[0, 0] >= p[1, 0]:
         return False
-    if not 0.5 * rest_width <= width <= 1.8 * rest_width:
-        return False
-    return p[2, 1] <= p[3, 1] + 0.5 and p[3, 1] <= p[4, 1] + 0.5 and p[4, 1] <= p[5, 1] + 0.5
+    return 0.5 * rest_width <= width <= 1.8 * rest_width
 
 
 def _find_start(frames, search_frames, path):
