@@ -347,3 +347,11 @@ def test_page_works_from_a_static_server(small_study):
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_a_clip_that_cannot_be_made_is_named(tmp_path):
+    # a DAM text the synthesizer refuses: the error names the clip, and nothing is left behind
+    with pytest.raises(ParameterError, match=r"clip 'abc1x'.*\(reference\)"):
+        make_study(tmp_path / "study", dam_text="abc1x", pairs=[("ban", "dan")], n_double=0, n_triple=0,
+                   rates={"fast": 286.0})
+    assert list(tmp_path.iterdir()) == []

@@ -337,7 +337,12 @@ def _render_clip(stim, path, *, profile, reference_profile, size, fps):
         anim = animate(stim.text, profile=prof, rate=stim.rate, fps=fps)
         render_video(anim, path, size=size, audio=False)
     except LipcalError as exc:
-        raise type(exc)(f"clip {stim.text!r} at {stim.rate:g} syllables/min ({stim.kind}): {exc}") from None
+        message = f"clip {stim.text!r} at {stim.rate:g} syllables/min ({stim.kind}): {exc}"
+        try:
+            new = type(exc)(message)
+        except TypeError:  # an error class that needs its diagnostic (OutOfRangeError): keep it as the cause
+            new = LipcalError(message)
+        raise new from exc
 
 
 def make_study(out, *, profile=None, reference_profile=None, real=None, real_text=None, real_rate="habitual",
