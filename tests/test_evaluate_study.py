@@ -8,7 +8,7 @@ import pytest
 
 from lipcal.errors import ParameterError, VideoError
 from lipcal.evaluate.distance import item_weight
-from lipcal.evaluate.items import DAM_FEATURES, VcmrtItem, dam_items, vcmrt_items
+from lipcal.evaluate.items import DAM_FEATURES, VcmrtItem, dam_items
 from lipcal.evaluate.score import read_responses, score_responses
 from lipcal.evaluate.study import SYNTHETIC_NOTE, find_real, make_study, plan_study
 
