@@ -20,9 +20,12 @@ Examples
 """
 
 from .distance import item_weight, syllable_distance
-from .items import FIGURE9_PAIRS, PAPER_RATES
+from .items import DEFAULT_CARRIER, FIGURE9_PAIRS, PAPER_RATES, vcmrt_items
+from .objective import dtw, machine_vcmrt, read_tracks_curves, trajectory_agreement
 from .score import read_responses, score_responses
+from .study import make_study
 from .tree import default_tree, load_tree
 
 __all__ = ["default_tree", "load_tree", "item_weight", "syllable_distance", "FIGURE9_PAIRS", "PAPER_RATES",
-           "read_responses", "score_responses"]
+           "DEFAULT_CARRIER", "vcmrt_items", "make_study", "read_responses", "score_responses", "dtw",
+           "trajectory_agreement", "read_tracks_curves", "machine_vcmrt"]
