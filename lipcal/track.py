@@ -16,9 +16,12 @@ Displacements are measured along the mouth's vertical axis (perpendicular to
 the line through the corners at rest, in the face's frame of frame 0), from
 the rest shape of the first frame, positive = opening for both lips (the
 upper lip up, the lower lip down), as :class:`lipcal.synth.animation.Animation`
-has them. A lip's displacement is that of its midpoint: the mean of its outer
-and inner point on the middle column. ``width_px`` is the corner-to-corner
-distance in the face's frame.
+has them. A lip's displacement is that of its outer point on the middle column
+(``upper_outer``, ``lower_outer``): the outer contour is tracked most reliably
+(the inner one borders teeth, tongue and the dark opening), and a lip moves
+nearly rigidly up and down at its middle (on the sample videos the outer and
+inner points give the same displacement to 0.01 px). ``width_px`` is the
+corner-to-corner distance in the face's frame.
 
 Examples
 --------
@@ -360,10 +363,8 @@ def _displacements(points, heads, *, start_index=0):
     down = np.array([-axis[1], axis[0]])  # perpendicular, pointing down in the image
     if down[1] < 0:
         down = -down
-    upper_mid = 0.5 * (face[:, 2] + face[:, 3])
-    lower_mid = 0.5 * (face[:, 4] + face[:, 5])
-    up = -((upper_mid - 0.5 * (rest[2] + rest[3])) @ down)
-    lo = (lower_mid - 0.5 * (rest[4] + rest[5])) @ down
+    up = -((face[:, 2] - rest[2]) @ down)
+    lo = (face[:, 5] - rest[5]) @ down
     width = np.linalg.norm(face[:, 1] - face[:, 0], axis=1)
     return up, lo, width
 

@@ -116,17 +116,41 @@ def _sample_truth(folder):
     return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in NAMES], 1)
 
 
-@pytest.mark.skipif(not (Path(__file__).parents[1] / "sample_videos" / "habitual").is_dir(),
-                    reason="sample videos not present")
-@pytest.mark.xfail(strict=True, reason="known limitation: the inner points lock onto teeth edges on the "
-                   "rendered sample videos (inner-point RMS of several px); see the issue's closing note")
-def test_sample_video_rms_goal(sample_videos, tmp_path):
-    folder = sample_videos / "habitual"
-    truth = _sample_truth(folder)
-    short = tmp_path / "first3s.mp4"
+_HAVE_SAMPLES = (Path(__file__).parents[1] / "sample_videos" / "habitual").is_dir()
+
+
+@pytest.fixture(scope="session")
+def sample_tracks(sample_videos, tmp_path_factory):
+    """The first 3 s of the habitual-rate sample video, tracked from the true frame-0 points."""
     from lipcal.video import iter_frames
 
+    folder = sample_videos / "habitual"
+    truth = _sample_truth(folder)[:90]
+    short = tmp_path_factory.mktemp("sample") / "first3s.mp4"
     write_video(short, (f.image for f in iter_frames(folder / "video.mp4", stop=90)), fps=30.0, crf=12)
-    tr = track_video(short, init=truth[0])
-    rms = np.sqrt(np.mean(np.sum((tr.points - truth[:90]) ** 2, axis=2), axis=0))
+    d = np.genfromtxt(folder / "points.csv", delimiter=",", names=True)[:90]
+    return track_video(short, init=truth[0]), truth, d
+
+
+@pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
+def test_sample_video_outer_points_and_displacements(sample_tracks):
+    tr, truth, d = sample_tracks
+    rms = np.sqrt(np.mean(np.sum((tr.points - truth) ** 2, axis=2), axis=0))
+    # The outer points of the two lips meet the issue's 0.5 px goal.
+    assert rms[2] < 0.5 and rms[5] < 0.5, rms
+    # The displacement series that gestures are cut from: the issue asks s within 10%, so
+    # the series' RMS error must be well under 10% of each lip's largest opening.
+    mm_per_px = 0.36337209302325585
+    for ours, name in ((tr.upper_lip_px, "upper_lip_mm"), (tr.lower_lip_px, "lower_lip_mm")):
+        true_px = d[name] / mm_per_px
+        err = np.sqrt(np.mean((ours - true_px) ** 2))
+        assert err < 0.1 * true_px.max(), (name, err, true_px.max())
+
+
+@pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
+@pytest.mark.xfail(strict=True, reason="known limitation: on the rendered sample videos the corners and inner "
+                   "points miss the 0.5 px goal (corners ~1-2 px, inner ~1 px RMS); see the report")
+def test_sample_video_rms_goal_all_points(sample_tracks):
+    tr, truth, _ = sample_tracks
+    rms = np.sqrt(np.mean(np.sum((tr.points - truth) ** 2, axis=2), axis=0))
     assert np.all(rms < 0.5), rms
