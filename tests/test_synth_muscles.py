@@ -12,8 +12,10 @@ from lipcal.synth.muscles import (
     FaceGeometry,
     LinearMuscle,
     MuscleModel,
+    JAW_SHARE,
     SphincterMuscle,
     default_muscles,
+    jaw_displacement,
     linear_muscle_displacement,
     sphincter_displacement,
 )
@@ -74,7 +76,9 @@ def test_linear_muscle_moves_only_its_zone(muscle, grid):
     cos_mu = rel @ (v2 - v1) / (dist * np.linalg.norm(v2 - v1))
     in_zone = (np.arccos(np.clip(cos_mu, -1, 1)) < muscle.zone_angle) & (dist < muscle.r_finish)
     if muscle.side != SIDE_BOTH:
-        in_zone &= sides == muscle.side
+        # its own side; beyond the mouth corners (|x| > 25 mm) it also reaches 6 mm across the line
+        across = (np.abs(pts[:, 0]) > 25.0) & (np.abs(pts[:, 1]) < 6.0)
+        in_zone &= (sides == muscle.side) | across
     assert moved.sum() > 20, "the muscle must move a patch of skin"
     assert not np.any(moved & ~in_zone), "a point outside the zone of influence moved"
     # every moved point moves toward the attachment (skin is pulled, never pushed)
@@ -199,3 +203,30 @@ def test_bad_inputs(model, grid):
         model.contractions([100.0], [0.0], [0.0], [0.0])
     with pytest.raises(ParameterError):
         model.displace(pts, -np.ones(len(model.groups)))
+
+
+def test_jaw_carries_the_lower_side(model, grid):
+    pts, sides = grid
+    d = jaw_displacement(pts, 5.0, sides=sides)
+    moved = np.abs(d[:, 1]) > 0
+    # only downward, never above the mouth line between the corners, all of the lower lip
+    assert np.all(d[:, 1] >= 0) and np.all(d[:, [0, 2]] == 0)
+    assert not np.any(moved & (sides == SIDE_UPPER) & (np.abs(pts[:, 0]) <= 25))
+    lip = (np.abs(pts[:, 0]) < 15) & (pts[:, 1] > 0) & (pts[:, 1] < 20)
+    np.testing.assert_allclose(d[lip, 1], 5.0)
+    # the jaw opening is JAW_SHARE of the lower lip's opening, the muscles do the rest
+    c = model.contractions([2.0, 0.0], [8.0, -1.0], [0.0, 0.0], [0.0, 0.0])
+    np.testing.assert_allclose(c[:, model.groups.index("jaw")], [JAW_SHARE * 8.0, 0.0])
+    with pytest.raises(ParameterError):
+        jaw_displacement(pts, -1.0)
+
+
+def test_skin_is_continuous_beyond_the_corners(model):
+    # Beyond the corners the upper and lower sides of the mouth line are one skin: 3 mm and
+    # more past a corner they move together (within 0.05 mm), for a wide open, spread mouth.
+    x = np.linspace(28.0, 55.0, 28)
+    c = model.contractions([4.7], [17.0], [11.0], [0.0])[0]
+    for sign in (1.0, -1.0):
+        up = model.displace(np.column_stack([sign * x, np.full_like(x, -1e-6)]), c, sides=np.full(x.size, 1))
+        lo = model.displace(np.column_stack([sign * x, np.full_like(x, 1e-6)]), c, sides=np.full(x.size, -1))
+        np.testing.assert_allclose(up, lo, atol=0.05)

@@ -3,10 +3,12 @@
 The speaker's profile is *not* the bundled default (so that fitting the default
 cannot pass by accident): lower damping (xi 0.30 upper, 0.27 lower against 0.40
 and 0.35), different reference displacements and speeds (upper 2.5 mm at
-62 mm/s, lower 7.0 mm at 150 mm/s, against 3/55 and 6/110), hence different
-natural frequencies, and steeper force-rate slopes (lower lip +0.45% per
+62 mm/s, lower 5.0 mm at 125 mm/s, against 3/55 and 6/110), hence natural
+frequencies 30-33% higher, and steeper force-rate slopes (lower lip +0.35% per
 syllable/min; upper +0.25% below a knee at 215 and +0.55% above it). Like the
-paper's speaker it keeps its lip speed as the rate changes (keep_velocity).
+paper's speaker it keeps its lip speed as the rate changes (keep_velocity), so
+its gestures shrink with rate: lower-lip s = 7.5, 5.0 and 3.6 mm at 117, 190
+and 286 syllables/min (eq. 12).
 
 It reads the bilabial-rich tongue twister 八百标兵奔北坡，炮兵并排北边跑。 at 117,
 190 and 286 syllables/min (the paper's slow, habitual and fast rates), repeated
@@ -68,8 +70,8 @@ def sample_profile():
     base = default_profile().to_dict()
     ref = base["model"]["reference_rate"]
     unit = base["units"]["nonlinear_length_mm"]
-    a_low, lower = _region(7.0, 150.0, 0.27, unit)
-    slope = 0.0045 * a_low
+    a_low, lower = _region(5.0, 125.0, 0.27, unit)
+    slope = 0.0035 * a_low
     lower["force"] = {"model": "linear", "slope": Estimate.exact(round(slope, 4)).to_dict(),
                       "intercept": Estimate.exact(round(a_low - slope * ref, 3)).to_dict(),
                       "valid_range": [100.0, 320.0]}

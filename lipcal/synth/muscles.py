@@ -9,7 +9,8 @@ warp. Every node carries a *side*: upper lip and the skin above the mouth line,
 lower lip and the skin below it, or both (the corners). The lips part along the
 mouth line, so the muscles that act on one lip (levator labii superioris on the
 upper, depressor labii inferioris and mentalis on the lower) move only the nodes
-of that side.
+of that side (beyond the corners, where the skin is continuous across the
+mouth line, their action is shared across it).
 
 Muscles (bilateral ones as left/right pairs sharing one contraction):
 
@@ -32,8 +33,14 @@ Muscles (bilateral ones as left/right pairs sharing one contraction):
   around the mouth with fall-off ``f = cos(rho pi/2)`` of the elliptical radius
   ``rho``. Its pars peripheralis contracts the mouth toward its centre: a node
   moves by ``-k f x / a`` horizontally and by ``k f`` toward the mouth line
-  vertically (the lips press together); its pars marginalis protrudes the lips,
-  ``dz = k f``.
+  vertically (the lips press together); its pars marginalis protrudes and
+  rounds them: ``dz = k f``, the corners drawn toward the midline, and the red
+  lips away from the mouth line grown taller toward the corners (the tissue
+  bunches), so a rounded mouth is round rather than pinched.
+
+The jaw carries the lower side: a jaw opening (``JAW_SHARE`` = 0.6 of the
+lower lip's opening, :func:`jaw_displacement`) lowers the lower lip, the chin
+and the skin over the mandible; the muscles provide the rest.
 
 Every displacement is linear in the contractions, so the deformation of any
 point is ``basis(points) @ c``. :func:`solve_contractions` finds the
@@ -83,6 +90,8 @@ __all__ = [
     "linear_muscle_displacement",
     "sphincter_displacement",
     "default_muscles",
+    "jaw_displacement",
+    "JAW_SHARE",
     "solve_contractions",
 ]
 
@@ -139,6 +148,7 @@ class SphincterMuscle:
     group: str
     purse: float = 1.0
     flat: float = 0.0
+    evert: float = 0.0
     side: int = SIDE_BOTH
 
 
@@ -153,16 +163,28 @@ def _as_points(points):
     return p
 
 
-def _side_mask(sides, n, muscle_side):
-    if sides is None:
-        return np.ones(n, dtype=bool)
+def _smoothstep(t):
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _side_gain(p, sides, muscle_side, half_width):
+    """How much of a one-sided action reaches each point (1 on its side, 0 on the other).
+
+    Between the corners the lips part, so the sides are separate. Beyond the
+    corners the skin is continuous across the mouth line: there the action is
+    shared half and half on the line, fading back to one-sided over 6 mm
+    above and below it (and over the first 2 mm beyond the corner).
+    """
+    if sides is None or muscle_side == SIDE_BOTH:
+        return np.ones(len(p))
     sides = np.asarray(sides)
-    if muscle_side == SIDE_BOTH:
-        return np.ones(n, dtype=bool)
-    return sides == muscle_side
+    beyond = _smoothstep((np.abs(p[:, 0]) - half_width) / 2.0)
+    share = 0.5 * beyond * np.clip(1.0 - np.abs(p[:, 1]) / 6.0, 0.0, 1.0)
+    return np.where(sides == muscle_side, 1.0 - share, np.where(sides == -muscle_side, share, 0.0))
 
 
-def _linear_unit(p, muscle, sides):
+def _linear_unit(p, muscle, sides, half_width=25.0):
     """Displacement per mm of contraction, (n, 3)."""
     v1 = np.asarray(muscle.attachment, dtype=float)
     v2 = np.asarray(muscle.insertion, dtype=float)
@@ -177,7 +199,7 @@ def _linear_unit(p, muscle, sides):
     rs, rf = muscle.r_start, muscle.r_finish
     rad = np.where(dist <= rs, np.cos((1.0 - dist / rs) * (np.pi / 2)),
                    np.where(dist < rf, np.cos((dist - rs) / (rf - rs) * (np.pi / 2)), 0.0))
-    gain = ang * rad * _side_mask(sides, len(p), muscle.side) * (dist > 1e-9)
+    gain = ang * rad * _side_gain(p, sides, muscle.side, half_width) * (dist > 1e-9)
     return (-rel / safe[:, None]) * gain[:, None]
 
 
@@ -192,6 +214,9 @@ def _sphincter_unit(p, muscle, sides):
     out[:, 0] = -f * dx / a * muscle.purse
     if muscle.mode == "protrude":
         out[:, 2] = f
+        # rounding: the tissue pushed toward the midline bunches up, so the red lips away
+        # from the mouth line grow taller toward the corners (none at the midline or on the line)
+        out[:, 1] = np.sign(dy) * f * muscle.evert * (np.abs(dx) / a) * np.minimum(np.abs(dy) / 3.0, 1.0)
         return out
     if sides is None:
         side = -np.sign(dy)           # above the line (dy < 0) counts as upper
@@ -201,7 +226,51 @@ def _sphincter_unit(p, muscle, sides):
     return out
 
 
-def linear_muscle_displacement(points, muscle, contraction, *, sides=None):
+JAW_SHARE = 0.6
+"""Share of a lower-lip opening that the jaw provides (the rest is the lip's own muscles).
+
+Jaw lowering carries the lower lip (Westbury 1988; Gracco 1988: about half to
+two thirds of the lower lip's opening in speech); 0.6 is used.
+"""
+
+
+def jaw_displacement(points, opening, *, sides=None, half_width=25.0):
+    """Displacement (n, 3) of ``points`` by a jaw opening of ``opening`` mm (lower side only).
+
+    The jaw lowers the lower lip, the chin and the skin over the mandible by
+    ``opening`` (a frontal view of its rotation, whose arc at the chin is nearly
+    vertical). Its reach starts right at the mouth line between the corners and
+    lower down further to the sides (beside the corners the skin is bound to the
+    upper face), fades over the cheeks (``|x|`` 1.6-2.0 mouth half widths) and
+    below the chin (1.4-2.6 half widths down, the neck).
+
+    Examples
+    --------
+    >>> d = jaw_displacement([[0.0, 5.0], [0.0, -5.0], [80.0, 10.0]], 4.0)
+    >>> d[:, 1].tolist()
+    [4.0, 0.0, 0.0]
+    """
+    p = _as_points(points)
+    if not np.isfinite(opening) or opening < 0:
+        raise ParameterError(f"jaw opening must be a finite number >= 0 (mm), got {opening!r}")
+    return opening * _jaw_unit(p, sides, half_width)
+
+
+def _jaw_unit(p, sides, half_width):
+    c = half_width
+    x, y = np.abs(p[:, 0]), p[:, 1]
+    if sides is None:
+        sides = np.where(y > 0, SIDE_LOWER, SIDE_UPPER)
+    lower = _side_gain(p, sides, SIDE_LOWER, half_width)
+    reach = np.maximum(0.0, x - 0.8 * c)      # beside the corners the full pull starts lower
+    m = _smoothstep((y + 3.0) / (reach + 3.0))
+    m = m * (1.0 - _smoothstep((x - 1.6 * c) / (0.4 * c))) * (1.0 - _smoothstep((y - 1.4 * c) / (1.2 * c)))
+    out = np.zeros_like(p)
+    out[:, 1] = lower * m
+    return out
+
+
+def linear_muscle_displacement(points, muscle, contraction, *, sides=None, half_width=25.0):
     """Displacement of ``points`` by one Waters linear muscle.
 
     Parameters
@@ -213,6 +282,9 @@ def linear_muscle_displacement(points, muscle, contraction, *, sides=None):
         ``k`` (mm), >= 0.
     sides : array_like of int, optional
         Side of each point; omitted, every point is in reach.
+    half_width : float
+        Mouth half width (mm): beyond the corners a one-sided muscle reaches
+        across the mouth line (see the module).
 
     Returns
     -------
@@ -231,7 +303,7 @@ def linear_muscle_displacement(points, muscle, contraction, *, sides=None):
     k = float(contraction)
     if not np.isfinite(k) or k < 0:
         raise ParameterError(f"contraction must be a finite number >= 0 (muscles only pull), got {contraction!r}")
-    return k * _linear_unit(_as_points(points), muscle, sides)
+    return k * _linear_unit(_as_points(points), muscle, sides, half_width)
 
 
 def sphincter_displacement(points, muscle, contraction, *, sides=None):
@@ -252,9 +324,9 @@ def sphincter_displacement(points, muscle, contraction, *, sides=None):
     return k * _sphincter_unit(_as_points(points), muscle, sides)
 
 
-def _unit(points, muscle, sides):
+def _unit(points, muscle, sides, half_width):
     if isinstance(muscle, LinearMuscle):
-        return _linear_unit(points, muscle, sides)
+        return _linear_unit(points, muscle, sides, half_width)
     return _sphincter_unit(points, muscle, sides)
 
 
@@ -281,7 +353,7 @@ def default_muscles(half_width=25.0):
     s = half_width / 25.0
     muscles = []
     muscles += _pair("levator_labii_superioris", "levator_labii_superioris",
-                     (-13 * s, -34 * s, -3), (-9 * s, -6 * s, 0), 45, 18 * s, 61 * s, SIDE_UPPER)
+                     (-13 * s, -34 * s, -3), (-9 * s, -6 * s, 0), 45, 32.5 * s, 43.5 * s, SIDE_UPPER)
     muscles += _pair("depressor_labii_inferioris", "depressor_labii_inferioris",
                      (-15 * s, 36 * s, -3), (-9 * s, 9 * s, 0), 55, 24 * s, 65 * s, SIDE_LOWER)
     muscles += _pair("risorius", "risorius",
@@ -294,9 +366,9 @@ def default_muscles(half_width=25.0):
                      (-5 * s, 16 * s, -10), (-5 * s, 30 * s, 0), 40, 14 * s, 30 * s, SIDE_LOWER)
     muscles.append(SphincterMuscle("orbicularis_oris", (0.0, 0.0, 0.0), (44 * s, 34 * s),
                                    "contract", "orbicularis_oris", purse=1.0, flat=10.5 * s))
-    muscles.append(SphincterMuscle("orbicularis_oris_marginalis", (0.0, 0.0, 0.0), (40 * s, 30 * s),
-                                   "protrude", "orbicularis_oris_marginalis", purse=2.5,
-                                   flat=10.5 * s))
+    muscles.append(SphincterMuscle("orbicularis_oris_marginalis", (0.0, 0.0, 0.0), (40 * s, 22 * s),
+                                   "protrude", "orbicularis_oris_marginalis", purse=4.0,
+                                   flat=10.5 * s, evert=1.5))
     return tuple(muscles)
 
 
@@ -352,7 +424,7 @@ class LipMesh:
     control_sides: np.ndarray = field(repr=False)
 
 
-def _build_mesh(geom, n_half=12, spacing=1.0, margin=(50.0, 26.0, 40.0)):
+def _build_mesh(geom, n_half=12, spacing=1.0, margin=(56.0, 26.0, 68.0)):
     c = geom.mouth_width_mm / 2.0
     hu, hl = geom.upper_lip_height_mm, geom.lower_lip_height_mm
     # nodes denser near the corners: x = c sin(theta)
@@ -457,7 +529,9 @@ class MuscleModel:
     mesh : LipMesh
     muscles : tuple
     groups : tuple of str
-        Contraction groups, the columns of every contraction array.
+        Contraction groups, the columns of every contraction array; the last
+        is ``"jaw"``, the jaw opening (mm), set to ``JAW_SHARE`` of the lower
+        lip's opening rather than solved.
     """
 
     def __init__(self, geometry=None, *, muscles=None):
@@ -469,7 +543,8 @@ class MuscleModel:
         for m in self.muscles:
             if m.group not in groups:
                 groups.append(m.group)
-        self.groups = tuple(groups)
+        self.groups = tuple(groups) + ("jaw",)
+        self._n_muscles = len(groups)
         self.mesh = _build_mesh(self.geometry)
         self._control_basis = self.basis(self.mesh.control, self.mesh.control_sides)
         self._rows = self._target_rows()
@@ -481,7 +556,8 @@ class MuscleModel:
         p = _as_points(points)
         out = np.zeros((len(p), 3, len(self.groups)))
         for m in self.muscles:
-            out[:, :, self.groups.index(m.group)] += _unit(p, m, sides)
+            out[:, :, self.groups.index(m.group)] += _unit(p, m, sides, self.geometry.mouth_width_mm / 2.0)
+        out[:, :, -1] = _jaw_unit(p, sides, self.geometry.mouth_width_mm / 2.0)
         return out
 
     def displace(self, points, contractions, *, sides=None):
@@ -519,7 +595,10 @@ class MuscleModel:
             raise ParameterError("region displacements must be finite numbers (mm)")
         if np.any(np.abs(np.concatenate(arrays)) > 40.0):
             raise ParameterError("region displacements must be within +-40 mm; are they in mm?")
-        return solve_contractions(self._rows, self.targets(*arrays))
+        jaw = JAW_SHARE * np.maximum(arrays[1], 0.0)
+        rest = self.targets(*arrays) - jaw[:, None] * self._rows[:, -1][None, :]
+        muscles = solve_contractions(self._rows[:, : self._n_muscles], rest)
+        return np.column_stack([muscles, jaw])
 
     def control_points(self, contractions):
         """Deformed POINT_NAMES positions (n, 6, 3) for contractions (n, g)."""

@@ -14,8 +14,9 @@ shape of the :mod:`~lipcal.synth.muscles` mesh are painted in. Each frame:
    along the deformed mouth line, and the displacement fades to zero over the
    last 8 mm of the region (skin bound to the skull);
 3. where the lips part, the oral cavity is drawn between the deformed inner
-   contours, with the upper teeth (fixed to the skull) and the lower teeth
-   (moving with the jaw, 0.7 of the lower lip's displacement);
+   contours, with the upper teeth (fixed to the skull, incisal edge 2 mm below
+   the rest mouth line) and the lower teeth (2 mm lower, moving with the jaw:
+   :data:`~lipcal.synth.muscles.JAW_SHARE` of the lower lip's opening);
 4. the head is translated by a smooth random offset of a few pixels and
    Gaussian sensor noise is added; frames are encoded as H.264 with PyAV.
 
@@ -64,7 +65,7 @@ _SRC_CROP_HEIGHT = 150.0
 _SRC_CROP_CENTRE_Y = 115.0
 _GRID_TAPER_MM = 8.0
 _SEAM_MM = 1.0
-_INVERSE_ITERATIONS = 4
+_INVERSE_ITERATIONS = 8
 _LIP_RGB = np.array([186.0, 100.0, 102.0])
 _CAVITY_RGB = np.array([52.0, 14.0, 18.0])
 _TEETH_RGB = np.array([228.0, 224.0, 210.0])
@@ -225,7 +226,11 @@ class _Face:
         ny, nx = GX.shape
         self.grid_basis = {}
         for side in (1, -1):
-            B = self.model.basis(pts, np.full(len(pts), side))[:, :2, :]     # (n, 2, g)
+            # each side's field continues unchanged across the mouth line (there it is only
+            # sampled inside the mouth, which the cavity covers, and by the inversion)
+            at = pts.copy()
+            at[:, 1] = np.minimum(at[:, 1], -1e-3) if side == 1 else np.maximum(at[:, 1], 1e-3)
+            B = self.model.basis(at, np.full(len(pts), side))[:, :2, :]     # (n, 2, g)
             B = B * taper.ravel()[:, None, None]
             self.grid_basis[side] = np.ascontiguousarray(B.reshape(ny * nx * 2, -1), dtype=np.float32)
         self.grid_shape = (ny, nx)
@@ -247,10 +252,11 @@ class _Face:
         xm2, ym2 = self.roi_xmm, self.roi_ymm
         kk = 0.8 * k
         arch = 2.4 * (xm2 / 22.0) ** 2
-        # upper incisal edge 1.2 mm below the rest mouth line, lower edge at 0.7 jaw - 1.2 mm,
-        # both curving away toward the sides (soft over about a pixel)
-        self.upper_teeth = np.clip((1.2 - arch - ym2) * kk + 0.5, 0.0, 1.0).astype(np.float32)
-        self.lower_teeth0 = ((ym2 + 1.2 - arch) * kk + 0.5).astype(np.float32)
+        # upper incisal edge 2 mm below the rest mouth line (fixed to the skull), lower incisal
+        # edge 2 mm below it at rest and lowered with the jaw, both curving away toward the
+        # sides; edges soft over about a pixel
+        self.upper_teeth = np.clip((2.0 - arch - ym2) * kk + 0.5, 0.0, 1.0).astype(np.float32)
+        self.lower_teeth0 = ((ym2 - 2.0 - arch) * kk + 0.5).astype(np.float32)
         depth = np.clip(1.0 - np.abs(xm2) / 30.0, 0.3, 1.0)
         self.cavity_rgb = (_CAVITY_RGB[None, None, :] * (1.3 - 0.5 * depth[..., None])).astype(np.float32)
         self.teeth_delta = (_TEETH_RGB[None, None, :] * self.teeth_col[None, :, None]
@@ -329,8 +335,9 @@ class _Face:
             g = cv2.remap(G, m, None, **kw)
             a, b, cc, e = g[..., 0], g[..., 1], g[..., 2], g[..., 3]
             det = np.maximum(a * e - b * cc, np.float32(0.05))
-            p[..., 0] -= (e * r[..., 0] - b * r[..., 1]) / det
-            p[..., 1] -= (a * r[..., 1] - cc * r[..., 0]) / det
+            # Newton step, at most 3 mm per coordinate (a safeguard where the field bends)
+            p[..., 0] -= np.clip((e * r[..., 0] - b * r[..., 1]) / det, -3.0, 3.0)
+            p[..., 1] -= np.clip((a * r[..., 1] - cc * r[..., 0]) / det, -3.0, 3.0)
         lay = self.layout
         p *= np.float32(lay.px_per_mm)
         p += np.array(lay.origin, np.float32)
@@ -393,7 +400,7 @@ class _Face:
         a = mask.astype(np.float32) * np.float32(1.0 / 255.0)
         sl = (slice(by0, by1), slice(bx0, bx1))
         k = np.float32(0.8 * lay.px_per_mm)
-        lo_t = np.clip(self.lower_teeth0[sl] - np.float32(0.7 * jaw_mm) * k, 0.0, 1.0)
+        lo_t = np.clip(self.lower_teeth0[sl] - np.float32(jaw_mm) * k, 0.0, 1.0)
         teeth = np.clip(self.upper_teeth[sl] + np.float32(0.85) * lo_t, 0.0, 1.0) * self.teeth_col[bx0:bx1][None, :]
         col = self.cavity_rgb[sl] + self.teeth_delta[sl] * teeth[..., None]
         patch = roi[sl]
@@ -516,7 +523,7 @@ def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
 
     def gen():
         for i in range(len(t)):
-            img, _ = face.draw(contr[i], curves[i, 1])
+            img, _ = face.draw(contr[i], contr[i, -1])
             if head[i, 0] != 0.0 or head[i, 1] != 0.0:
                 M = np.array([[1.0, 0.0, head[i, 0]], [0.0, 1.0, head[i, 1]]])
                 img = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
