@@ -76,8 +76,9 @@ def test_linear_muscle_moves_only_its_zone(muscle, grid):
     cos_mu = rel @ (v2 - v1) / (dist * np.linalg.norm(v2 - v1))
     in_zone = (np.arccos(np.clip(cos_mu, -1, 1)) < muscle.zone_angle) & (dist < muscle.r_finish)
     if muscle.side != SIDE_BOTH:
-        # its own side; beyond the mouth corners (|x| > 25 mm) it also reaches 6 mm across the line
-        across = (np.abs(pts[:, 0]) > 25.0) & (np.abs(pts[:, 1]) < 6.0)
+        # its own side; from 8 mm inside the mouth corners (|x| > 17 mm) outward, where the
+        # lips join, it also reaches 6 mm across the mouth line
+        across = (np.abs(pts[:, 0]) > 17.0) & (np.abs(pts[:, 1]) < 6.0)
         in_zone &= (sides == muscle.side) | across
     assert moved.sum() > 20, "the muscle must move a patch of skin"
     assert not np.any(moved & ~in_zone), "a point outside the zone of influence moved"
@@ -157,10 +158,13 @@ def test_region_displacement_monotonic_in_request(model):
 def test_contours_move_with_the_lips(model):
     rest = model.mesh.contours
     shape = model.shape(upper_lip=3.0, lower_lip=8.0, width=2.0)
-    # every interior node of the lower lip moves down, of the upper lip up, more at the middle
+    # every interior node of the lower lip moves down; the upper lip moves up except near
+    # the corners, where the lips are joined and follow the jaw a little; most at the middle
     dl = shape.contours["lower_inner"][1:-1, 1] - rest["lower_inner"][1:-1, 1]
     du = shape.contours["upper_inner"][1:-1, 1] - rest["upper_inner"][1:-1, 1]
-    assert np.all(dl > 0) and np.all(du < 0)
+    inside = np.abs(rest["upper_inner"][1:-1, 0]) < 17.0
+    assert np.all(dl > 0) and np.all(du[inside] < 0)
+    assert np.all(dl - du > 0), "the lips part everywhere between the corners"
     mid = len(dl) // 2
     assert dl[mid] == pytest.approx(dl.max())
     # lips parted: the inner contours no longer touch (an aperture of 11 mm at the middle)
@@ -211,7 +215,7 @@ def test_jaw_carries_the_lower_side(model, grid):
     moved = np.abs(d[:, 1]) > 0
     # only downward, never above the mouth line between the corners, all of the lower lip
     assert np.all(d[:, 1] >= 0) and np.all(d[:, [0, 2]] == 0)
-    assert not np.any(moved & (sides == SIDE_UPPER) & (np.abs(pts[:, 0]) <= 25))
+    assert not np.any(moved & (sides == SIDE_UPPER) & (np.abs(pts[:, 0]) <= 17))
     lip = (np.abs(pts[:, 0]) < 15) & (pts[:, 1] > 0) & (pts[:, 1] < 20)
     np.testing.assert_allclose(d[lip, 1], 5.0)
     # the jaw opening is JAW_SHARE of the lower lip's opening, the muscles do the rest

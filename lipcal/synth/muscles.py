@@ -171,17 +171,19 @@ def _smoothstep(t):
 def _side_gain(p, sides, muscle_side, half_width):
     """How much of a one-sided action reaches each point (1 on its side, 0 on the other).
 
-    Between the corners the lips part, so the sides are separate. Beyond the
-    corners the skin is continuous across the mouth line: there the action is
-    shared half and half on the line, fading back to one-sided over 6 mm
-    above and below it (and over the first 2 mm beyond the corner).
+    The lips part between the corners, so there the sides are separate; at the
+    corners (the modiolus holds them) and beyond, the skin is one across the
+    mouth line. So within 6 mm of the line a one-sided action is shared: half
+    and half at a corner and beyond it, fading to separate sides over the 8 mm
+    inside each corner and 6 mm above and below the line. The lips therefore
+    part in a rounded opening that closes toward the corners.
     """
     if sides is None or muscle_side == SIDE_BOTH:
         return np.ones(len(p))
     sides = np.asarray(sides)
-    beyond = _smoothstep((np.abs(p[:, 0]) - half_width) / 2.0)
-    share = 0.5 * beyond * np.clip(1.0 - np.abs(p[:, 1]) / 6.0, 0.0, 1.0)
-    return np.where(sides == muscle_side, 1.0 - share, np.where(sides == -muscle_side, share, 0.0))
+    joined = 1.0 - _smoothstep((half_width - np.abs(p[:, 0])) / 8.0)
+    share = 0.5 * joined * np.clip(1.0 - np.abs(p[:, 1]) / 6.0, 0.0, 1.0)
+    return np.where(sides == muscle_side, 1.0 - share, np.where(sides == -muscle_side, share, 0.5 * joined))
 
 
 def _linear_unit(p, muscle, sides, half_width=25.0):
