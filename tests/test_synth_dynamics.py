@@ -9,6 +9,7 @@ from lipcal import viscoelastic as ve
 from lipcal.errors import OutOfRangeError, ParameterError, TextError
 from lipcal.profile import Profile, default_profile
 from lipcal.synth import animate
+from lipcal.synth import dynamics as dyn
 from lipcal.synth import visemes as vz
 from lipcal.synth.dynamics import second_order_response
 
@@ -34,8 +35,9 @@ def keep_amplitude():
 
 
 def _cv_opening(anim, region):
-    """The CV opening gestures of a region: target changes at the end of an initial."""
-    ends = {s.initial_end for s in anim.syllables if s.initial_end > s.start}
+    """The labial CV opening gestures of a region: target changes at the end of a b p m f initial."""
+    ends = {s.initial_end for s in anim.syllables
+            if s.initial_end > s.start and vz.initial_class(s.initial) in ("bilabial", "labiodental")}
     return [g for g in anim.gestures
             if g.region == region and g.kind == "opening" and any(abs(g.onset - e) < 1e-9 for e in ends)]
 
@@ -325,9 +327,32 @@ def test_any_utterance_in_range_is_finite_closed_and_scaled(pieces, rate):
     assert anim.aperture.min() >= 0.0
     steps = [g.step for g in _cv_opening(anim, "lower_lip")]
     if steps:
-        assert np.mean(steps) == pytest.approx(anim.regions["lower_lip"].s, rel=1e-9)
+        # The mean labial opening is s(R), unless the scale hit its cap (small labial openings
+        # only): then it is smaller, never larger.
+        s = anim.regions["lower_lip"].s
+        assert np.mean(steps) == pytest.approx(s, rel=1e-9) or np.mean(steps) < s
+    # However small the utterance's labial openings, no target exceeds the cap's bound:
+    # MAX_SCALE_OVER_A times an a-opening (plus overshoot, which is below 100%).
+    a_open = anim.regions["lower_lip"].s * dyn.MAX_SCALE_OVER_A
+    assert anim.lower_lip.max() < 2 * a_open
     for s in anim.syllables:
         if vz.initial_class(s.initial) == "bilabial":
             dur = s.initial_end - s.start
             frames = (anim.t >= s.start + dur / 3) & (anim.t < s.initial_end)
             assert np.all(anim.aperture[frames] < 0.01)
+
+
+@pytest.mark.parametrize("text", ["ji", "song", "bi", "中国科大"])
+def test_small_or_lingual_utterances_are_not_blown_up(text):
+    # Regression: normalising the mean CV step of an utterance whose lip gestures are all small
+    # (ji, song, bi) or lingual (中国科大, where the lips follow the vowels) to s(R) once gave
+    # 50-136 mm lip displacements. The scale is capped at twice the a-opening's, so nothing opens
+    # more than 2 s(R) plus the underdamped overshoot (< 100%): 4 s(R) bounds it with room.
+    anim = animate(text, rate=190)
+    for region in ("upper_lip", "lower_lip"):
+        s = anim.regions[region].s
+        assert getattr(anim, region).max() < 4 * s
+    # 中国科大 has no labial CV gesture: scaled so that rest -> a is s(R); its da opens to about that.
+    if text == "中国科大":
+        s = anim.regions["lower_lip"].s
+        assert anim.lower_lip.max() == pytest.approx(s, rel=0.35)

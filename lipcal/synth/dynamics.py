@@ -18,10 +18,18 @@ displacement ``s(R)``, speed ``v(R)`` and natural frequency ``wn(R)``
 for keep_amplitude). ``upper_lip`` and ``lower_lip`` use their own
 ``(xi, wn(R))``. The vertical targets ``scale * rel + mm``
 (:class:`lipcal.synth.visemes.RegionTargets`) get the per-region ``scale`` for
-which the **mean over the utterance's consonant-vowel opening gestures** of the
-target step (final's target minus the initial's) equals ``s(R)``; an utterance
-without such a gesture (only zero-initial syllables, e.g. 啊, 嗯) is scaled so
-that a step from rest to the open vowel ``a`` would be ``s(R)``. So with a keep_velocity speaker the same text has smaller
+which the **mean over the utterance's labial consonant-vowel opening gestures**
+(b p m f to the vowel: the gestures in which the lips themselves close and open)
+of the target step (final's target minus the initial's) equals ``s(R)``. Lingual
+initials take the vowel's lip shape (coarticulation), so they make no lip gesture
+of their own and do not enter the mean. The scale is capped at
+:data:`MAX_SCALE_OVER_A` times the scale at which a step from rest to the open
+vowel ``a`` is ``s(R)``, so an utterance whose labial gestures are all small
+(e.g. ``bi``) is not blown up to reach ``s(R)``; an utterance without a labial
+CV gesture (e.g. 中国科大, 啊) is scaled so that a step from rest to ``a`` would
+be ``s(R)``. Passages that calibrate a speaker (bilabial-rich, such as the
+sample videos' 八百标兵奔北坡) stay well under the cap, and for them the mean
+labial opening step is exactly ``s(R)``. So with a keep_velocity speaker the same text has smaller
 gestures at 286 than at 117 syllables/min, by eq. 12's ratio, and moves with a
 higher ``wn``; with keep_amplitude the gestures keep their size and ``wn`` (and
 so the speed) grows.
@@ -166,6 +174,10 @@ def _check(name, value, *, positive=True):
     return value
 
 
+MAX_SCALE_OVER_A = 2.0
+"""Cap of the vertical scale, in units of the scale at which rest -> ``a`` is ``s(R)``."""
+
+
 def _vertical_scale(segs, lip, s_target, extra):
     """Scale of the relative targets so that the mean CV opening step is ``s_target``.
 
@@ -173,9 +185,10 @@ def _vertical_scale(segs, lip, s_target, extra):
     """
     rel = np.array([getattr(sg.targets, f"{lip}_rel") for sg in segs])
     mm = np.array([getattr(sg.targets, f"{lip}_mm") for sg in segs]) + extra
+    labial = {vz.viseme_id(c) for c in ("bilabial", "labiodental")}
     cv = [j for j in range(1, len(segs))
           if segs[j].part == "final" and segs[j - 1].part == "initial"
-          and segs[j - 1].syllable == segs[j].syllable]
+          and segs[j - 1].syllable == segs[j].syllable and segs[j - 1].viseme in labial]
     idx = np.array(cv, dtype=int)
     d_rel = rel[idx] - rel[idx - 1] if cv else np.zeros(0)
     d_mm = mm[idx] - mm[idx - 1] if cv else np.zeros(0)
@@ -196,10 +209,11 @@ def _vertical_scale(segs, lip, s_target, extra):
         if np.array_equal(new_opening, opening):
             break
         opening = new_opening
+    scale_a = s_target / getattr(vz.targets(vz.final_features("a")), f"{lip}_rel")
     if scale is None:
-        # No CV opening gesture (only zero-initial syllables, or closed ones): a step from rest
-        # to the open vowel a would be s_target.
-        scale = s_target / getattr(vz.targets(vz.final_features("a")), f"{lip}_rel")
+        # No labial CV opening gesture: a step from rest to the open vowel a would be s_target.
+        scale = scale_a
+    scale = min(scale, MAX_SCALE_OVER_A * scale_a)
     return scale, rel * scale + mm
 
 
