@@ -203,7 +203,7 @@ def test_bad_inputs(model, grid):
         model.contractions([np.nan], [0.0], [0.0], [0.0])
     with pytest.raises(ParameterError, match="one length"):
         model.contractions([0.0, 1.0], [0.0], [0.0], [0.0])
-    with pytest.raises(ParameterError, match="in mm"):
+    with pytest.raises(ParameterError, match="upper_lip reaches 100.0 mm"):
         model.contractions([100.0], [0.0], [0.0], [0.0])
     with pytest.raises(ParameterError):
         model.displace(pts, -np.ones(len(model.groups)))

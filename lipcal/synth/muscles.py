@@ -52,8 +52,8 @@ height), the outer midpoints forward by ``protrusion``. It is a small
 non-negative least-squares problem (``scipy.optimize.nnls``, with a light
 Tikhonov term that picks the least total contraction among equivalent
 solutions). The muscles are not independent enough to match every target
-exactly: the residual is the muscle model's own deviation, below 0.2 mm over
-the range of speech (tests state the bound).
+exactly: the residual is the muscle model's own deviation, below 0.05 mm over
+the range of speech (tests/test_synth_muscles.py states the bound).
 
 Examples
 --------
@@ -478,6 +478,7 @@ class LipShape:
 
 
 # -------------------------------------------------------------------- solve
+_MAX_REGION_MM = 40.0
 _ROW_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 0.5])
 _TIKHONOV = 0.005
 
@@ -595,8 +596,11 @@ class MuscleModel:
             raise ParameterError("upper_lip, lower_lip, width and protrusion must be 1-D arrays of one length")
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise ParameterError("region displacements must be finite numbers (mm)")
-        if np.any(np.abs(np.concatenate(arrays)) > 40.0):
-            raise ParameterError("region displacements must be within +-40 mm; are they in mm?")
+        for name, a in zip(("upper_lip", "lower_lip", "width", "protrusion"), arrays):
+            if a.size and np.abs(a).max() > _MAX_REGION_MM:
+                raise ParameterError(
+                    f"{name} reaches {a[np.argmax(np.abs(a))]:.1f} mm, beyond the +-{_MAX_REGION_MM:g} mm a "
+                    "mouth can move; check the animation's units (mm) or its profile's displacements")
         jaw = JAW_SHARE * np.maximum(arrays[1], 0.0)
         rest = self.targets(*arrays) - jaw[:, None] * self._rows[:, -1][None, :]
         muscles = solve_contractions(self._rows[:, : self._n_muscles], rest)
