@@ -511,11 +511,10 @@ class LipFlow:
         Re-register to the reference appearance every frame (default True).
     head_compensation : bool, optional
         Track rigid skin points and estimate the head's similarity transform (default True).
-    dense : bool or "auto", optional
+    dense : bool, optional
         Predict each frame's lip motion with DIS dense flow on the mouth's crop and
-        refine it with LK (default True); ``"auto"`` only where LK is unsure or the
-        lips move fast (faster, but LK's confident mistakes on the sample videos go
-        uncorrected); False: LK alone (pyramidal).
+        refine it with LK (default True); False: LK alone (pyramidal), faster but it
+        loses the lips when they move tens of px per frame.
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges on the mouth's middle
         column (default True); see :func:`refine_inner_edges`.
@@ -529,11 +528,12 @@ class LipFlow:
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
                  edge_refine=True, dense=True):
         self.win = win
-        self.dense = dense if dense in ("always", "auto") else bool(dense)
+        self.dense = bool(dense)
         self.dis_ = None
         self.edge_refine = bool(edge_refine)
         self.edge_radius = 0.04
         self.edge_gate = 0.011
+        self.dense_margin = 0.3
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -581,10 +581,11 @@ class LipFlow:
             self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
         w = self.mouth_width_
         h_img, w_img = a.shape
-        x0 = int(max(0, helpers[:, 0].min() - 0.3 * w))
-        x1 = int(min(w_img, helpers[:, 0].max() + 0.3 * w + 1))
-        y0 = int(max(0, helpers[:, 1].min() - 0.4 * w))
-        y1 = int(min(h_img, helpers[:, 1].max() + 0.4 * w + 1))
+        mx, my = self.dense_margin * w, (self.dense_margin + 0.1) * w
+        x0 = int(max(0, helpers[:, 0].min() - mx))
+        x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
+        y0 = int(max(0, helpers[:, 1].min() - my))
+        y1 = int(min(h_img, helpers[:, 1].max() + my + 1))
         fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
@@ -662,22 +663,15 @@ class LipFlow:
         cuts = np.cumsum([0] + sizes)
         dense_d = None
         all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
-        ch = None if self.dense is True else self._track(prev_img, gray, all_prev, init=all_init, **kw)
         if self.dense:
-            # Where LK is unsure or the lips move fast (more than a third of its window),
             # DIS on the mouth's crop predicts the motion (it follows tens of px per frame,
-            # where LK's windows lose track) and LK refines it.
-            fast = True
-            if ch is not None:
-                lk = [robust_displacement(ch.points[cuts[k]:cuts[k + 1]] - all_prev[cuts[k]:cuts[k + 1]],
-                                          ch.ok[cuts[k]:cuts[k + 1]]) for k in range(6)]
-                fast = any((not np.all(np.isfinite(d))) or c < 0.6 or np.linalg.norm(d) > self.win_ / 3.0
-                           for d, c in lk)
-            if fast:
-                dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
-                all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
-                ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
-                                 fb_max=self.fb_max)
+            # where LK's windows lose track, e.g. when teeth appear); LK refines it.
+            dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
+            all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
+            ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
+                             fb_max=self.fb_max)
+        else:
+            ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
         chain_pos = np.empty((6, 2))
         chain_conf = np.zeros(6)
         for k in range(6):
