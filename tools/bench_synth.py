@@ -9,6 +9,9 @@ settings (head motion 3 px, noise sd 2.5) on the habitual-rate passage:
   x264 presets ``veryfast`` and ``medium``, without audio.
 
 Goal: at least 10x real time at 30 fps (300 frames/s) for rendering on one core.
+Both wall-clock and CPU-time rates are printed: on a shared machine the wall
+clock includes waiting for the core, the CPU time (``time.process_time``, one
+thread) is what one dedicated core would need.
 Run from the repository root: ``python tools/bench_synth.py [--size 640x480] [--repeat 2]``.
 """
 
@@ -41,26 +44,29 @@ def main(argv=None):
     for _ in render_frames(anim, **kw):          # warm-up: builds the face once per size
         break
     n = anim.n_frames
-    best = np.inf
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        for _frame in render_frames(anim, **kw):
-            pass
-        best = min(best, time.perf_counter() - t0)
-    fps = n / best
-    print(f"{w}x{h}, {n} frames ({anim.duration:.1f} s of video at {anim.fps:g} fps), one core")
-    print(f"render:                 {fps:7.1f} frames/s = {fps / anim.fps:5.1f}x real time")
+
+    def timed(fn):
+        wall = cpu = np.inf
+        for _ in range(args.repeat):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            wall = min(wall, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+        return n / wall, n / cpu
+
+    def line(label, rates, extra=""):
+        (fw, fc) = rates
+        print(f"{label:24s} wall {fw:7.1f} frames/s = {fw / anim.fps:5.1f}x real time | "
+              f"CPU {fc:7.1f} frames/s = {fc / anim.fps:5.1f}x real time{extra}")
+
+    print(f"{w}x{h}, {n} frames ({anim.duration:.1f} s of video at {anim.fps:g} fps), one thread; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    line("render", timed(lambda: [None for _ in render_frames(anim, **kw)]))
     with tempfile.TemporaryDirectory() as d:
-        for preset in ("veryfast", "medium"):
-            best = np.inf
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                render_video(anim, Path(d) / "bench.mp4", crf=23, preset=preset, threads=1, **kw)
-                best = min(best, time.perf_counter() - t0)
-            fps = n / best
-            size_kb = (Path(d) / "bench.mp4").stat().st_size / 1024
-            print(f"render+encode {preset:8s}: {fps:7.1f} frames/s = {fps / anim.fps:5.1f}x real time "
-                  f"({size_kb:.0f} KiB)")
+        out = Path(d) / "bench.mp4"
+        for preset in ("ultrafast", "veryfast", "medium"):
+            rates = timed(lambda: render_video(anim, out, crf=23, preset=preset, threads=1, **kw))
+            line(f"render+encode {preset}", rates, f" ({out.stat().st_size / 1024:.0f} KiB)")
     return 0
 
 

@@ -66,6 +66,7 @@ _SRC_CROP_CENTRE_Y = 115.0
 _GRID_TAPER_MM = 8.0
 _SEAM_MM = 1.0
 _INVERSE_ITERATIONS = 8
+_INVERSE_TOL_MM = 0.03
 _LIP_RGB = np.array([186.0, 100.0, 102.0])
 _CAVITY_RGB = np.array([52.0, 14.0, 18.0])
 _TEETH_RGB = np.array([228.0, 224.0, 210.0])
@@ -225,6 +226,7 @@ class _Face:
         pts = np.column_stack([GX.ravel(), GY.ravel()])
         ny, nx = GX.shape
         self.grid_basis = {}
+        self.grid_jacobian = {}
         for side in (1, -1):
             # each side's field continues unchanged across the mouth line (there it is only
             # sampled inside the mouth, which the cavity covers, and by the inversion)
@@ -233,6 +235,12 @@ class _Face:
             B = self.model.basis(at, np.full(len(pts), side))[:, :2, :]     # (n, 2, g)
             B = B * taper.ravel()[:, None, None]
             self.grid_basis[side] = np.ascontiguousarray(B.reshape(ny * nx * 2, -1), dtype=np.float32)
+            # the field is linear in the contractions, and so is its Jacobian (finite differences)
+            Bg = B.reshape(ny, nx, 2, -1)
+            J = np.empty((ny, nx, 4, Bg.shape[-1]))
+            J[:, :, 0], J[:, :, 1] = np.gradient(Bg[:, :, 0], h_grid, axis=(1, 0))
+            J[:, :, 2], J[:, :, 3] = np.gradient(Bg[:, :, 1], h_grid, axis=(1, 0))
+            self.grid_jacobian[side] = np.ascontiguousarray(J.reshape(ny * nx * 4, -1), dtype=np.float32)
         self.grid_shape = (ny, nx)
         self.canvas = self.base.copy()
         self.grid_x = gx.astype(np.float64)
@@ -310,7 +318,7 @@ class _Face:
 
         Newton's method on the bilinearly interpolated grid field, starting from
         ``q - d(q)``, with the Jacobian from the field's finite differences; it
-        stops when every residual is below 0.005 mm (at most
+        stops when every residual is below 0.03 mm (at most
         ``_INVERSE_ITERATIONS`` steps).
         """
         import cv2
@@ -318,10 +326,7 @@ class _Face:
         ny, nx = self.grid_shape
         D = (self.grid_basis[side] @ c.astype(np.float32)).reshape(ny, nx, 2)   # mm
         inv_h = np.float32(1.0 / self.grid_h)
-        G = np.empty((ny, nx, 4), np.float32)
-        G[..., 0], G[..., 1] = np.gradient(D[..., 0], axis=(1, 0))
-        G[..., 2], G[..., 3] = np.gradient(D[..., 1], axis=(1, 0))
-        G *= inv_h
+        G = (self.grid_jacobian[side] @ c.astype(np.float32)).reshape(ny, nx, 4)
         G[..., 0] += 1.0
         G[..., 3] += 1.0
         q = self.grid_q[rows]
@@ -330,7 +335,7 @@ class _Face:
         for _ in range(_INVERSE_ITERATIONS):
             m = (p - self.grid_index_origin) * inv_h
             r = p + cv2.remap(D, m, None, **kw) - q
-            if float(np.abs(r).max()) < 0.005:
+            if float(np.abs(r).max()) < _INVERSE_TOL_MM:
                 break
             g = cv2.remap(G, m, None, **kw)
             a, b, cc, e = g[..., 0], g[..., 1], g[..., 2], g[..., 3]
