@@ -534,6 +534,7 @@ class LipFlow:
         self.edge_radius = 0.04
         self.edge_gate = 0.011
         self.dense_margin = 0.3
+        self.dense_finest_scale = None
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -579,6 +580,8 @@ class LipFlow:
 
         if self.dis_ is None:
             self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+            if self.dense_finest_scale is not None:
+                self.dis_.setFinestScale(int(self.dense_finest_scale))
         w = self.mouth_width_
         h_img, w_img = a.shape
         mx, my = self.dense_margin * w, (self.dense_margin + 0.1) * w
