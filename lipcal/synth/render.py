@@ -313,43 +313,54 @@ class _Face:
         return np.clip(out, 0, 255).astype(np.uint8)
 
     # ---------------------------------------------------------- per frame
-    def _inverse_source(self, c, side, rows):
+    def _inverse_source(self, c, side, rows, warm=None):
         """Source px for the output grid nodes of ``rows``: the rest point p with p + d(p) = q.
 
-        Newton's method on the bilinearly interpolated grid field, starting from
-        ``q - d(q)``, with the Jacobian from the field's finite differences; it
-        stops when every residual is below 0.03 mm (at most
-        ``_INVERSE_ITERATIONS`` steps).
+        Newton's method on the bilinearly interpolated grid field, with the
+        Jacobian from the field's finite differences, starting from the last
+        frame's solution (``warm``, a dict kept by the caller; frames change
+        little) or from ``q - d(q)``; it stops when every residual is below
+        0.03 mm (at most ``_INVERSE_ITERATIONS`` steps).
         """
         import cv2
 
         ny, nx = self.grid_shape
         D = (self.grid_basis[side] @ c.astype(np.float32)).reshape(ny, nx, 2)   # mm
         inv_h = np.float32(1.0 / self.grid_h)
-        G = (self.grid_jacobian[side] @ c.astype(np.float32)).reshape(ny, nx, 4)
-        G[..., 0] += 1.0
-        G[..., 3] += 1.0
         q = self.grid_q[rows]
-        p = q - D[rows]
+        if warm is not None and side in warm:
+            p = warm[side][rows].copy()
+        else:
+            p = q - D[rows]
+        G = None
         kw = dict(interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         for _ in range(_INVERSE_ITERATIONS):
             m = (p - self.grid_index_origin) * inv_h
             r = p + cv2.remap(D, m, None, **kw) - q
             if float(np.abs(r).max()) < _INVERSE_TOL_MM:
                 break
+            if G is None:
+                G = (self.grid_jacobian[side] @ c.astype(np.float32)).reshape(ny, nx, 4)
+                G[..., 0] += 1.0
+                G[..., 3] += 1.0
             g = cv2.remap(G, m, None, **kw)
             a, b, cc, e = g[..., 0], g[..., 1], g[..., 2], g[..., 3]
             det = np.maximum(a * e - b * cc, np.float32(0.05))
             # Newton step, at most 3 mm per coordinate (a safeguard where the field bends)
             p[..., 0] -= np.clip((e * r[..., 0] - b * r[..., 1]) / det, -3.0, 3.0)
             p[..., 1] -= np.clip((a * r[..., 1] - cc * r[..., 0]) / det, -3.0, 3.0)
+        if warm is not None:
+            if side not in warm:
+                warm[side] = self.grid_q - D
+            warm[side][rows] = p
         lay = self.layout
-        p *= np.float32(lay.px_per_mm)
-        p += np.array(lay.origin, np.float32)
-        return p
+        return p * np.float32(lay.px_per_mm) + np.array(lay.origin, np.float32)
 
-    def draw(self, c, jaw_mm):
-        """The face (h, w, 3) for contraction vector ``c``; returns (image, contours mm)."""
+    def draw(self, c, jaw_mm, warm=None):
+        """The face (h, w, 3) for contraction vector ``c``; returns (image, contours mm).
+
+        ``warm`` (a dict, one per video) carries the warp's inversion from frame to frame.
+        """
         import cv2
 
         contours = self.model.deform_contours(c)
@@ -363,8 +374,8 @@ class _Face:
         ny = len(gy)
         r_up = min(ny, int(np.searchsorted(gy, slit.max() + 0.5 * _SEAM_MM)) + 1)
         r_lo = max(0, int(np.searchsorted(gy, slit.min() - 0.5 * _SEAM_MM)) - 1)
-        up = self._inverse_source(c, 1, slice(0, r_up))
-        lo = self._inverse_source(c, -1, slice(r_lo, ny))
+        up = self._inverse_source(c, 1, slice(0, r_up), warm)
+        lo = self._inverse_source(c, -1, slice(r_lo, ny), warm)
         src = np.empty(self.grid_q.shape, np.float32)
         src[:r_lo] = up[:r_lo]
         src[r_up:] = lo[r_up - r_lo:]
@@ -527,8 +538,9 @@ def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
     points = face.layout.to_px(ctrl) + head[:, None, :]
 
     def gen():
+        warm = {}
         for i in range(len(t)):
-            img, _ = face.draw(contr[i], contr[i, -1])
+            img, _ = face.draw(contr[i], contr[i, -1], warm)
             if head[i, 0] != 0.0 or head[i, 1] != 0.0:
                 M = np.array([[1.0, 0.0, head[i, 0]], [0.0, 1.0, head[i, 1]]])
                 img = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
