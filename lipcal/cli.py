@@ -508,6 +508,7 @@ def _add_synth(sub):
     p.add_argument("--arkit", metavar="A.csv", help="ARKit-52 blendshape CSV (Live Link Face layout)")
     p.add_argument("--cues", metavar="C.json", help="Rhubarb-style mouth cues JSON")
     p.add_argument("--gif", metavar="OUT.gif", help="also write an animated GIF (320 px wide, 15 fps)")
+    p.add_argument("--png", metavar="DIR", help="also write every frame as DIR/frame_NNNNN.png")
     p.add_argument("--audio", action="store_true", help="add Mandarin speech from espeak-ng to the video")
     p.add_argument("--size", type=_size_arg, default=(640, 480), metavar="WxH", help="video size (default 640x480)")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
@@ -523,9 +524,9 @@ def _run_synth(args):
 
     from .synth import animate
 
-    outputs = [a for a in (args.output, args.curves, args.arkit, args.cues, args.gif) if a]
+    outputs = [a for a in (args.output, args.curves, args.arkit, args.cues, args.gif, args.png) if a]
     if not outputs:
-        raise ParameterError("nothing to write: give -o OUT.mp4 and/or --curves, --arkit, --cues, --gif")
+        raise ParameterError("nothing to write: give -o OUT.mp4 and/or --curves, --arkit, --cues, --gif, --png")
     if args.audio and not args.output:
         raise ParameterError("--audio needs a video: give -o OUT.mp4")
     profile = _load_profile_arg(args.profile)
@@ -551,6 +552,24 @@ def _run_synth(args):
             write_gif(render_frames(anim, size=args.size, head_motion_px=args.head_motion, noise_sd=args.noise,
                                     seed=args.seed), args.gif, fps=args.fps / 2, every=2)
             written.append(args.gif)
+        if args.png:
+            import shutil
+            import tempfile
+
+            from .synth.render import render_frames, write_png_frames
+
+            png_dir = Path(args.png)
+            if not png_dir.parent.is_dir():
+                raise ParameterError(f"cannot write PNG frames: folder {png_dir.parent} does not exist")
+            staging = Path(tempfile.mkdtemp(prefix=f".{png_dir.name}.", dir=png_dir.parent))
+            try:       # frames go to a folder beside and move in only when all are written
+                write_png_frames(render_frames(anim, size=args.size, head_motion_px=args.head_motion,
+                                               noise_sd=args.noise, seed=args.seed), staging)
+                png_dir.mkdir(exist_ok=True)
+                for f in sorted(staging.iterdir()):
+                    os.replace(f, png_dir / f.name)
+            finally:
+                shutil.rmtree(staging, ignore_errors=True)
         from .synth import export
 
         for path, writer in ((args.curves, export.write_curves_csv), (args.arkit, export.write_arkit_csv),

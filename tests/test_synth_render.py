@@ -251,3 +251,15 @@ def test_cli_synth_interrupted_leaves_nothing(tmp_path, monkeypatch):
                    "--curves", str(tmp_path / "c.csv"), "--cues", str(tmp_path / "c.json")])
     assert rc == 130
     assert list(tmp_path.iterdir()) == []
+
+
+def test_write_png_frames(tmp_path, anim):
+    from lipcal.synth.render import write_png_frames
+
+    n = write_png_frames(render_frames(anim, size=SIZE), tmp_path, every=10)
+    assert n == 3
+    img = cv2.imread(str(tmp_path / "frame_00010.png"))[:, :, ::-1]
+    ref = list(render_frames(anim, size=SIZE))[10].image
+    np.testing.assert_array_equal(img, ref)                     # PNG is lossless
+    with pytest.raises(ParameterError, match="does not exist"):
+        write_png_frames([], tmp_path / "nope")

@@ -56,7 +56,7 @@ from .animation import Animation
 from .muscles import POINT_NAMES, FaceGeometry, MuscleModel
 
 __all__ = ["POINT_NAMES", "RenderResult", "Frame", "render_frames", "render_video", "face_layout",
-           "head_motion", "demo_animation", "write_gif"]
+           "head_motion", "demo_animation", "write_gif", "write_png_frames"]
 
 # The astronaut photograph: her mouth centre and corner-to-corner width (source px)
 _SRC_MOUTH = (224.5, 145.0)
@@ -747,6 +747,41 @@ def write_gif(frames, path, *, fps=15.0, every=2, width=320):
         except FileNotFoundError:
             pass
         raise
+
+
+def write_png_frames(frames, folder, *, every=1, prefix="frame"):
+    """Write frames (an iterable of :class:`Frame`) as ``<prefix>_<index>.png`` files, each atomically.
+
+    Returns the number of files written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> write_png_frames(render_frames(demo_animation(0.1), size=(160, 120)), d)
+    3
+    >>> sorted(p.name for p in d.iterdir())
+    ['frame_00000.png', 'frame_00001.png', 'frame_00002.png']
+    """
+    import cv2
+
+    from ..profile import atomic_write_bytes
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ParameterError(f"cannot write PNG frames: folder {folder} does not exist")
+    if not isinstance(every, int) or every < 1:
+        raise ParameterError(f"every must be an integer >= 1, got {every!r}")
+    n = 0
+    for fr in frames:
+        if fr.index % every:
+            continue
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(fr.image[:, :, ::-1]))
+        if not ok:
+            raise VideoError(f"cannot encode frame {fr.index} as PNG")
+        atomic_write_bytes(folder / f"{prefix}_{fr.index:05d}.png", buf.tobytes())
+        n += 1
+    return n
 
 
 def demo_animation(duration=1.0, *, fps=30.0, rate=190.0):
