@@ -351,13 +351,25 @@ def _segment_lips(bgr, face, roi):
             if off > 0.15 or bh > 1.2 * bw:
                 continue
             comp = labels == k
-            kk = max(3, int(round(bh * 0.5)) | 1)
-            closed = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_CLOSE,
-                                      cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk)))
-            contours, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            contour = max(contours, key=cv2.contourArea)
+            # An open mouth splits the lips into two blobs with the dark opening between:
+            # join the blobs above or below this one that share its columns.
+            partners = [j for j in range(1, n) if j != k and stats[j][4] >= 0.2 * area
+                        and min(x + bw, stats[j][0] + stats[j][2]) - max(x, stats[j][0])
+                        >= 0.5 * min(bw, stats[j][2])
+                        and max(stats[j][1] - (y + bh), y - (stats[j][1] + stats[j][3])) < 0.35 * bw]
             filled = np.zeros((ph, pw), np.uint8)
-            cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
+            if partners:
+                comp = comp | np.isin(labels, partners)
+                ys, xs = np.nonzero(comp)
+                hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
+                cv2.drawContours(filled, [hull], -1, 1, thickness=-1)
+            else:
+                kk = max(3, int(round(bh * 0.5)) | 1)
+                closed = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_CLOSE,
+                                          cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk)))
+                contours, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                contour = max(contours, key=cv2.contourArea)
+                cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
             filled = filled.astype(bool) | comp
             ring = cv2.dilate(filled.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) & ~filled
             if ring.sum() < 8:
@@ -372,9 +384,11 @@ def _segment_lips(bgr, face, roi):
     if best is None:
         return None
     score, filled, comp = best
-    lip_gray = gray[comp]
-    inside = filled & ~comp
-    opening = inside & (gray < np.median(lip_gray))
+    # The opening between the lips: inside the mouth and much darker than the lips (the
+    # oral cavity, whose pseudo-hue is often as high as the lips') or much brighter
+    # (teeth), or not lip-coloured and darker than the lips.
+    med = float(np.median(gray[comp]))
+    opening = filled & ((gray < 0.6 * med) | (gray > min(250.0, 1.6 * med)) | (~comp & (gray < med)))
     return filled, opening, gray, score
 
 

@@ -171,6 +171,36 @@ def _plausible(points, rest_width):
     return 0.5 * rest_width <= width <= 1.8 * rest_width
 
 
+# Pseudo-hue contrast (lips minus skin) below which a video is treated as having no
+# usable lip colour (grey-scale, or lips the colour of the skin): the check is skipped.
+_MIN_CONTRAST = 0.01
+
+
+def _lip_contrast(bgr, p):
+    """Mean pseudo-hue R/(R+G) on the two lips' bodies minus on the skin above and below."""
+    img = np.asarray(bgr)
+    h, w = img.shape[:2]
+    width = float(np.linalg.norm(p[1] - p[0]))
+    xm = 0.5 * (p[2, 0] + p[5, 0])
+    hw = max(1, int(round(0.08 * width)))
+    d = max(2.0, 0.1 * width)
+
+    def mean_hue(yc, half):
+        y0, y1 = int(round(yc - half)), int(round(yc + half)) + 1
+        x0, x1 = int(round(xm)) - hw, int(round(xm)) + hw + 1
+        y0, y1, x0, x1 = max(0, y0), min(h, y1), max(0, x0), min(w, x1)
+        if y1 <= y0 or x1 <= x0:
+            return np.nan
+        patch = img[y0:y1, x0:x1].astype(np.float64)
+        return float(np.mean(patch[..., 2] / (patch[..., 2] + patch[..., 1] + 1.0)))
+
+    upper = mean_hue(0.5 * (p[2, 1] + p[3, 1]), max(0.5, 0.25 * (p[3, 1] - p[2, 1])))
+    lower = mean_hue(0.5 * (p[4, 1] + p[5, 1]), max(0.5, 0.25 * (p[5, 1] - p[4, 1])))
+    skin = np.nanmean([mean_hue(p[2, 1] - d, 1.0), mean_hue(p[5, 1] + d, 1.0)])
+    value = np.nanmean([upper, lower]) - skin
+    return float(value) if np.isfinite(value) else 0.0
+
+
 def _find_start(frames, search_frames, path):
     """Find the lips in the first frames; returns (index, frame, points, buffered frames)."""
     searched, last = [], None
@@ -208,11 +238,14 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame (total is an estimate).
     search_frames : int, optional
-        How many frames to search for a face at the start (default 30).
+        How many frames to search for a face at the start (default 30). Frames before
+        the one where the lips were found get that frame's points with confidence 0.
     smooth : bool, optional
         RTS-smooth the points (default True).
     redetect : bool, optional
-        Search the lips again after ``lost_frames`` frames of low confidence (default True).
+        After ``lost_frames`` frames of low confidence the track is lost: every frame is
+        flagged (confidence below :data:`MIN_CONF`) and the lips are searched again every
+        third frame until found (default True).
     flow : LipFlow, optional
         A configured (unstarted) tracker; default ``LipFlow()``.
 
@@ -267,7 +300,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
 
     eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     base_head = eye.copy()      # reference face -> face of the tracker's current start frame
-    low_run = 0
+    low_run, lost, wait = 0, False, 0
+    redetect_every = 3   # frames between attempts to find the lips again while lost
     rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
     k = 0
 
@@ -290,6 +324,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         if not started:
             tracker.start(fr.image, start_points)
             started = True
+            ref_contrast = _lip_contrast(fr.bgr(), start_points)
             raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
         else:
             step = tracker.update(fr.image)
@@ -297,20 +332,36 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             c = step.conf.copy()
             if not _plausible(step.points, rest_width):
                 c[:] = np.minimum(c, 0.05)
-            raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
+            if ref_contrast > _MIN_CONTRAST:
+                # The lips must still look like lips: redder than the skin above and below
+                # them. A hand or a microphone in front of the mouth fails this check.
+                ratio = _lip_contrast(fr.bgr(), step.points) / ref_contrast
+                c = c * float(np.clip(ratio / 0.5, 0.0, 1.0))
             low_run = low_run + 1 if float(np.median(c)) < MIN_CONF else 0
-            if redetect and low_run >= lost_frames:
+            if low_run >= lost_frames:
+                lost = True
+            if lost:
+                # Lost: the flow may have followed whatever covered the mouth, so nothing it
+                # says is trusted (flagged) until the lips are found again.
+                c = np.minimum(c, 0.5 * MIN_CONF)
+            raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
+            if redetect and lost and wait <= 0:
                 try:
                     det = find_lips(fr.bgr())
                 except NoFaceFoundError:
                     det = None
-                    low_run = -7  # try again in ten frames
+                if det is not None and ref_contrast > _MIN_CONTRAST \
+                        and _lip_contrast(fr.bgr(), det.points) < 0.5 * ref_contrast:
+                    det = None  # "lips" that are not as red as the speaker's were: not the lips
                 if det is not None:
                     base_head = H
                     tracker.start(fr.image, det.points)
                     raw[k] = det.points
                     conf[k] = np.full(6, 0.5 * det.score + 0.25)
-                    low_run = 0
+                    low_run, lost = 0, False
+                else:
+                    wait = redetect_every
+            wait -= 1
         k += 1
         if progress is not None:
             progress(k, total)
