@@ -1,0 +1,1042 @@
+r"""Lip gestures, and their displacement ``s`` and speed ``v`` as the model defines them.
+
+A lip region moves as the damped second-order system of the paper (eqs. 4-5)
+driven by a piecewise-constant target ``u(t)``:
+
+.. math:: \ddot x + 2\xi\omega_n\dot x + \omega_n^2 x = \omega_n^2 u(t).
+
+Between two target changes the motion is the free response about the new
+target, from whatever position and velocity the lip had (MODEL.md eq. 5
+generalised to a non-zero initial state):
+
+.. math:: x(t) = x_f + e^{-\xi\omega_n\tau}(A\cos\omega_d\tau + B\sin\omega_d\tau),
+          \quad \tau = t - t_k,\ \omega_d = \omega_n\sqrt{1-\xi^2}.
+
+A **gesture** is one target change: opening when the target rises (positive =
+opening, the sign convention of :class:`lipcal.synth.animation.Animation`),
+closing when it falls. Its displacement is the model's ``s``: the **final value
+minus the starting level** (the target after the change minus the one before),
+not the peak the data reach, which overshoots by up to 40% when the lip settles
+and falls short when fast speech cuts the gesture off (MODEL.md, "s is the final
+value"). Its speed is the model's ``v = s / (T/4)`` (eq. 7), with
+``T = 2 pi / omega_d`` of the fitted response.
+
+How :func:`fit_gestures` finds them
+-----------------------------------
+1. The series is split into runs at gaps of missing frames (NaN, e.g. low
+   tracking confidence) longer than ``max_gap_s``; shorter gaps are bridged by the
+   model (their frames simply carry no residual).
+2. Candidate target changes come from the turning points of the lightly
+   smoothed series (alternating minima and maxima that differ by at least
+   ``min_amplitude_mm / 2``): a change precedes each movement from one turning
+   point to the next.
+3. The whole run is fitted at once by least squares
+   (:func:`scipy.optimize.least_squares`): the exact piecewise response with
+   the initial state, every change time and target, and one ``(wn, xi)`` for
+   the run. Continuity of position and velocity across changes is built in, so
+   a gesture cut off after two or three frames still has a final value: the
+   target that the curvature of those frames points to. Changes whose step
+   comes out below ``min_amplitude_mm / 4`` (overshoot ringing taken for a
+   movement) are dropped and the run refitted.
+4. Each gesture whose window (change to next change) holds at least
+   ``local_min_frames`` frames is refitted alone with the five parameters
+   ``x_f, A, B, wn, xi`` of the formula above: its own ``wn`` and ``xi``
+   (``dynamics="local"``). Shorter ones keep the run's
+   (``dynamics="shared"``): three or four frames cannot determine five numbers.
+5. Frames where the lips touch (``contact``) are censored, not fitted: the
+   visible lip stops at contact while the dynamics press on, so there the model
+   may lie below the observation but not above it.
+
+Rejected gestures (kept with their reasons in :attr:`GestureFit.rejected`):
+``"too small"`` (``|s| < min_amplitude_mm``; default 0.5 mm, about 1.4 px at
+a typical 0.36 mm/px, the size of tracking noise), ``"too short"`` (fewer
+than ``min_frames`` observed frames between the change and the next one),
+``"poor fit"`` (the gesture's residual is over four times the run's and over
+0.1 mm), ``"undetermined"`` (the standard error of ``s`` from the fit's
+covariance is over 25% of ``s``: the frames do not fix the step).
+
+Pixels to millimetres
+---------------------
+Give ``mm_per_px``, or the mouth width at rest in pixels and an assumed real
+mouth width. The default :data:`DEFAULT_MOUTH_WIDTH_MM` = 52 mm is the adult
+mean cheilion-cheilion distance: Farkas (1994, *Anthropometry of the Head and
+Face*, 2nd ed.) gives 54.5 mm for men and 50.2 mm for women (North American
+adults); a Korean adult sample gives 55.9 and 52.0 mm (J. Korean Assoc. Oral
+Maxillofac. Surg. 2019, doi:10.1186/s40902-019-0191-7). The spread between
+people is 3-4 mm (sd), so an assumed width carries about 7% scale error, which
+goes straight into ``s`` and ``v``: give ``mm_per_px`` (a ruler in the frame)
+when you can.
+
+Examples
+--------
+>>> import numpy as np
+>>> from lipcal import viscoelastic as ve
+>>> from lipcal.gestures import fit_gestures
+>>> t = np.arange(0, 2.0, 1 / 60)
+>>> x = (6.0 * ve.step_response(t - 0.3, xi=0.35, wn=30.0)      # open by 6 mm at 0.3 s
+...      - 6.0 * ve.step_response(t - 1.1, xi=0.35, wn=30.0))   # close again at 1.1 s
+>>> fit = fit_gestures(t, x, region="lower_lip")
+>>> [(g.kind, round(g.onset, 3), round(g.s, 3)) for g in fit.gestures]
+[('opening', 0.3, 6.0), ('closing', 1.1, -6.0)]
+>>> g = fit.gestures[0]
+>>> round(g.wn, 2), round(g.xi, 3), round(g.v, 1)    # v = s / (T/4)
+(30.0, 0.35, 107.3)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import NotEnoughDataError, ParameterError
+
+__all__ = [
+    "DEFAULT_MOUTH_WIDTH_MM",
+    "Scale",
+    "pixel_scale",
+    "px_to_mm",
+    "rest_width_px",
+    "Gesture",
+    "RejectedGesture",
+    "GestureFit",
+    "fit_gestures",
+    "find_gestures",
+    "assign_utterances",
+]
+
+DEFAULT_MOUTH_WIDTH_MM = 52.0
+"""Assumed adult mouth width at rest (mm, cheilion-cheilion), see the module."""
+
+_XI_BOUNDS = (0.02, 0.98)
+_WN_BOUNDS = (3.0, 400.0)  # rad/s: from a 2 s to a 16 ms period
+_N_STARTS = 4  # local fits from this many starts of distinct (wn, xi)
+_SHORT_NFEV = 400  # evaluations of each start's run
+_MAX_REL_SD = 0.25  # a step known no better than this (relative standard error) is "undetermined"
+_PRIOR_NOISE_MM = 0.05  # scale of the weak prior on step sizes (see _RunProblem.ridge)
+
+
+# ------------------------------------------------------------------ scale
+@dataclass(frozen=True)
+class Scale:
+    """Millimetres per pixel and where the number came from.
+
+    Attributes
+    ----------
+    mm_per_px : float
+    source : str
+        ``"given"`` or ``"mouth width"`` (from ``rest_width_px`` and ``mouth_width_mm``).
+    mouth_width_mm, rest_width_px : float or None
+        The assumed real and the measured pixel mouth width (``"mouth width"`` only).
+    """
+
+    mm_per_px: float
+    source: str
+    mouth_width_mm: float | None = None
+    rest_width_px: float | None = None
+
+    def to_dict(self):
+        return {"mm_per_px": self.mm_per_px, "source": self.source,
+                "mouth_width_mm": self.mouth_width_mm, "rest_width_px": self.rest_width_px}
+
+
+def _positive_number(name, value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+def pixel_scale(*, mm_per_px=None, rest_width_px=None, mouth_width_mm=None):
+    """The millimetres per pixel of a video, given or from the mouth width.
+
+    Parameters
+    ----------
+    mm_per_px : float, optional
+        Known scale (e.g. from a ruler in the frame). Takes precedence.
+    rest_width_px : float, optional
+        Mouth width at rest measured in the video (px), see :func:`rest_width_px`.
+    mouth_width_mm : float, optional
+        Real mouth width at rest (mm); default :data:`DEFAULT_MOUTH_WIDTH_MM`.
+
+    Returns
+    -------
+    Scale
+
+    Examples
+    --------
+    >>> pixel_scale(mm_per_px=0.25).mm_per_px
+    0.25
+    >>> s = pixel_scale(rest_width_px=130.0)
+    >>> round(s.mm_per_px, 4), s.source, s.mouth_width_mm
+    (0.4, 'mouth width', 52.0)
+    """
+    if mm_per_px is not None:
+        if mouth_width_mm is not None:
+            raise ParameterError("give either mm_per_px or mouth_width_mm, not both")
+        return Scale(mm_per_px=_positive_number("mm_per_px", mm_per_px), source="given")
+    if rest_width_px is None:
+        raise ParameterError("give mm_per_px, or the rest mouth width in pixels (with mouth_width_mm, "
+                             f"default {DEFAULT_MOUTH_WIDTH_MM:g} mm)")
+    w_px = _positive_number("rest_width_px", rest_width_px)
+    w_mm = DEFAULT_MOUTH_WIDTH_MM if mouth_width_mm is None else _positive_number("mouth_width_mm",
+                                                                                  mouth_width_mm)
+    if not 20.0 <= w_mm <= 90.0:
+        raise ParameterError(f"mouth_width_mm {w_mm:g} is not an adult mouth width (20-90 mm); check the unit")
+    return Scale(mm_per_px=w_mm / w_px, source="mouth width", mouth_width_mm=w_mm, rest_width_px=w_px)
+
+
+def px_to_mm(values_px, scale):
+    """Convert pixel displacements to millimetres with a :class:`Scale` (NaN stays NaN).
+
+    Examples
+    --------
+    >>> px_to_mm([0.0, 10.0, float("nan")], pixel_scale(mm_per_px=0.5)).tolist()
+    [0.0, 5.0, nan]
+    """
+    if not isinstance(scale, Scale):
+        raise ParameterError(f"scale must be a lipcal.gestures.Scale (see pixel_scale), got {type(scale).__name__}")
+    return np.asarray(values_px, dtype=float) * scale.mm_per_px
+
+
+def rest_width_px(width_px, aperture_px):
+    """Mouth width at rest (px): the median width over the most closed fifth of the frames.
+
+    Parameters
+    ----------
+    width_px : array_like, shape (n,)
+        Corner-to-corner mouth width per frame (px); NaN where unknown.
+    aperture_px : array_like, shape (n,)
+        Lip opening per frame (any offset; px); NaN where unknown.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> w = np.r_[np.full(20, 130.0), np.full(80, 120.0)]      # narrower while open
+    >>> a = np.r_[np.zeros(20), np.full(80, 15.0)]
+    >>> rest_width_px(w, a)
+    130.0
+    """
+    w = np.asarray(width_px, dtype=float)
+    a = np.asarray(aperture_px, dtype=float)
+    if w.shape != a.shape or w.ndim != 1:
+        raise ParameterError(f"width_px and aperture_px must be 1-D of one length, got {w.shape} and {a.shape}")
+    ok = np.isfinite(w) & np.isfinite(a)
+    if ok.sum() < 5:
+        raise NotEnoughDataError(f"{int(ok.sum())} frames with a known width and aperture; at least 5 are needed",
+                                 found=int(ok.sum()), needed=5)
+    closed = a[ok] <= np.quantile(a[ok], 0.2)
+    return float(np.median(w[ok][closed]))
+
+
+# ---------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Gesture:
+    """One opening or closing gesture of one lip region.
+
+    Attributes
+    ----------
+    region : str
+    kind : str
+        ``"opening"`` (the target rises) or ``"closing"``.
+    onset : float
+        Fitted time of the target change (s).
+    peak : float
+        Time of the fitted response's extremum before the next change (s).
+    offset : float
+        Time of the next change, or the end of the observed run (s).
+    s : float
+        Final value minus starting level (mm), signed: > 0 opening, < 0 closing.
+    v : float
+        ``s / (T/4)`` (mm/s, eq. 7), signed like ``s``.
+    wn, xi : float
+        Natural frequency (rad/s) and damping ratio of the response.
+    rmse : float
+        Root-mean-square residual of the gesture's frames (mm).
+    n_frames : int
+        Observed (finite) frames between onset and offset.
+    utterance : int
+        Index of the utterance it belongs to (-1: none; see :func:`assign_utterances`).
+    start_level, final : float
+        Target before and after the change (mm); ``s = final - start_level``.
+    dynamics : str
+        ``"local"`` (``wn``, ``xi`` fitted to this gesture alone) or ``"shared"`` (the run's).
+    cut_off : bool
+        True when the next change came before the response first reached its
+        final value (the exact rise time ``(pi - arccos xi) / wd``).
+    s_sd : float
+        Standard error of ``s`` from the fit's covariance (mm).
+    """
+
+    region: str
+    kind: str
+    onset: float
+    peak: float
+    offset: float
+    s: float
+    v: float
+    wn: float
+    xi: float
+    rmse: float
+    n_frames: int
+    utterance: int = -1
+    start_level: float = 0.0
+    final: float = 0.0
+    dynamics: str = "shared"
+    cut_off: bool = False
+    s_sd: float = 0.0
+
+    def to_dict(self):
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class RejectedGesture:
+    """A candidate gesture that was not kept, and why.
+
+    ``reason`` is ``"too small"``, ``"too short"``, ``"poor fit"`` or ``"undetermined"``
+    (see :mod:`lipcal.gestures`).
+    """
+
+    region: str
+    kind: str
+    onset: float
+    offset: float
+    s: float
+    n_frames: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class GestureFit:
+    """What :func:`fit_gestures` found in one region's series.
+
+    Attributes
+    ----------
+    region : str
+    gestures : tuple of Gesture
+        The accepted gestures, in time order.
+    rejected : tuple of RejectedGesture
+    wn, xi : ndarray
+        The shared ``(wn, xi)`` of each run.
+    wn_sd, xi_sd : ndarray
+        Their standard errors (0 where held fixed; large where the frames cannot
+        tell them apart, see :func:`fit_gestures`).
+    runs : tuple of (float, float)
+        Start and end time of each run of observed frames.
+    rmse : float
+        Residual of the whole fit (mm): an estimate of the tracking noise.
+    n_frames : int
+        Observed frames used.
+    """
+
+    region: str
+    gestures: tuple
+    rejected: tuple
+    wn: np.ndarray
+    xi: np.ndarray
+    wn_sd: np.ndarray
+    xi_sd: np.ndarray
+    runs: tuple
+    rmse: float
+    n_frames: int
+
+    def reasons(self):
+        """Counts of the rejection reasons, e.g. ``{"too small": 3}``."""
+        out = {}
+        for r in self.rejected:
+            out[r.reason] = out.get(r.reason, 0) + 1
+        return out
+
+
+# ------------------------------------------------------------ the model
+def _simulate(t, t0, x0, v0, changes, targets, wn, xi):
+    """Exact response at times ``t`` (>= t0) to targets ``targets[k]`` from ``changes[k-1]`` on.
+
+    ``targets[0]`` holds from ``t0``; ``changes`` (K,) increasing; ``wn``, ``xi``
+    scalars or (K+1,) per segment. Returns (x(t), state (pos, vel) at each segment start).
+    """
+    K = len(changes)
+    wn = np.broadcast_to(np.asarray(wn, float), (K + 1,))
+    xi = np.broadcast_to(np.asarray(xi, float), (K + 1,))
+    starts = np.r_[t0, changes]
+    pos = np.empty(K + 1)
+    vel = np.empty(K + 1)
+    pos[0], vel[0] = x0, v0
+    for k in range(K):
+        sig = xi[k] * wn[k]
+        wd = wn[k] * math.sqrt(1.0 - xi[k] ** 2)
+        a = pos[k] - targets[k]
+        b = (vel[k] + sig * a) / wd
+        tau = starts[k + 1] - starts[k]
+        e = math.exp(-sig * tau)
+        c, s = math.cos(wd * tau), math.sin(wd * tau)
+        pos[k + 1] = targets[k] + e * (a * c + b * s)
+        vel[k + 1] = e * ((b * wd - sig * a) * c - (a * wd + sig * b) * s)
+    seg = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, K)
+    sig = xi[seg] * wn[seg]
+    wd = wn[seg] * np.sqrt(1.0 - xi[seg] ** 2)
+    a = pos[seg] - np.asarray(targets)[seg]
+    b = (vel[seg] + sig * a) / wd
+    tau = t - starts[seg]
+    x = np.asarray(targets)[seg] + np.exp(-sig * tau) * (a * np.cos(wd * tau) + b * np.sin(wd * tau))
+    return x, pos, vel
+
+
+def _residuals(model, x, contact):
+    r = model - x
+    if contact is not None:
+        r = np.where(contact, np.maximum(r, 0.0), r)
+    return r
+
+
+# ---------------------------------------------------------- segmentation
+def _turning_points(x, h):
+    """Indices of alternating minima and maxima of ``x`` whose successive values differ by >= ``h``."""
+    lo = hi = 0
+    direction, ext, idx = 0, 0, []
+    for i in range(1, x.size):
+        if direction == 0:  # before the first move of h: track the lowest and highest so far
+            if x[i] < x[lo]:
+                lo = i
+            if x[i] > x[hi]:
+                hi = i
+            if x[i] - x[lo] >= h:
+                idx, direction, ext = [lo], 1, i
+            elif x[hi] - x[i] >= h:
+                idx, direction, ext = [hi], -1, i
+        elif direction == 1:
+            if x[i] > x[ext]:
+                ext = i
+            elif x[ext] - x[i] >= h:
+                idx.append(ext)
+                direction, ext = -1, i
+        else:
+            if x[i] < x[ext]:
+                ext = i
+            elif x[i] - x[ext] >= h:
+                idx.append(ext)
+                direction, ext = 1, i
+    if direction != 0:
+        idx.append(ext)
+    return idx
+
+
+def _initial_changes(tt, xs, h):
+    """Initial change times and targets from the turning points of the smoothed run.
+
+    The first movement starts from rest: its change is put a frame before it has
+    covered 10% of the way. Later changes come before the turning point (the lip
+    still moves the old way for a moment after the target has changed): half a
+    frame before it.
+    """
+    tp = _turning_points(xs, h)
+    changes, targets = [], []
+    dt = float(np.median(np.diff(tt))) if tt.size > 1 else 0.0
+    for j in range(len(tp) - 1):
+        a, b = tp[j], tp[j + 1]
+        if j == 0:
+            frac = (xs[a:b + 1] - xs[a]) / (xs[b] - xs[a])
+            k = a + int(np.argmax(frac >= 0.1))
+            tc = tt[max(k - 1, 0)]
+        else:
+            tc = tt[a] - 0.5 * dt
+        changes.append(max(tc, tt[0] + 1e-3))
+        targets.append(xs[b])
+    return changes, targets
+
+
+# --------------------------------------------------------------- fitting
+def _basis(t, t0, changes, wn, xi):
+    """Superposition basis of the piecewise response (the system is linear).
+
+    ``x(t) = u0 * step(t - t0) + x0 * (1 - step(t - t0)) + v0 * h(t - t0)
+    + sum_k d_k * step(t - c_k)``, with ``step`` the unit-step response (eq. 5),
+    ``h`` the free response to a unit initial velocity and ``d_k`` the step of the
+    target at change ``c_k``. Columns: ``[u0, x0, v0, d_1 .. d_K]``.
+    """
+    root = math.sqrt(1.0 - xi * xi)
+    sig, wd, phi = xi * wn, wn * root, math.atan(xi / root)
+
+    def step(tau):
+        tp = np.maximum(tau, 0.0)
+        return np.where(tau < 0, 0.0, 1.0 - np.exp(-sig * tp) / root * np.cos(wd * tp - phi))
+
+    tau0 = t - t0
+    s0 = step(tau0)
+    hv = np.exp(-sig * tau0) * np.sin(wd * tau0) / wd
+    cols = [s0[:, None], (1.0 - s0)[:, None], hv[:, None]]
+    if len(changes):
+        cols.append(step(t[:, None] - np.asarray(changes, float)[None, :]))
+    return np.hstack(cols)
+
+
+def _solve_linear(Phi, x, contact, ridge):
+    """Least-squares amplitudes, with censored (contact) frames active only where the model rises above them.
+
+    ``ridge`` (per column) adds rows ``ridge * beta``: a weak prior that keeps the
+    steps within a few times the observed range where the frames cannot tell.
+    Returns the amplitudes and the residuals (frames, then prior rows).
+    """
+    active = np.ones(x.size, bool) if contact is None else ~contact
+    R = np.diag(ridge)
+    beta = np.zeros(Phi.shape[1])
+    for _ in range(8):
+        A = np.vstack([Phi[active], R])
+        b = np.r_[x[active], np.zeros(ridge.size)]
+        beta = np.linalg.lstsq(A, b, rcond=None)[0]
+        if contact is None:
+            break
+        new = ~contact | (Phi @ beta > x)
+        if np.array_equal(new, active):
+            break
+        active = new
+    return beta, np.r_[_residuals(Phi @ beta, x, contact), ridge * beta]
+
+
+class _RunProblem:
+    """Variable projection: nonlinear (wn, xi, change times), linear amplitudes solved inside."""
+
+    def __init__(self, t, x, contact, t0):
+        self.t, self.x, self.contact, self.t0 = t, x, contact, t0
+        self.range = float(np.ptp(x)) + 0.1
+
+    def ridge(self, K):
+        """Prior rows: a step of three times the observed range costs one frame at 0.05 mm of noise."""
+        return np.r_[0.0, 0.0, 0.0, np.full(K, _PRIOR_NOISE_MM / (3.0 * self.range))]
+
+    def residual(self, wn, xi, changes):
+        return _solve_linear(_basis(self.t, self.t0, changes, wn, xi), self.x, self.contact,
+                             self.ridge(len(changes)))
+
+    def cost(self, wn, xi, changes):
+        r = self.residual(wn, xi, changes)[1]
+        return float(r @ r)
+
+
+def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None):
+    """Fit (wn, xi, change times, amplitudes) of one run; returns (wn, xi, changes, beta, r, cov).
+
+    Without ``start`` the dynamics are searched for: a grid of ``(wn, xi)`` and of
+    leads of the changes over the turning points is scored by the projected cost
+    (amplitudes solved linearly); short Levenberg-Marquardt runs start from the
+    best grid points of distinct dynamics, and the lowest-cost one is run on to
+    convergence. With ``start = (wn, xi)`` (a refit) only that last step is done.
+    """
+    from scipy.optimize import least_squares
+
+    changes = np.asarray(changes, float)
+    K = changes.size
+    full = _FullProblem(prob, K, wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi)
+    if start is None:
+        wn_grid = [wn0] if fix_wn else [8.0, 14.0, 24.0, 40.0, 65.0, 100.0]
+        xi_grid = [xi0] if fix_xi else [0.12, 0.25, 0.4, 0.6, 0.8]
+        # The target changes before the turning point, by up to half a period of the
+        # response (the lip moves on until its momentum is spent): try leads of up to
+        # 80% of the typical spacing of the turning points.
+        spacing = float(np.median(np.diff(changes))) if K > 1 else 0.1
+        starts = []
+        for lead in spacing * np.array([0.0, 0.2, 0.4, 0.6, 0.8]):
+            c = np.clip(changes - lead, t_lo + 1e-4, t_hi - 1e-4)
+            for wn in wn_grid:
+                for xi in xi_grid:
+                    starts.append((prob.cost(wn, xi, c), wn, xi, c))
+        starts.sort(key=lambda s: s[0])
+        best, tried = None, []
+        for _, wn, xi, c in starts:
+            if len(tried) == _N_STARTS:
+                break
+            if any(abs(math.log(wn / w)) < 0.1 and abs(xi - z) < 0.05 for w, z in tried):
+                continue
+            tried.append((wn, xi))
+            beta, _ = prob.residual(wn, xi, c)
+            res = least_squares(full.fun, full.pack(wn, xi, c, beta), jac=full.jac, method="lm",
+                                max_nfev=_SHORT_NFEV, x_scale="jac")
+            if best is None or res.cost < best.cost:
+                best = res
+        q0 = best.x
+    else:
+        wn, xi = start
+        beta, _ = prob.residual(wn, xi, changes)
+        q0 = full.pack(wn, xi, changes, beta)
+    res = least_squares(full.fun, q0, jac=full.jac, method="lm", max_nfev=400, x_scale="jac")
+    wn, xi, ch, beta = full.unpack(res.x)
+    r, _ = full.evaluate(res.x)
+    return wn, xi, ch, beta, r[:prob.t.size], full.covariance(res.x)
+
+
+class _FullProblem:
+    """All parameters ``[log wn, z, changes, u0, x0, v0, steps]`` with an analytic Jacobian.
+
+    ``xi`` is a logistic function of ``z`` inside ``_XI_BOUNDS`` (unconstrained
+    Levenberg-Marquardt); ``wn`` or ``xi`` held fixed are left out. The model is
+    linear in the amplitudes (columns of :func:`_basis`); the derivative in a
+    change time is minus its step times the impulse response
+    ``(wn / sqrt(1 - xi^2)) exp(-xi wn tau) sin(wd tau)``; in ``wn`` and ``xi`` it
+    is taken by forward differences.
+    """
+
+    def __init__(self, prob, K, *, wn0, xi0, fix_wn, fix_xi):
+        self.prob, self.K = prob, K
+        self.wn0, self.xi0 = wn0, xi0
+        self.fix_wn, self.fix_xi = fix_wn, fix_xi
+        self.n_dyn = int(not fix_wn) + int(not fix_xi)
+        self._key, self._val = None, None
+
+    def pack(self, wn, xi, c, beta):
+        lo, hi = _XI_BOUNDS
+        u = min(max((xi - lo) / (hi - lo), 1e-6), 1 - 1e-6)
+        dyn = ([] if self.fix_wn else [math.log(wn)]) + ([] if self.fix_xi else [math.log(u / (1 - u))])
+        return np.r_[dyn, c, beta]
+
+    def unpack(self, q):
+        i = 0
+        wn, xi = self.wn0, self.xi0
+        if not self.fix_wn:
+            wn = math.exp(q[i])
+            i += 1
+        if not self.fix_xi:
+            lo, hi = _XI_BOUNDS
+            xi = lo + (hi - lo) / (1.0 + math.exp(-min(max(q[i], -50.0), 50.0)))
+            i += 1
+        K = self.K
+        return wn, xi, q[i:i + K], q[i + K:]
+
+    def evaluate(self, q):
+        key = q.tobytes()
+        if key == self._key:
+            return self._val
+        prob, K, nd = self.prob, self.K, self.n_dyn
+        t, x, contact = prob.t, prob.x, prob.contact
+        wn, xi, c, beta = self.unpack(q)
+        Phi = _basis(t, prob.t0, c, wn, xi)
+        m = Phi @ beta
+        r = m - x
+        dead = None
+        if contact is not None:
+            dead = contact & (r < 0)
+            r = np.where(dead, 0.0, r)
+        ridge = prob.ridge(K)
+        n = t.size
+        J = np.zeros((n + K + 3, q.size))
+        for i in range(nd):
+            h = 1e-6
+            q2 = q.copy()
+            q2[i] += h
+            wn2, xi2, _, _ = self.unpack(q2)
+            J[:n, i] = (_basis(t, prob.t0, c, wn2, xi2) @ beta - m) / h
+        if K:
+            root = math.sqrt(1.0 - xi * xi)
+            sig, wd = xi * wn, wn * root
+            tau = t[:, None] - c[None, :]
+            tp = np.maximum(tau, 0.0)
+            g = np.where(tau > 0, wn / root * np.exp(-sig * tp) * np.sin(wd * tp), 0.0)
+            J[:n, nd:nd + K] = -g * beta[3:][None, :]
+        J[:n, nd + K:] = Phi
+        if dead is not None:
+            J[:n][dead] = 0.0
+        J[n:, nd + K:] = np.diag(ridge)
+        self._key, self._val = key, (np.r_[r, ridge * beta], J)
+        return self._val
+
+    def fun(self, q):
+        return self.evaluate(q)[0]
+
+    def jac(self, q):
+        return self.evaluate(q)[1]
+
+    def covariance(self, q):
+        """Covariance of ``[log wn, xi, changes, u0, x0, v0, steps]`` (zeros for fixed ones): ``s^2 (J^T J)^+``."""
+        r, J = self.evaluate(q)
+        n, K, nd = self.prob.t.size, self.K, self.n_dyn
+        wn, xi, _, _ = self.unpack(q)
+        # from the free (log wn, z) to (log wn, xi)
+        jd = np.ones(q.size)
+        if not self.fix_xi:
+            lo, hi = _XI_BOUNDS
+            jd[nd - 1] = (xi - lo) * (hi - xi) / (hi - lo)
+        P = 2 + 2 * K + 3
+        idx = ([] if self.fix_wn else [0]) + ([] if self.fix_xi else [1]) + list(range(2, P))
+        cov = np.zeros((P, P))
+        dof = n - q.size
+        if dof <= 0:
+            cov[np.ix_(idx, idx)] = np.inf
+            return cov
+        s2 = float(r[:n] @ r[:n]) / dof
+        c = s2 * np.linalg.pinv(J.T @ J)
+        cov[np.ix_(idx, idx)] = c * np.outer(jd, jd)
+        return cov
+
+
+def _local_fit(t_obs, x_obs, c_obs, t_k, final, a0, b0, wn0, xi0):
+    """Five-parameter fit of one gesture's window: x_f, A, B, wn, xi."""
+    from scipy.optimize import least_squares
+
+    def fun(p):
+        xf, a, b, lwn, xi = p
+        wn = math.exp(lwn)
+        sig, wd = xi * wn, wn * math.sqrt(1 - xi * xi)
+        tau = t_obs - t_k
+        m = xf + np.exp(-sig * tau) * (a * np.cos(wd * tau) + b * np.sin(wd * tau))
+        return _residuals(m, x_obs, c_obs)
+
+    lo = [-np.inf, -np.inf, -np.inf, math.log(_WN_BOUNDS[0]), _XI_BOUNDS[0]]
+    hi = [np.inf, np.inf, np.inf, math.log(_WN_BOUNDS[1]), _XI_BOUNDS[1]]
+    p0 = np.clip([final, a0, b0, math.log(wn0), xi0], np.array(lo) + 1e-9, np.array(hi) - 1e-9)
+    res = least_squares(fun, p0, bounds=(lo, hi), method="trf", max_nfev=400)
+    return res.x, res.fun
+
+
+def _validate(t, x, contact):
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.ndim != 1 or x.shape != t.shape:
+        raise ParameterError(f"t and x must be 1-D arrays of one length, got shapes {t.shape} and {x.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ParameterError("t (frame times) must be finite; mark unknown displacements with NaN in x instead")
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise ParameterError("t (frame times) must increase strictly")
+    if np.any(np.isinf(x)):
+        raise ParameterError("x holds infinite values; use NaN for unknown frames")
+    if contact is not None:
+        contact = np.asarray(contact)
+        if contact.shape != t.shape or contact.dtype != bool:
+            raise ParameterError(f"contact must be a boolean array of shape {t.shape}")
+    return t, x, contact
+
+
+def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_frames=10,
+                 max_gap_s=0.25, contact=None, wn=None, xi=None, wn0=30.0, xi0=0.35):
+    """Find the gestures of one lip region and fit the model's step response to each.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Frame times (s), strictly increasing.
+    x : array_like, shape (n,)
+        Displacement from rest (mm, positive = opening); NaN for frames that are
+        unknown or of low confidence.
+    region : str
+        Name of the region (recorded in the results), e.g. ``"lower_lip"``.
+    min_amplitude_mm : float
+        Smallest ``|s|`` kept (mm); also sets the turning-point threshold.
+    min_frames : int
+        Fewest observed frames between a gesture's change and the next.
+    local_min_frames : int
+        Frames needed to fit a gesture's own ``wn`` and ``xi``.
+    max_gap_s : float
+        Missing stretches longer than this (s) split the series into runs.
+    contact : array_like of bool, shape (n,), optional
+        Frames where the lips touch (e.g. aperture within noise of 0): censored.
+    wn, xi : float, optional
+        Known natural frequency (rad/s) and damping ratio, held fixed (e.g. ``xi``
+        from a slower recording of the same speaker: the model's ``xi`` does not
+        change with rate). See Notes.
+    wn0, xi0 : float
+        Starting values of the fit where ``wn``/``xi`` are free.
+
+    Returns
+    -------
+    GestureFit
+
+    Raises
+    ------
+    NotEnoughDataError
+        Fewer than 8 observed frames in every run.
+
+    Notes
+    -----
+    **What the frames can tell.** With free change times, ``wn`` and ``xi`` are
+    determined by how each gesture's response bends between its frames. At 30 fps
+    and 280 syllables/min a gesture lasts three frames; when the syllables are
+    also regular, the motion is nearly periodic and its frames fix only the gain
+    and phase of the response at the syllable rate: a stiffer, lighter-damped lip
+    with smaller steps and a softer, heavily damped one with larger steps give the
+    same frames (measured: a free fit of a 0.1 s alternation at 30 fps returned
+    ``xi = 0.98`` and steps 3.8 times too large, with residuals at the noise
+    level). The standard errors ``wn_sd``, ``xi_sd`` and ``Gesture.s_sd`` show
+    this (the fit's covariance). Give ``xi`` (and if known ``wn``) from a slower
+    recording, or film at 60 fps or more.
+    """
+    t, x, contact = _validate(t, x, contact)
+    if not isinstance(region, str) or not region:
+        raise ParameterError("region must be a non-empty name, e.g. 'lower_lip'")
+    min_amp = _positive_number("min_amplitude_mm", min_amplitude_mm)
+    max_gap = _positive_number("max_gap_s", max_gap_s)
+    fix_wn, fix_xi = wn is not None, xi is not None
+    wn0 = float(np.clip(_positive_number("wn", wn) if fix_wn else _positive_number("wn0", wn0), *_WN_BOUNDS))
+    xi0 = float(np.clip(_positive_number("xi", xi) if fix_xi else _positive_number("xi0", xi0), *_XI_BOUNDS))
+    if fix_xi and not 0 < float(xi) < 1:
+        raise ParameterError(f"xi must lie in (0, 1) (underdamped), got {xi!r}")
+    if int(min_frames) < 1 or int(local_min_frames) < 6:
+        raise ParameterError("min_frames must be >= 1 and local_min_frames >= 6 (five parameters per gesture)")
+    finite = np.isfinite(x)
+    obs = np.flatnonzero(finite)
+    if obs.size < 8:
+        raise NotEnoughDataError(f"{region}: {obs.size} observed frames; at least 8 are needed to find gestures",
+                                 found=int(obs.size), needed=8)
+    with _one_blas_thread():
+        return _fit_gestures(t, x, contact, obs, region=region, min_amp=min_amp, max_gap=max_gap,
+                             min_frames=int(min_frames), local_min_frames=int(local_min_frames), wn0=wn0,
+                             xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi)
+
+
+def _one_blas_thread():
+    """Small least-squares problems run ~50x faster on one BLAS thread on a busy machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn (pysindy)
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, local_min_frames, wn0, xi0,
+                  fix_wn, fix_xi):
+    gaps = np.flatnonzero(np.diff(t[obs]) > max_gap)
+    run_bounds = [(obs[a], obs[b]) for a, b in zip(np.r_[0, gaps + 1], np.r_[gaps, obs.size - 1])]
+    gestures, rejected, wns, xis, runs, resid, sds = [], [], [], [], [], [], []
+    for i0, i1 in run_bounds:
+        sl = slice(i0, i1 + 1)
+        tt, xx = t[sl], x[sl]
+        cc = None if contact is None else contact[sl]
+        if np.isfinite(xx).sum() < 8:
+            continue
+        out = _fit_one_run(tt, xx, cc, region=region, min_amp=min_amp, min_frames=min_frames,
+                           local_min_frames=local_min_frames, wn0=wn0, xi0=xi0, fix_wn=fix_wn,
+                           fix_xi=fix_xi)
+        gestures += out[0]
+        rejected += out[1]
+        wns.append(out[2])
+        xis.append(out[3])
+        resid.append(out[4])
+        sds.append(out[5])
+        runs.append((float(tt[0]), float(tt[-1])))
+    if not runs:
+        raise NotEnoughDataError(f"{region}: no run of at least 8 observed frames without a gap over "
+                                 f"{max_gap:g} s", found=0, needed=8)
+    r = np.concatenate(resid)
+    sds = np.array(sds)
+    return GestureFit(region=region, gestures=tuple(gestures), rejected=tuple(rejected), wn=np.array(wns),
+                      xi=np.array(xis), wn_sd=sds[:, 0], xi_sd=sds[:, 1], runs=tuple(runs),
+                      rmse=float(np.sqrt(np.mean(r ** 2))), n_frames=int(r.size))
+
+
+def _tidy_changes(changes, steps, *, dt, t0, t1, min_step):
+    """Merge changes less than 1.5 frames apart (the frames cannot separate them), drop tiny
+    steps and changes outside the run."""
+    order = np.argsort(changes)
+    c, d = list(changes[order]), list(steps[order])
+    out_c, out_d = [], []
+    for ci, di in zip(c, d):
+        if out_c and ci - out_c[-1] < 1.5 * dt:
+            if abs(di) > abs(out_d[-1]):
+                out_c[-1] = ci
+            out_d[-1] += di
+        else:
+            out_c.append(ci)
+            out_d.append(di)
+    out_c, out_d = np.array(out_c), np.array(out_d)
+    keep = (np.abs(out_d) >= min_step) & (out_c > t0 - 0.5 * dt) & (out_c < t1)
+    return out_c[keep]
+
+
+def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
+    """Drop small changes that do not pay for themselves (BIC: 2 log n residual variances each).
+
+    Candidates are the changes with a step below ``min_amp``: ringing or noise
+    taken for a movement. Each is removed in turn, cheapest first, while the cost
+    (amplitudes re-solved, the rest held) rises by less than the penalty.
+    """
+    n = prob.t.size
+    P = 2 + 2 * changes.size + 3
+    if n <= P:
+        return changes
+    pen = 2.0 * math.log(n) * float(r @ r) / (n - P)
+    cur = list(changes)
+    cand = [c for c, d in zip(changes, steps) if abs(d) < min_amp]
+    base = prob.cost(wn, xi, np.array(cur))
+    while cand:
+        incs = [(prob.cost(wn, xi, np.array([c for c in cur if c != k])) - base, k) for k in cand]
+        inc, k = min(incs)
+        if inc >= pen:
+            break
+        cur.remove(k)
+        cand.remove(k)
+        base += inc
+    return np.array(cur)
+
+
+def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi):
+    from scipy.ndimage import gaussian_filter1d
+
+    finite = np.isfinite(xx)
+    t_obs, x_obs = tt[finite], xx[finite]
+    c_obs = None if cc is None else cc[finite]
+    free = np.ones(t_obs.size, bool) if c_obs is None else ~c_obs
+    if free.sum() < 2:
+        free[:] = True
+    # a frame in contact says only that the lip would be at or below what is seen (the other lip
+    # pushes it): for finding turning points take the lower of it and the free frames' interpolation
+    seg = np.minimum(x_obs, np.interp(t_obs, t_obs[free], x_obs[free]))
+    filled = np.interp(tt, t_obs, seg)
+    xs = gaussian_filter1d(filled, 0.7)
+    changes, _ = _initial_changes(tt, xs, 0.5 * min_amp)
+    prob = _RunProblem(t_obs, x_obs, c_obs, tt[0])
+    dt = float(np.median(np.diff(t_obs)))
+    start = None
+    for _ in range(4):
+        wn, xi, ch, beta, r, cov = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi,
+                                            t_lo=tt[0], t_hi=tt[-1], start=start)
+        tidy = _tidy_changes(ch, beta[3:], dt=dt, t0=tt[0], t1=tt[-1], min_step=0.25 * min_amp)
+        if tidy.size == ch.size:
+            tidy = _prune(prob, wn, xi, ch, beta[3:], r, min_amp=min_amp)
+        if tidy.size == ch.size:
+            break
+        changes, start = tidy, (wn, xi)  # merged near-coincident changes, dropped ringing: refit
+    K = ch.size
+    order = np.argsort(ch)
+    ch_sorted = ch[order]
+    d = beta[3:][order]
+    u0, x0, v0 = beta[0], beta[1], beta[2]
+    levels = np.r_[u0, u0 + np.cumsum(d)]
+    model, pos, vel = _simulate(t_obs, tt[0], x0, v0, ch_sorted, levels, wn, xi)
+    r_all = _residuals(model, x_obs, c_obs)
+    run_rmse = float(np.sqrt(np.mean(r_all ** 2)))
+    ends = np.r_[ch_sorted[1:], tt[-1]] if K else np.zeros(0)
+    accepted, rejected = [], []
+    for k in range(K):
+        onset, offset = float(ch_sorted[k]), float(ends[k])
+        s = float(d[k])
+        j = 2 + K + 3 + order[k]  # index of this step in the covariance
+        s_sd = math.sqrt(max(cov[j, j], 0.0))
+        kind = "opening" if s > 0 else "closing"
+        inwin = (t_obs >= onset) & (t_obs < offset if k < K - 1 else t_obs <= offset)
+        n = int(inwin.sum())
+        reason = None
+        if abs(s) < min_amp:
+            reason = "too small"
+        elif n < min_frames:
+            reason = "too short"
+        g_rmse = float(np.sqrt(np.mean(r_all[inwin] ** 2))) if n else 0.0
+        if reason is None and g_rmse > max(4.0 * run_rmse, 0.1):
+            reason = "poor fit"
+        if reason is None and not s_sd <= _MAX_REL_SD * abs(s):
+            reason = "undetermined"
+        if reason is not None:
+            rejected.append(RejectedGesture(region=region, kind=kind, onset=onset, offset=offset, s=s,
+                                            n_frames=n, reason=reason))
+            continue
+        g_wn, g_xi, dyn = wn, xi, "shared"
+        final = float(levels[k + 1])
+        if n >= local_min_frames and not (fix_wn and fix_xi):
+            sig, wd = xi * wn, wn * math.sqrt(1 - xi * xi)
+            a0 = pos[k + 1] - final
+            b0 = (vel[k + 1] + sig * a0) / wd
+            lp, lr = _local_fit(t_obs[inwin], x_obs[inwin], None if c_obs is None else c_obs[inwin],
+                                onset, final, a0, b0, wn, xi)
+            lrmse = float(np.sqrt(np.mean(lr ** 2)))
+            if lrmse <= 1.5 * g_rmse + 1e-9:
+                g_wn, g_xi, dyn = math.exp(lp[3]), float(lp[4]), "local"
+                g_rmse = lrmse
+        wd = g_wn * math.sqrt(1 - g_xi * g_xi)
+        T = 2 * math.pi / wd
+        rise = (math.pi - math.acos(g_xi)) / wd
+        # peak: extremum of the fitted (run) response inside the window
+        grid = np.linspace(onset, offset, max(int((offset - onset) / 1e-3), 2))
+        gm, _, _ = _simulate(grid, tt[0], x0, v0, ch_sorted, levels, wn, xi)
+        peak = float(grid[int(np.argmax(gm) if s > 0 else np.argmin(gm))])
+        accepted.append(Gesture(region=region, kind=kind, onset=onset, peak=peak, offset=offset, s=s,
+                                v=s / (T / 4.0), wn=float(g_wn), xi=float(g_xi), rmse=g_rmse, n_frames=n,
+                                start_level=float(levels[k]), final=final, dynamics=dyn,
+                                cut_off=bool(offset - onset < rise), s_sd=s_sd))
+    sd = (wn * math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0)))
+    return accepted, rejected, wn, xi, r_all, sd
+
+
+def find_gestures(t, x, *, region, min_amplitude_mm=0.5, **options):
+    """The accepted gestures of :func:`fit_gestures`; an error when there are none.
+
+    Parameters
+    ----------
+    t, x, region, min_amplitude_mm
+        As :func:`fit_gestures`.
+    **options
+        Passed to :func:`fit_gestures` (``min_frames``, ``contact``, ...).
+
+    Returns
+    -------
+    tuple of Gesture
+
+    Raises
+    ------
+    NotEnoughDataError
+        No gesture was found or every candidate was rejected; the message counts
+        them by reason.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> find_gestures(np.arange(30) / 30, np.zeros(30), region="upper_lip")
+    Traceback (most recent call last):
+    ...
+    lipcal.errors.NotEnoughDataError: upper_lip: no gestures in 30 frames (0 candidates); the lip did not move by 0.5 mm or more: check the tracking or lower min_amplitude_mm
+    """
+    fit = fit_gestures(t, x, region=region, min_amplitude_mm=min_amplitude_mm, **options)
+    if not fit.gestures:
+        reasons = fit.reasons()
+        detail = ", ".join(f"{n} {why}" for why, n in sorted(reasons.items()))
+        n_cand = len(fit.rejected)
+        raise NotEnoughDataError(
+            f"{region}: no gestures in {fit.n_frames} frames ({n_cand} candidate{'s' if n_cand != 1 else ''}"
+            f"{': ' + detail if detail else ''}); the lip did not move by {min_amplitude_mm:g} mm or more: "
+            "check the tracking or lower min_amplitude_mm", found=0, needed=1)
+    return fit.gestures
+
+
+def assign_utterances(gestures, utterances, *, margin=0.25):
+    """Give each gesture the index of the utterance it belongs to, and so a speech rate.
+
+    A gesture belongs to the utterance whose span, widened by ``margin`` seconds
+    on both sides, holds its onset (the lips close for a bilabial before its
+    sound starts, by about a quarter period); when two widened spans hold it,
+    the nearer wins. Others get -1.
+
+    Parameters
+    ----------
+    gestures : sequence of Gesture
+    utterances : sequence of objects with ``start`` and ``end`` (e.g. :class:`lipcal.rate.Utterance`)
+    margin : float
+        Seconds (>= 0).
+
+    Returns
+    -------
+    tuple of Gesture
+
+    Examples
+    --------
+    >>> from lipcal.rate import Utterance
+    >>> g = Gesture("lower_lip", "opening", 0.45, 0.5, 0.6, 5.0, 100.0, 30.0, 0.35, 0.05, 5)
+    >>> utts = [Utterance(0.5, 2.0, 8, 320.0, "audio"), Utterance(3.0, 4.0, 4, 240.0, "audio")]
+    >>> [h.utterance for h in assign_utterances([g, replace(g, onset=2.6), replace(g, onset=3.1)], utts)]
+    [0, -1, 1]
+    """
+    margin = float(margin)
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ParameterError(f"margin must be >= 0 s, got {margin!r}")
+    spans = [(float(u.start), float(u.end)) for u in utterances]
+    out = []
+    for g in gestures:
+        best, dist = -1, math.inf
+        for i, (a, b) in enumerate(spans):
+            if a - margin <= g.onset <= b + margin:
+                d = 0.0 if a <= g.onset <= b else min(abs(g.onset - a), abs(g.onset - b))
+                if d < dist:
+                    best, dist = i, d
+        out.append(replace(g, utterance=best))
+    return tuple(out)

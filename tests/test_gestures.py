@@ -1,0 +1,239 @@
+"""Tests of lipcal.gestures on exact second-order trajectories and on the synthesizer's animations.
+
+Ground truth: a region driven by piecewise-constant targets moves exactly as the
+superposition of the unit-step responses of lipcal.viscoelastic (the system is
+linear), so a trajectory with known changes, targets, wn and xi is exact.
+"""
+
+import numpy as np
+import pytest
+
+from lipcal import viscoelastic as ve
+from lipcal.errors import NotEnoughDataError, ParameterError
+from lipcal.gestures import (DEFAULT_MOUTH_WIDTH_MM, assign_utterances, find_gestures, fit_gestures,
+                             pixel_scale, px_to_mm, rest_width_px)
+
+NOISE = 0.05  # mm, tracking noise of the tests (0.14 px at 0.36 mm/px)
+
+
+def trajectory(t, changes, levels, *, wn, xi):
+    """Exact response to targets levels[k] from changes[k-1] on (levels[0] before the first change)."""
+    x = np.full_like(t, levels[0], dtype=float)
+    for c, a, b in zip(changes, levels[:-1], levels[1:]):
+        x += (b - a) * ve.step_response(t - c, xi=xi, wn=wn)
+    return x
+
+
+def v_model(s, wn, xi):
+    return s / ve.contraction_time(xi=xi, wn=wn)
+
+
+# ------------------------------------------------------------ isolated gestures
+@pytest.mark.parametrize("fps", [30, 60])
+def test_settled_gestures_recover_s_v_wn_xi(fps, rng):
+    wn, xi = 30.0, 0.35
+    changes = [0.3, 1.0, 1.7, 2.4]
+    levels = [0.0, 6.0, 0.0, 4.0, 0.5]
+    t = np.arange(0, 3.2, 1 / fps)
+    x = trajectory(t, changes, levels, wn=wn, xi=xi) + rng.normal(0, NOISE, t.size)
+    fit = fit_gestures(t, x, region="lower_lip")
+    g = fit.gestures
+    assert [h.kind for h in g] == ["opening", "closing", "opening", "closing"]
+    # Each gesture settles over 0.7 s (>= 20 frames): the final value is known to
+    # ~NOISE/sqrt(20) = 0.01 mm and the ringing fixes wn and xi; 5% on s and v (0.2-0.3 mm)
+    # leaves room for the change time being found to a fraction of a frame.
+    for h, c, a, b in zip(g, changes, levels[:-1], levels[1:]):
+        assert h.onset == pytest.approx(c, abs=0.5 / fps)
+        assert h.s == pytest.approx(b - a, rel=0.05)
+        assert h.v == pytest.approx(v_model(b - a, wn, xi), rel=0.05)
+        assert h.start_level == pytest.approx(a, abs=0.15) and h.final == pytest.approx(b, abs=0.15)
+        assert h.wn == pytest.approx(wn, rel=0.05)
+        assert h.xi == pytest.approx(xi, abs=0.03)
+        assert not h.cut_off
+        assert h.rmse < 2 * NOISE
+    assert fit.wn[0] == pytest.approx(wn, rel=0.02) and fit.xi[0] == pytest.approx(xi, abs=0.02)
+    assert fit.rmse == pytest.approx(NOISE, rel=0.3)
+    # the peak overshoots s (first peak of eq. 5 is 31% above s at xi = 0.35) and comes near T/2
+    first = g[0]
+    assert first.peak - first.onset == pytest.approx(ve.period(xi=xi, wn=wn) / 2, abs=1.5 / fps)
+
+
+# -------------------------------------------------------------- fast speech
+@pytest.mark.parametrize("fps", [30, 60])
+def test_fast_gestures_give_the_final_value_not_the_reached_peak(fps, rng):
+    # 0.1 s per target (300 syllables/min, two gestures a syllable): the lip never settles;
+    # the data's extrema overshoot the targets by 40-60%
+    wn, xi = 40.0, 0.3
+    changes = 0.3 + 0.1 * np.arange(16)
+    levels = [0.0] + [5.0 if i % 2 == 0 else 0.5 for i in range(16)]
+    t = np.arange(0, 2.3, 1 / fps)
+    x = trajectory(t, changes, levels, wn=wn, xi=xi) + rng.normal(0, NOISE, t.size)
+    fit = fit_gestures(t, x, region="lower_lip")
+    inner = [g for g in fit.gestures if 0.35 < g.onset < 1.85]  # steps of 4.5 mm
+    assert len(inner) == 15
+    reached = []
+    for g in inner:
+        # 3-6 frames a gesture, continuity across 16 gestures: s to 5% (the covariance gives ~1-2%)
+        assert abs(g.s) == pytest.approx(4.5, rel=0.05)
+        assert abs(g.v) == pytest.approx(v_model(4.5, wn, xi), rel=0.05)
+        win = (t >= g.onset) & (t <= g.offset)
+        reached.append(np.max(np.abs(x[win] - g.start_level)))
+    # what "peak minus start" would have said: 20% or more above s; the test can tell them apart
+    assert np.mean(reached) > 1.2 * 4.5
+    assert fit.wn[0] == pytest.approx(wn, rel=0.05) and fit.xi[0] == pytest.approx(xi, abs=0.03)
+
+
+def test_gestures_cut_off_before_they_reach_their_target(rng):
+    # 70 ms per target with a rise time of 78 ms (wn 25, xi 0.3): the lip turns back before
+    # it first reaches the target, so the data never show s; 60 fps gives 4 frames a gesture
+    wn, xi = 25.0, 0.3
+    changes = 0.3 + 0.07 * np.arange(14)
+    levels = [0.0] + [4.0 if i % 2 == 0 else 0.0 for i in range(14)]
+    t = np.arange(0, 1.8, 1 / 60)
+    x = trajectory(t, changes, levels, wn=wn, xi=xi) + rng.normal(0, NOISE, t.size)
+    fit = fit_gestures(t, x, region="lower_lip")
+    inner = [g for g in fit.gestures if 0.33 < g.onset < 1.2]
+    assert len(inner) >= 10
+    assert all(g.cut_off for g in inner)
+    # four frames a gesture: the fit's covariance gives each step a standard error of ~5%;
+    # each within three of them, and their mean (14 gestures) within 3%
+    for g in inner:
+        assert abs(abs(g.s) - 4.0) < 3 * g.s_sd
+        assert g.s_sd < 0.1 * 4.0
+    assert np.mean([abs(g.s) for g in inner]) == pytest.approx(4.0, rel=0.03)
+    swing = np.ptp(x[(t > 0.5) & (t < 1.2)])
+    assert swing < 0.85 * 4.0  # the data's swing falls well short of s
+
+
+def test_known_damping_and_frequency_can_be_given(rng):
+    wn, xi = 40.0, 0.3
+    changes = 0.3 + 0.1 * np.arange(16)
+    levels = [0.0] + [5.0 if i % 2 == 0 else 0.5 for i in range(16)]
+    t = np.arange(0, 2.3, 1 / 30)
+    x = trajectory(t, changes, levels, wn=wn, xi=xi) + rng.normal(0, NOISE, t.size)
+    fit = fit_gestures(t, x, region="lower_lip", xi=xi, wn=wn)
+    assert fit.wn_sd[0] == 0.0 and fit.xi_sd[0] == 0.0
+    assert all(g.dynamics == "shared" and g.wn == pytest.approx(wn) for g in fit.gestures)
+    inner = [g for g in fit.gestures if 0.35 < g.onset < 1.85]
+    # with the dynamics known only the changes and steps are fitted: 2%
+    assert all(abs(g.s) == pytest.approx(4.5, rel=0.02) for g in inner)
+
+
+# ------------------------------------------------------------- missing frames
+def test_missing_frames_are_bridged_and_long_gaps_split_runs(rng):
+    wn, xi = 30.0, 0.35
+    changes = [0.3, 1.0, 2.6, 3.3]
+    levels = [0.0, 6.0, 0.0, 5.0, 0.0]
+    t = np.arange(0, 4.0, 1 / 60)
+    x = trajectory(t, changes, levels, wn=wn, xi=xi) + rng.normal(0, NOISE, t.size)
+    x[rng.random(t.size) < 0.15] = np.nan  # 15% of frames of low confidence
+    x[(t > 0.55) & (t < 0.62)] = np.nan  # a short gap (bridged)
+    x[(t > 1.6) & (t < 2.2)] = np.nan  # a 0.6 s gap (splits the series)
+    fit = fit_gestures(t, x, region="lower_lip")
+    assert len(fit.runs) == 2
+    g = fit.gestures
+    assert [h.kind for h in g] == ["opening", "closing", "opening", "closing"]
+    for h, a, b in zip(g, levels[:-1], levels[1:]):
+        assert h.s == pytest.approx(b - a, rel=0.05)
+    assert all(np.isfinite([h.s, h.v, h.wn, h.xi, h.rmse]).all() for h in g)
+
+
+def test_no_movement_is_an_error_with_counts(rng):
+    t = np.arange(0, 2, 1 / 30)
+    with pytest.raises(NotEnoughDataError, match="no gestures in 60 frames") as err:
+        find_gestures(t, rng.normal(0, NOISE, t.size), region="lower_lip")
+    assert err.value.found == 0
+    # movements of 0.3 mm: found, but rejected as too small (the reasons are kept and counted)
+    x = trajectory(t, [0.3, 1.0], [0.0, 0.3, 0.0], wn=30.0, xi=0.35) + rng.normal(0, 0.01, t.size)
+    fit = fit_gestures(t, x, region="lower_lip", min_amplitude_mm=0.5)
+    # each is rejected as too small or, when the fit cannot pin such a small step down, as undetermined
+    assert fit.gestures == () and sum(fit.reasons().values()) == 2
+    assert set(fit.reasons()) <= {"too small", "undetermined"}
+    with pytest.raises(NotEnoughDataError, match=r"\(2 candidates: "):
+        find_gestures(t, x, region="lower_lip")
+    with pytest.raises(NotEnoughDataError, match="8 are needed"):
+        find_gestures(t[:5], x[:5], region="lower_lip")
+
+
+def test_bad_input():
+    t = np.arange(10) / 30
+    with pytest.raises(ParameterError, match="one length"):
+        fit_gestures(t, np.zeros(9), region="lower_lip")
+    with pytest.raises(ParameterError, match="increase"):
+        fit_gestures(t[::-1], np.zeros(10), region="lower_lip")
+    with pytest.raises(ParameterError, match="infinite"):
+        fit_gestures(t, np.r_[np.inf, np.zeros(9)], region="lower_lip")
+    with pytest.raises(ParameterError, match="contact"):
+        fit_gestures(t, np.zeros(10), region="lower_lip", contact=np.zeros(10))
+    with pytest.raises(ParameterError, match="xi"):
+        fit_gestures(t, np.zeros(10), region="lower_lip", xi=1.5)
+
+
+# ----------------------------------------------------------------- the synthesizer
+@pytest.fixture(scope="session")
+def animations():
+    from lipcal.profile import default_profile
+    from lipcal.synth import animate
+
+    p = default_profile()
+    return {rate: animate("八百标兵奔北坡，炮兵并排北边跑。", profile=p, rate=rate, fps=30.0) for rate in (190, 286)}
+
+
+def _truth_steps(anim, region):
+    return np.array([g.target - g.start_target for g in anim.gestures if g.region == region and g.kind == "opening"])
+
+
+@pytest.mark.parametrize("rate", [190, 286])
+def test_lower_lip_of_an_animation(animations, rate, rng):
+    # visible lips stop at contact (bilabial closure): those frames are censored
+    anim = animations[rate]
+    truth = anim.regions["lower_lip"]
+    x = anim.lower_lip + rng.normal(0, NOISE, anim.n_frames)
+    fit = fit_gestures(anim.t, x, region="lower_lip", contact=anim.aperture <= 1e-9)
+    opening = [g for g in fit.gestures if g.kind == "opening"]
+    n_true = len(_truth_steps(anim, "lower_lip"))
+    assert len(opening) >= n_true - 2
+    # the mean opening step is what the synthesizer scales to s(R); the closure depth under
+    # contact is seen only through the approach to it, so 10% (the project's goal for s and v)
+    assert np.mean([g.s for g in opening]) == pytest.approx(np.mean(_truth_steps(anim, "lower_lip")), rel=0.10)
+    assert np.mean([g.v for g in opening]) == pytest.approx(truth.v, rel=0.10)
+    assert fit.wn[0] == pytest.approx(truth.wn, rel=0.05)
+    assert fit.xi[0] == pytest.approx(truth.xi, abs=0.05)
+
+
+# ---------------------------------------------------------------- utterances, scale
+def test_assign_utterances():
+    from lipcal.rate import Utterance
+
+    t = np.arange(0, 4.0, 1 / 60)
+    x = trajectory(t, [0.4, 1.0, 2.9, 3.4], [0.0, 5.0, 0.0, 5.0, 0.0], wn=30.0, xi=0.35)
+    g = find_gestures(t, x, region="lower_lip")
+    utts = [Utterance(0.5, 1.2, 3, 257.0, "audio"), Utterance(3.0, 3.5, 2, 240.0, "audio")]
+    assigned = assign_utterances(g, utts)
+    assert [h.utterance for h in assigned] == [0, 0, 1, 1]
+    assert [h.utterance for h in assign_utterances(g, utts, margin=0.0)] == [-1, 0, -1, 1]
+    with pytest.raises(ParameterError, match="margin"):
+        assign_utterances(g, utts, margin=-1)
+
+
+def test_pixel_scale():
+    assert pixel_scale(mm_per_px=0.3).to_dict() == {"mm_per_px": 0.3, "source": "given",
+                                                   "mouth_width_mm": None, "rest_width_px": None}
+    s = pixel_scale(rest_width_px=104.0)
+    assert s.mm_per_px == pytest.approx(DEFAULT_MOUTH_WIDTH_MM / 104.0) and s.source == "mouth width"
+    assert pixel_scale(rest_width_px=100.0, mouth_width_mm=48.0).mm_per_px == pytest.approx(0.48)
+    np.testing.assert_allclose(px_to_mm([2.0, np.nan], s), [2 * s.mm_per_px, np.nan])
+    with pytest.raises(ParameterError, match="give mm_per_px"):
+        pixel_scale()
+    with pytest.raises(ParameterError, match="not both"):
+        pixel_scale(mm_per_px=0.3, mouth_width_mm=50)
+    with pytest.raises(ParameterError, match="adult mouth width"):
+        pixel_scale(rest_width_px=100, mouth_width_mm=5.0)
+    with pytest.raises(ParameterError, match="positive"):
+        pixel_scale(mm_per_px=-1)
+    with pytest.raises(ParameterError, match="Scale"):
+        px_to_mm([1.0], 0.3)
+    w = np.r_[np.full(30, 150.0), np.full(70, 140.0)]
+    assert rest_width_px(w, np.r_[np.zeros(30), np.full(70, 20.0)]) == 150.0
+    with pytest.raises(NotEnoughDataError):
+        rest_width_px(np.full(3, np.nan), np.zeros(3))
