@@ -176,11 +176,26 @@ def _plausible(points, rest_width):
 _MIN_CONTRAST = 0.01
 
 
-def _lip_contrast(bgr, p):
-    """Mean pseudo-hue R/(R+G) on the two lips' bodies minus on the skin above and below."""
-    img = np.asarray(bgr)
-    h, w = img.shape[:2]
+def _lip_contrast(frame, p):
+    """Mean pseudo-hue R/(R+G) on the two lips' bodies minus on the skin above and below.
+
+    ``frame`` is a :class:`lipcal.video.Frame` (only the mouth's region is converted to
+    colour) or a BGR image.
+    """
     width = float(np.linalg.norm(p[1] - p[0]))
+    m = max(4.0, 0.3 * width)
+    bx0, by0 = int(np.floor(p[:, 0].min() - m)), int(np.floor(p[:, 1].min() - m))
+    bx1, by1 = int(np.ceil(p[:, 0].max() + m)) + 1, int(np.ceil(p[:, 1].max() + m)) + 1
+    if hasattr(frame, "bgr_crop"):
+        H, W = frame.image.shape[:2]
+        bx0, by0 = max(0, bx0), max(0, by0)
+        img = frame.bgr_crop(bx0, by0, bx1, by1)
+    else:
+        H, W = frame.shape[:2]
+        bx0, by0 = max(0, bx0), max(0, by0)
+        img = np.asarray(frame)[by0:by1, bx0:bx1]
+    p = np.asarray(p, np.float64) - [bx0, by0]
+    h, w = img.shape[:2]
     xm = 0.5 * (p[2, 0] + p[5, 0])
     hw = max(1, int(round(0.08 * width)))
     d = max(2.0, 0.1 * width)
@@ -324,7 +339,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         if not started:
             tracker.start(fr.image, start_points)
             started = True
-            ref_contrast = _lip_contrast(fr.bgr(), start_points)
+            ref_contrast = _lip_contrast(fr, start_points)
             raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
         else:
             step = tracker.update(fr.image)
@@ -335,7 +350,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             if ref_contrast > _MIN_CONTRAST:
                 # The lips must still look like lips: redder than the skin above and below
                 # them. A hand or a microphone in front of the mouth fails this check.
-                ratio = _lip_contrast(fr.bgr(), step.points) / ref_contrast
+                ratio = _lip_contrast(fr, step.points) / ref_contrast
                 c = c * float(np.clip(ratio / 0.5, 0.0, 1.0))
             low_run = low_run + 1 if float(np.median(c)) < MIN_CONF else 0
             if low_run >= lost_frames:
@@ -351,7 +366,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 except NoFaceFoundError:
                     det = None
                 if det is not None and ref_contrast > _MIN_CONTRAST \
-                        and _lip_contrast(fr.bgr(), det.points) < 0.5 * ref_contrast:
+                        and _lip_contrast(fr, det.points) < 0.5 * ref_contrast:
                     det = None  # "lips" that are not as red as the speaker's were: not the lips
                 if det is not None:
                     base_head = H

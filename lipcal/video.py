@@ -109,6 +109,42 @@ class Frame:
         frame, rotation = self._source
         return _rotate(frame.to_ndarray(format="bgr24"), rotation)
 
+    def bgr_crop(self, x0, y0, x1, y1):
+        """Colour of the region ``[y0:y1, x0:x1]`` only, ``(h, w, 3)`` uint8 BGR.
+
+        For a gray frame of a 4:2:0 video this converts just the region from the
+        decoded planes (a fraction of the cost of :meth:`bgr` on a large frame).
+        """
+        h, w = self.image.shape[:2]
+        x0, y0 = max(0, int(x0)), max(0, int(y0))
+        x1, y1 = min(w, int(x1)), min(h, int(y1))
+        if x1 <= x0 or y1 <= y0:
+            return np.zeros((0, 0, 3), np.uint8)
+        if self.image.ndim == 3 or self._source is None:
+            return self.bgr()[y0:y1, x0:x1]
+        frame, rotation = self._source
+        if rotation or frame.format.name not in ("yuv420p", "yuvj420p"):
+            return self.bgr()[y0:y1, x0:x1]
+        import cv2
+
+        X0, Y0 = x0 - x0 % 2, y0 - y0 % 2
+        X1, Y1 = min(w, x1 + x1 % 2), min(h, y1 + y1 % 2)
+        planes = frame.to_ndarray()          # (h * 3 / 2, w): Y, then U and V at half size
+        hh, ww = h // 2, w // 2
+        uv = planes[h:].reshape(-1)
+        U = uv[: hh * ww].reshape(hh, ww)
+        V = uv[hh * ww: 2 * hh * ww].reshape(hh, ww)
+        Y = planes[Y0:Y1, X0:X1]
+        Uc = np.repeat(np.repeat(U[Y0 // 2:(Y1 + 1) // 2, X0 // 2:(X1 + 1) // 2], 2, 0), 2, 1)[:Y1 - Y0, :X1 - X0]
+        Vc = np.repeat(np.repeat(V[Y0 // 2:(Y1 + 1) // 2, X0 // 2:(X1 + 1) // 2], 2, 0), 2, 1)[:Y1 - Y0, :X1 - X0]
+        ycc = np.dstack([Y, Vc, Uc]).astype(np.float32)
+        if frame.format.name == "yuv420p":  # limited range (16-235, 16-240) to full range
+            ycc[..., 0] = (ycc[..., 0] - 16.0) * (255.0 / 219.0)
+            ycc[..., 1:] = (ycc[..., 1:] - 128.0) * (255.0 / 224.0) + 128.0
+        ycc = np.clip(ycc + 0.5, 0, 255).astype(np.uint8)
+        bgr = cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR)
+        return bgr[y0 - Y0:y0 - Y0 + (y1 - y0), x0 - X0:x0 - X0 + (x1 - x0)]
+
 
 def _open(path):
     import av

@@ -152,3 +152,13 @@ def test_bad_files_raise_video_error(tmp_path, clip, rng, kind):
         with pytest.raises(VideoError) as err:
             fn(path)
         assert "\n" not in str(err.value)
+
+
+def test_bgr_crop_matches_the_full_conversion(clip):
+    # Converting only a region from the 4:2:0 planes must agree with FFmpeg's conversion of
+    # the whole frame to within rounding and chroma interpolation (a few grey levels).
+    f = list(iter_frames(clip, gray=True))[7]
+    full = f.bgr()[13:41, 5:37].astype(int)
+    crop = f.bgr_crop(5, 13, 37, 41).astype(int)
+    assert crop.shape == full.shape
+    assert np.abs(crop - full).mean() < 3
