@@ -328,6 +328,9 @@ class GestureFit:
         tell them apart, see :func:`fit_gestures`).
     runs : tuple of (float, float)
         Start and end time of each run of observed frames.
+    changes : ndarray
+        Every target change of the fitted model (s), accepted or not: pass it as
+        ``changes`` to fit another region of the same recording.
     rmse : float
         Residual of the whole fit (mm): an estimate of the tracking noise.
     n_frames : int
@@ -342,6 +345,7 @@ class GestureFit:
     wn_sd: np.ndarray
     xi_sd: np.ndarray
     runs: tuple
+    changes: np.ndarray
     rmse: float
     n_frames: int
 
@@ -518,7 +522,7 @@ class _RunProblem:
         return float(r @ r)
 
 
-def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None):
+def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None, fix_changes=False):
     """Fit (wn, xi, change times, amplitudes) of one run; returns (wn, xi, changes, beta, r, cov).
 
     Without ``start`` the dynamics are searched for: a grid of ``(wn, xi)`` and of
@@ -531,7 +535,8 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None)
 
     changes = np.asarray(changes, float)
     K = changes.size
-    full = _FullProblem(prob, K, wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi)
+    full = _FullProblem(prob, K, wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi,
+                        fixed_changes=changes if fix_changes else None)
     if start is None:
         wn_grid = [wn0] if fix_wn else [8.0, 14.0, 24.0, 40.0, 65.0, 100.0]
         xi_grid = [xi0] if fix_xi else [0.12, 0.25, 0.4, 0.6, 0.8]
@@ -540,7 +545,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None)
         # 80% of the typical spacing of the turning points.
         spacing = float(np.median(np.diff(changes))) if K > 1 else 0.1
         starts = []
-        for lead in spacing * np.array([0.0, 0.2, 0.4, 0.6, 0.8]):
+        for lead in [0.0] if fix_changes else spacing * np.array([0.0, 0.2, 0.4, 0.6, 0.8]):
             c = np.clip(changes - lead, t_lo + 1e-4, t_hi - 1e-4)
             for wn in wn_grid:
                 for xi in xi_grid:
@@ -580,18 +585,20 @@ class _FullProblem:
     is taken by forward differences.
     """
 
-    def __init__(self, prob, K, *, wn0, xi0, fix_wn, fix_xi):
+    def __init__(self, prob, K, *, wn0, xi0, fix_wn, fix_xi, fixed_changes=None):
         self.prob, self.K = prob, K
         self.wn0, self.xi0 = wn0, xi0
         self.fix_wn, self.fix_xi = fix_wn, fix_xi
+        self.fixed_changes = None if fixed_changes is None else np.asarray(fixed_changes, float)
         self.n_dyn = int(not fix_wn) + int(not fix_xi)
+        self.n_c = 0 if fixed_changes is not None else K
         self._key, self._val = None, None
 
     def pack(self, wn, xi, c, beta):
         lo, hi = _XI_BOUNDS
         u = min(max((xi - lo) / (hi - lo), 1e-6), 1 - 1e-6)
         dyn = ([] if self.fix_wn else [math.log(wn)]) + ([] if self.fix_xi else [math.log(u / (1 - u))])
-        return np.r_[dyn, c, beta]
+        return np.r_[dyn, [] if self.fixed_changes is not None else c, beta]
 
     def unpack(self, q):
         i = 0
@@ -603,6 +610,8 @@ class _FullProblem:
             lo, hi = _XI_BOUNDS
             xi = lo + (hi - lo) / (1.0 + math.exp(-min(max(q[i], -50.0), 50.0)))
             i += 1
+        if self.fixed_changes is not None:
+            return wn, xi, self.fixed_changes, q[i:]
         K = self.K
         return wn, xi, q[i:i + K], q[i + K:]
 
@@ -629,17 +638,18 @@ class _FullProblem:
             q2[i] += h
             wn2, xi2, _, _ = self.unpack(q2)
             J[:n, i] = (_basis(t, prob.t0, c, wn2, xi2) @ beta - m) / h
-        if K:
+        nc = self.n_c
+        if nc:
             root = math.sqrt(1.0 - xi * xi)
             sig, wd = xi * wn, wn * root
             tau = t[:, None] - c[None, :]
             tp = np.maximum(tau, 0.0)
             g = np.where(tau > 0, wn / root * np.exp(-sig * tp) * np.sin(wd * tp), 0.0)
             J[:n, nd:nd + K] = -g * beta[3:][None, :]
-        J[:n, nd + K:] = Phi
+        J[:n, nd + nc:] = Phi
         if dead is not None:
             J[:n][dead] = 0.0
-        J[n:, nd + K:] = np.diag(ridge)
+        J[n:, nd + nc:] = np.diag(ridge)
         self._key, self._val = key, (np.r_[r, ridge * beta], J)
         return self._val
 
@@ -660,7 +670,8 @@ class _FullProblem:
             lo, hi = _XI_BOUNDS
             jd[nd - 1] = (xi - lo) * (hi - xi) / (hi - lo)
         P = 2 + 2 * K + 3
-        idx = ([] if self.fix_wn else [0]) + ([] if self.fix_xi else [1]) + list(range(2, P))
+        idx = ([] if self.fix_wn else [0]) + ([] if self.fix_xi else [1])
+        idx += list(range(2, P)) if self.n_c else list(range(2 + K, P))
         cov = np.zeros((P, P))
         dof = n - q.size
         if dof <= 0:
@@ -710,7 +721,7 @@ def _validate(t, x, contact):
 
 
 def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_frames=10,
-                 max_gap_s=0.25, contact=None, wn=None, xi=None, wn0=30.0, xi0=0.35):
+                 max_gap_s=0.25, contact=None, wn=None, xi=None, changes=None, wn0=30.0, xi0=0.35):
     """Find the gestures of one lip region and fit the model's step response to each.
 
     Parameters
@@ -736,6 +747,12 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
         Known natural frequency (rad/s) and damping ratio, held fixed (e.g. ``xi``
         from a slower recording of the same speaker: the model's ``xi`` does not
         change with rate). See Notes.
+    changes : array_like, optional
+        Known times of the target changes (s), held fixed: e.g. ``fit.changes`` of
+        the lower lip's fit for the upper lip (the two lips move for the same
+        syllables), which removes the trade-off between ``wn`` and the change
+        times that the upper lip's small, contact-clipped gestures cannot settle
+        alone (see Notes).
     wn0, xi0 : float
         Starting values of the fit where ``wn``/``xi`` are free.
 
@@ -779,10 +796,14 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
     if obs.size < 8:
         raise NotEnoughDataError(f"{region}: {obs.size} observed frames; at least 8 are needed to find gestures",
                                  found=int(obs.size), needed=8)
+    if changes is not None:
+        changes = np.sort(np.asarray(changes, dtype=float).ravel())
+        if not np.all(np.isfinite(changes)):
+            raise ParameterError("changes must be finite times (s)")
     with _one_blas_thread():
         return _fit_gestures(t, x, contact, obs, region=region, min_amp=min_amp, max_gap=max_gap,
                              min_frames=int(min_frames), local_min_frames=int(local_min_frames), wn0=wn0,
-                             xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi)
+                             xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi, known_changes=changes)
 
 
 def _one_blas_thread():
@@ -797,25 +818,29 @@ def _one_blas_thread():
 
 
 def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, local_min_frames, wn0, xi0,
-                  fix_wn, fix_xi):
+                  fix_wn, fix_xi, known_changes):
     gaps = np.flatnonzero(np.diff(t[obs]) > max_gap)
     run_bounds = [(obs[a], obs[b]) for a, b in zip(np.r_[0, gaps + 1], np.r_[gaps, obs.size - 1])]
-    gestures, rejected, wns, xis, runs, resid, sds = [], [], [], [], [], [], []
+    gestures, rejected, wns, xis, runs, resid, sds, all_changes = [], [], [], [], [], [], [], []
     for i0, i1 in run_bounds:
         sl = slice(i0, i1 + 1)
         tt, xx = t[sl], x[sl]
         cc = None if contact is None else contact[sl]
         if np.isfinite(xx).sum() < 8:
             continue
+        known = None
+        if known_changes is not None:
+            known = known_changes[(known_changes > tt[0]) & (known_changes < tt[-1])]
         out = _fit_one_run(tt, xx, cc, region=region, min_amp=min_amp, min_frames=min_frames,
                            local_min_frames=local_min_frames, wn0=wn0, xi0=xi0, fix_wn=fix_wn,
-                           fix_xi=fix_xi)
+                           fix_xi=fix_xi, known=known)
         gestures += out[0]
         rejected += out[1]
         wns.append(out[2])
         xis.append(out[3])
         resid.append(out[4])
         sds.append(out[5])
+        all_changes.append(out[6])
         runs.append((float(tt[0]), float(tt[-1])))
     if not runs:
         raise NotEnoughDataError(f"{region}: no run of at least 8 observed frames without a gap over "
@@ -824,6 +849,7 @@ def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, l
     sds = np.array(sds)
     return GestureFit(region=region, gestures=tuple(gestures), rejected=tuple(rejected), wn=np.array(wns),
                       xi=np.array(xis), wn_sd=sds[:, 0], xi_sd=sds[:, 1], runs=tuple(runs),
+                      changes=np.sort(np.concatenate(all_changes)),
                       rmse=float(np.sqrt(np.mean(r ** 2))), n_frames=int(r.size))
 
 
@@ -872,7 +898,8 @@ def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
     return np.array(cur)
 
 
-def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi):
+def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi,
+                 known=None):
     from scipy.ndimage import gaussian_filter1d
 
     finite = np.isfinite(xx)
@@ -890,9 +917,14 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     prob = _RunProblem(t_obs, x_obs, c_obs, tt[0])
     dt = float(np.median(np.diff(t_obs)))
     start = None
+    if known is not None:
+        changes = known
     for _ in range(4):
         wn, xi, ch, beta, r, cov = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi,
-                                            t_lo=tt[0], t_hi=tt[-1], start=start)
+                                            t_lo=tt[0], t_hi=tt[-1], start=start,
+                                            fix_changes=known is not None)
+        if known is not None:
+            break
         tidy = _tidy_changes(ch, beta[3:], dt=dt, t0=tt[0], t1=tt[-1], min_step=0.25 * min_amp)
         if tidy.size == ch.size:
             tidy = _prune(prob, wn, xi, ch, beta[3:], r, min_amp=min_amp)
@@ -956,7 +988,7 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
                                 start_level=float(levels[k]), final=final, dynamics=dyn,
                                 cut_off=bool(offset - onset < rise), s_sd=s_sd))
     sd = (wn * math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0)))
-    return accepted, rejected, wn, xi, r_all, sd
+    return accepted, rejected, wn, xi, r_all, sd, ch_sorted
 
 
 def find_gestures(t, x, *, region, min_amplitude_mm=0.5, **options):

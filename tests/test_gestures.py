@@ -201,6 +201,25 @@ def test_lower_lip_of_an_animation(animations, rate, rng):
     assert fit.xi[0] == pytest.approx(truth.xi, abs=0.05)
 
 
+def test_upper_lip_with_the_lower_lips_change_times(animations, rng):
+    # the upper lip's steps are small (3 mm) and the lower lip pushes it at contact: alone, its
+    # wn and the change times trade off; the two lips move for the same syllables, so the lower
+    # lip's fitted change times are given and only (wn, xi) and the steps are fitted: 10%
+    anim = animations[190]
+    contact = anim.aperture <= 1e-9
+    lower = fit_gestures(anim.t, anim.lower_lip + rng.normal(0, NOISE, anim.n_frames), region="lower_lip",
+                         contact=contact)
+    truth = anim.regions["upper_lip"]
+    x = anim.upper_lip + rng.normal(0, NOISE, anim.n_frames)
+    fit = fit_gestures(anim.t, x, region="upper_lip", contact=contact, changes=lower.changes)
+    opening = [g for g in fit.gestures if g.kind == "opening"]
+    assert len(opening) >= len(_truth_steps(anim, "upper_lip")) - 2
+    assert np.mean([g.s for g in opening]) == pytest.approx(np.mean(_truth_steps(anim, "upper_lip")), rel=0.10)
+    assert np.mean([g.v for g in opening]) == pytest.approx(truth.v, rel=0.10)
+    assert fit.wn[0] == pytest.approx(truth.wn, rel=0.10)
+    assert fit.xi[0] == pytest.approx(truth.xi, abs=0.05)
+
+
 # ---------------------------------------------------------------- utterances, scale
 def test_assign_utterances():
     from lipcal.rate import Utterance
