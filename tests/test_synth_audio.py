@@ -86,3 +86,10 @@ def test_write_wav_roundtrip(tmp_path, rng):
     np.testing.assert_allclose(y, x, atol=1.0 / 32767)            # 16-bit quantisation
     with pytest.raises(ParameterError):
         write_wav(np.array([np.nan]), 16000, tmp_path / "b.wav")
+
+
+@needs_espeak
+def test_reproducible(anim, speech):
+    synth_audio._speak_cached.cache_clear()
+    x, _ = synthesize_speech(anim, sr=16000)
+    np.testing.assert_array_equal(x, speech[0])

@@ -20,7 +20,10 @@ motion of up to 3 px per axis, sensor noise of sd 2.5 levels.
 
 Writes, for label in slow, habitual, fast: ``sample_videos/<label>/video.mp4``,
 ``truth.json`` and ``points.csv`` (the layout of /work/team/CONTRACTS.md, also in
-the README), and ``sample_videos/profile.json``. Deterministic for a seed.
+the README), ``sample_videos/profile.json`` and ``sample_videos/README.md``.
+``truth.json``, ``points.csv`` and the rendered frames are deterministic for a
+seed; the H.264 bytes themselves can differ slightly between runs (x264 here is
+not bit-reproducible from run to run), within the encoder's error.
 
 Run from the repository root: ``python tools/make_sample_videos.py`` (about a
 minute). ``--size 320x240 --seconds 2 --out DIR`` makes a small short version
@@ -223,6 +226,36 @@ def make_one(label, rate, repeats, out_dir, *, profile, size, seconds=None, seed
     return folder, result
 
 
+def readme(profile, results):
+    """The sample folder's README.md (regenerated with the videos)."""
+    lines = [
+        "# lipcal sample videos",
+        "",
+        "Rendered by `tools/make_sample_videos.py` (do not edit by hand): one synthetic speaker "
+        f"(`profile.json`, {profile.strategy.label}) reading {PASSAGE} over a real face photograph "
+        "(scikit-image's astronaut), with the espeak-ng speech track, head motion and sensor noise, H.264.",
+        "",
+        "| folder | rate (syllables/min) | repetitions | frames | seconds | video size | mm per px |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, (rate, repeats, res, size) in results.items():
+        lines.append(f"| {label} | {rate:g} | {repeats} | {res.n_frames} | {res.n_frames / res.fps:.1f} | "
+                     f"{size / 1024:.0f} KiB | {res.mm_per_px:.4f} |")
+    lines += [
+        "",
+        "Each folder: `video.mp4`, `truth.json` (every parameter: the generating profile, the true xi, wn, s, v and "
+        "F/m at the rate, utterances, syllable timing, gesture targets, render settings) and `points.csv` (per "
+        "frame: image x, y of left_corner, right_corner, upper_outer, upper_inner, lower_inner, lower_outer, the "
+        "head offset, and the true upper_lip_mm, lower_lip_mm, width_mm). Image coordinates are pixels, x right, "
+        "y down, pixel centres at integers. Frame 0 is the rest shape (lips lightly closed).",
+        "",
+        f"Render settings: {RENDER['size'][0]}x{RENDER['size'][1]}, {RENDER['fps']:g} fps, crf {RENDER['crf']}, "
+        f"head motion up to {RENDER['head_motion_px']:g} px per axis, noise sd {RENDER['noise_sd']:g} levels.",
+        "",
+    ]
+    return "\n".join(lines).encode("utf-8")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "sample_videos"), help="output folder (default: sample_videos/)")
@@ -235,13 +268,17 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     profile = sample_profile()
     save_profile(profile, out / "profile.json")
+    results = {}
     for label, (rate, repeats) in RATES.items():
         if args.only and label not in args.only:
             continue
         folder, res = make_one(label, rate, repeats, out, profile=profile, size=(w, h), seconds=args.seconds)
-        size_kb = (folder / "video.mp4").stat().st_size / 1024
+        size = (folder / "video.mp4").stat().st_size
+        results[label] = (rate, repeats, res, size)
         print(f"{label}: {rate:g} syllables/min, {res.n_frames} frames ({res.n_frames / res.fps:.1f} s), "
-              f"{size_kb:.0f} KiB -> {folder}")
+              f"{size / 1024:.0f} KiB -> {folder}")
+    if not args.only and args.seconds is None and (w, h) == RENDER["size"]:
+        atomic_write_bytes(out / "README.md", readme(profile, results))
     return 0
 
 

@@ -7,7 +7,8 @@ is trimmed (40 dB below the syllable's peak), and it is time-stretched without
 changing its pitch (Praat's pitch-synchronous overlap-add, via parselmouth) to
 95% of the syllable's duration, then placed at the syllable's onset with 5 ms
 fades. Pauses stay silent, so utterance boundaries in the audio match the
-animation's. The track is normalised to a peak of 0.8.
+animation's. The track is normalised to a peak of 0.8 and is reproducible
+(Praat's random numbers are seeded).
 
 espeak-ng is a system program (Debian ``espeak-ng``; ``make deps`` installs it);
 without it :func:`synthesize_speech` raises a :class:`~lipcal.errors.LipcalError`
@@ -38,6 +39,7 @@ __all__ = ["VOICE", "speech_available", "speak_syllable", "synthesize_speech", "
 VOICE = "cmn-latn-pinyin"
 _FILL = 0.95
 _FADE_S = 0.005
+_PRAAT_SEED = 2009
 
 
 def _espeak():
@@ -109,11 +111,16 @@ def _stretch(x, sr, duration):
     if x.size < 64:
         return np.zeros(int(round(duration * sr)), np.float32)
     import parselmouth
-    from parselmouth.praat import call
+    from parselmouth.praat import call, run
 
     factor = float(np.clip(duration / (x.size / sr), 0.25, 4.0))
     snd = parselmouth.Sound(x.astype(np.float64), sampling_frequency=sr)
-    out = call(snd, "Lengthen (overlap-add)", 75.0, 600.0, factor)
+    # Praat's overlap-add draws random numbers: seed them so that a track is reproducible
+    run(f"random_initializeWithSeedUnsafelyButPredictably ({_PRAAT_SEED})")
+    try:
+        out = call(snd, "Lengthen (overlap-add)", 75.0, 600.0, factor)
+    finally:
+        run("random_initializeSafelyAndUnpredictably ()")
     y = out.values[0].astype(np.float32)
     n = int(round(duration * sr))
     if y.size >= n:

@@ -585,7 +585,7 @@ def render_frames(animation, *, size=(640, 480), fps=None, head_motion_px=0.0, n
 
 
 def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, head_motion_px=0.0, noise_sd=0.0,
-                 crf=23, seed=0, progress=None, geometry=None, preset="medium", threads=0):
+                 crf=23, seed=0, progress=None, geometry=None, preset="medium", threads=1):
     """Render an animation to an H.264 MP4 (atomically: a temp file beside ``path``, renamed at the end).
 
     Parameters
@@ -604,13 +604,14 @@ def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, hea
     preset : str
         x264 preset (``ultrafast`` ... ``veryslow``).
     threads : int
-        Encoder threads (0: x264 decides).
+        Encoder threads (default one; 0: x264 decides).
 
     Returns
     -------
     RenderResult
     """
     import av
+    import cv2
 
     _check_animation(animation)
     _check_common(fps, noise_sd, seed)
@@ -634,57 +635,91 @@ def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, hea
         speech = synthesize_speech(animation)          # raises if espeak-ng is missing
     gen, points, head, fps_out, layout = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry)
     n = len(points)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=directory)
-    os.close(fd)
+    temps = []
+
+    def temp(suffix):
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=directory)
+        os.close(fd)
+        temps.append(name)
+        return name
+
     try:
-        rate = Fraction(fps_out).limit_denominator(1001)
-        with av.open(tmp, "w", format="mp4") as container:
-            vs = container.add_stream("libx264", rate=rate)
-            vs.width, vs.height = size
-            vs.pix_fmt = "yuv420p"
-            vs.time_base = Fraction(1, 1) / rate
-            vs.options = {"crf": str(int(crf)), "preset": preset}
-            vs.codec_context.thread_count = int(threads)
-            audio_chunks = None
-            if speech is not None:
-                samples, sr = speech
-                ast = container.add_stream("aac", rate=sr)
-                ast.layout = "mono"
-                audio_chunks = _audio_frames(samples, sr)
-            a_next = None
-            for frame in gen:
-                vf = av.VideoFrame.from_ndarray(frame.image, format="rgb24")
-                vf.pts = frame.index
-                container.mux(vs.encode(vf))
-                if audio_chunks is not None:
-                    t_video = (frame.index + 1) / fps_out
-                    while True:
-                        if a_next is None:
-                            a_next = next(audio_chunks, False)
-                        if a_next is False or a_next.pts / sr > t_video:
-                            break
-                        container.mux(ast.encode(a_next))
-                        a_next = None
-                if progress is not None:
-                    progress(frame.index + 1, n)
-            container.mux(vs.encode(None))
-            if audio_chunks is not None:
-                if a_next not in (None, False):
-                    container.mux(ast.encode(a_next))
-                for af in audio_chunks:
-                    container.mux(ast.encode(af))
-                container.mux(ast.encode(None))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, av.error.FFmpegError):
-            raise VideoError(f"cannot encode {path}: {exc}") from None
-        raise
+        video_tmp = temp(".mp4")
+        _encode_video(gen, video_tmp, size=size, fps=fps_out, crf=crf, preset=preset, threads=threads,
+                      progress=(None if progress is None else (lambda i: progress(i, n))))
+        out_tmp = video_tmp
+        if speech is not None:
+            # the two streams are encoded apart and muxed by stream copy, interleaved by time
+            audio_tmp = temp(".m4a")
+            _encode_audio(*speech, audio_tmp)
+            out_tmp = temp(".mp4")
+            _mux(video_tmp, audio_tmp, out_tmp)
+        os.chmod(out_tmp, 0o644)
+        os.replace(out_tmp, path)
+    except av.error.FFmpegError as exc:
+        raise VideoError(f"cannot encode {path}: {exc}") from None
+    finally:
+        for name in temps:
+            try:
+                os.unlink(name)
+            except FileNotFoundError:
+                pass
     return RenderResult(path, n, fps_out, tuple(size), layout.mm_per_px, points, head)
+
+
+def _encode_video(frames, path, *, size, fps, crf, preset, threads, progress):
+    import av
+    import cv2
+
+    rate = Fraction(fps).limit_denominator(1001)
+    frame_tb = Fraction(1, 1) / rate
+    with av.open(path, "w", format="mp4") as container:
+        vs = container.add_stream("libx264", rate=rate)
+        vs.width, vs.height = size
+        vs.pix_fmt = "yuv420p"
+        vs.time_base = frame_tb
+        vs.options = {"crf": str(int(crf)), "preset": preset}
+        vs.codec_context.thread_count = int(threads)
+        for frame in frames:
+            # BT.601 limited range, as swscale would, but faster
+            vf = av.VideoFrame.from_ndarray(cv2.cvtColor(frame.image, cv2.COLOR_RGB2YUV_I420), format="yuv420p")
+            vf.pts = frame.index
+            vf.time_base = frame_tb
+            container.mux(vs.encode(vf))
+            if progress is not None:
+                progress(frame.index + 1)
+        container.mux(vs.encode(None))
+
+
+def _encode_audio(samples, sr, path):
+    import av
+
+    with av.open(path, "w", format="mp4") as container:
+        ast = container.add_stream("aac", rate=sr)
+        ast.layout = "mono"
+        for af in _audio_frames(samples, sr):
+            container.mux(ast.encode(af))
+        container.mux(ast.encode(None))
+
+
+def _mux(video_path, audio_path, path):
+    """Copy the packets of a video-only and an audio-only file into one MP4, interleaved by time."""
+    import av
+
+    with av.open(video_path) as vin, av.open(audio_path) as ain, av.open(path, "w", format="mp4") as out:
+        vs_in, as_in = vin.streams.video[0], ain.streams.audio[0]
+        vs_out = out.add_stream_from_template(vs_in)
+        as_out = out.add_stream_from_template(as_in)
+        packets = []
+        for src, dst in ((vin.demux(vs_in), vs_out), (ain.demux(as_in), as_out)):
+            for pkt in src:
+                if pkt.dts is None:
+                    continue
+                packets.append((float(pkt.dts * pkt.time_base), 0 if dst is vs_out else 1, pkt, dst))
+        packets.sort(key=lambda item: (item[0], item[1]))
+        for _, _, pkt, dst in packets:
+            pkt.stream = dst
+            out.mux(pkt)
 
 
 def _audio_frames(samples, sr, chunk=1024):
