@@ -535,6 +535,7 @@ class LipFlow:
         self.edge_gate = 0.011
         self.dense_margin = 0.3
         self.dense_finest_scale = None
+        self.dense_conf = 0.5
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -682,10 +683,8 @@ class LipFlow:
             d, c = robust_displacement(ch.points[sl] - all_prev[sl], ch.ok[sl])
             if dense_d is not None and (not np.all(np.isfinite(d)) or c < 0.5
                                         or np.linalg.norm(d - dense_d[k]) > 1.0):
-                # LK disagrees or lost it: the dense flow, at half confidence times the share
-                # of helpers that LK could still follow loosely (none on a textureless occluder).
-                loose = np.isfinite(ch.fb_error[sl]) & (ch.fb_error[sl] <= 3 * self.fb_max)
-                d, c = dense_d[k], 0.5 * float(loose.mean())
+                # LK disagrees or lost it: the dense flow, at half confidence.
+                d, c = dense_d[k], self.dense_conf
             if np.all(np.isfinite(d)):
                 chain_pos[k], chain_conf[k] = self.points_[k] + d, c
             else:

@@ -392,7 +392,11 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     pts = raw.copy()
     if smooth and n >= 3:
         dt = 1.0  # per frame
-        w = np.where(good, conf, 0.0)
+        # Confident points count fully; a point the flow was unsure of, in a frame whose
+        # other points are fine, counts a little (bridging it across fast motion would be
+        # worse than its own estimate); frames lost as a whole are bridged.
+        frame_ok = np.median(conf, axis=1) >= MIN_CONF
+        w = np.where(good, 1.0, np.where(frame_ok[:, None] & (conf > 0), 0.3, 0.0))
         for j in range(6):
             pts[:, j, :] = rts_smooth(raw[:, j, :], dt=dt, meas_sd=0.15, weights=np.repeat(w[:, j:j + 1], 2, 1))
         hp = np.stack([heads[:, 0, 0], heads[:, 1, 0], heads[:, 0, 2], heads[:, 1, 2]], axis=1)
