@@ -102,6 +102,7 @@ __all__ = [
     "RejectedGesture",
     "GestureFit",
     "fit_gestures",
+    "fit_lips",
     "find_gestures",
     "assign_utterances",
 ]
@@ -111,8 +112,8 @@ DEFAULT_MOUTH_WIDTH_MM = 52.0
 
 _XI_BOUNDS = (0.02, 0.98)
 _WN_BOUNDS = (3.0, 400.0)  # rad/s: from a 2 s to a 16 ms period
-_N_STARTS = 4  # local fits from this many starts of distinct (wn, xi)
-_SHORT_NFEV = 400  # evaluations of each start's run
+_N_STARTS = 8  # local fits from this many starts of distinct (wn, xi)
+_SHORT_NFEV = 400  # evaluations of each start's run (to a loose tolerance; the best is then polished)
 _MAX_REL_SD = 0.25  # a step known no better than this (relative standard error) is "undetermined"
 _PRIOR_NOISE_MM = 0.05  # scale of the weak prior on step sizes (see _RunProblem.ridge)
 
@@ -560,7 +561,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
             tried.append((wn, xi))
             beta, _ = prob.residual(wn, xi, c)
             res = least_squares(full.fun, full.pack(wn, xi, c, beta), jac=full.jac, method="lm",
-                                max_nfev=_SHORT_NFEV, x_scale="jac")
+                                max_nfev=_SHORT_NFEV, x_scale="jac", ftol=1e-5, xtol=1e-5)
             if best is None or res.cost < best.cost:
                 best = res
         q0 = best.x
@@ -989,6 +990,47 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
                                 cut_off=bool(offset - onset < rise), s_sd=s_sd))
     sd = (wn * math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0)))
     return accepted, rejected, wn, xi, r_all, sd, ch_sorted
+
+
+def fit_lips(t, upper_mm, lower_mm, *, contact_mm=0.3, **options):
+    """Fit both lips of one recording: the lower lip first, the upper lip with its change times.
+
+    The two lips move for the same syllables; the lower lip's gestures are large
+    and its turning points clear, the upper lip's small and clipped when the lips
+    meet. So the lower lip is fitted alone and the upper lip with the lower lip's
+    change times held (``changes=``), which fixes the upper lip's ``wn`` (alone,
+    at 30 fps and habitual or fast rates, it trades off against the change times).
+    Frames with an aperture ``upper + lower <= contact_mm`` are censored in both.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Frame times (s).
+    upper_mm, lower_mm : array_like, shape (n,)
+        Upper and lower lip displacement from rest (mm, positive = opening); NaN where unknown.
+    contact_mm : float
+        Aperture (mm) at or below which the lips touch (about the tracking noise).
+    **options
+        Passed to :func:`fit_gestures` for both lips.
+
+    Returns
+    -------
+    dict
+        ``{"lower_lip": GestureFit, "upper_lip": GestureFit}``.
+    """
+    t = np.asarray(t, dtype=float)
+    up = np.asarray(upper_mm, dtype=float)
+    lo = np.asarray(lower_mm, dtype=float)
+    if up.shape != lo.shape:
+        raise ParameterError(f"upper_mm and lower_mm must have one shape, got {up.shape} and {lo.shape}")
+    contact_mm = float(contact_mm)
+    if not (math.isfinite(contact_mm) and contact_mm >= 0):
+        raise ParameterError(f"contact_mm must be >= 0, got {contact_mm!r}")
+    with np.errstate(invalid="ignore"):
+        contact = np.nan_to_num(up + lo, nan=np.inf) <= contact_mm
+    lower = fit_gestures(t, lo, region="lower_lip", contact=contact, **options)
+    upper = fit_gestures(t, up, region="upper_lip", contact=contact, changes=lower.changes, **options)
+    return {"lower_lip": lower, "upper_lip": upper}
 
 
 def find_gestures(t, x, *, region, min_amplitude_mm=0.5, **options):

@@ -220,6 +220,22 @@ def test_upper_lip_with_the_lower_lips_change_times(animations, rng):
     assert fit.xi[0] == pytest.approx(truth.xi, abs=0.05)
 
 
+def test_fit_lips_fits_both(animations, rng):
+    from lipcal.gestures import fit_lips
+
+    anim = animations[286]
+    n = anim.n_frames
+    fits = fit_lips(anim.t, anim.upper_lip + rng.normal(0, NOISE, n), anim.lower_lip + rng.normal(0, NOISE, n),
+                    contact_mm=3 * NOISE)
+    assert set(fits) == {"upper_lip", "lower_lip"}
+    np.testing.assert_array_equal(fits["upper_lip"].changes, fits["lower_lip"].changes[
+        (fits["lower_lip"].changes > anim.t[0]) & (fits["lower_lip"].changes < anim.t[-1])])
+    for region, fit in fits.items():
+        opening = [g.s for g in fit.gestures if g.kind == "opening"]
+        # 286/min at 30 fps, the hardest case: 15% on the mean opening step
+        assert np.mean(opening) == pytest.approx(np.mean(_truth_steps(anim, region)), rel=0.15)
+
+
 # ---------------------------------------------------------------- utterances, scale
 def test_assign_utterances():
     from lipcal.rate import Utterance
