@@ -31,13 +31,20 @@ How :func:`fit_gestures` finds them
    ``min_amplitude_mm / 2``): a change precedes each movement from one turning
    point to the next.
 3. The whole run is fitted at once by least squares
-   (:func:`scipy.optimize.least_squares`): the exact piecewise response with
-   the initial state, every change time and target, and one ``(wn, xi)`` for
-   the run. Continuity of position and velocity across changes is built in, so
-   a gesture cut off after two or three frames still has a final value: the
-   target that the curvature of those frames points to. Changes whose step
-   comes out below ``min_amplitude_mm / 4`` (overshoot ringing taken for a
-   movement) are dropped and the run refitted.
+   (:func:`scipy.optimize.least_squares`, Levenberg-Marquardt with an analytic
+   Jacobian): the exact piecewise response, written as a superposition of
+   step responses (the system is linear), with the initial state, every change
+   time and step, and one ``(wn, xi)`` for the run. The starts come from a grid
+   of ``(wn, xi)`` and of leads of the changes over the turning points, scored
+   with the steps solved linearly; the eight best starts of distinct dynamics
+   are run and the lowest cost wins. Continuity of position and velocity across
+   changes is built in, so a gesture cut off after two or three frames still
+   has a final value: the target that the curvature of those frames points to.
+   Changes closer than 1.5 frames are merged, steps below ``min_amplitude_mm /
+   4`` dropped, and small changes that do not lower the cost by the BIC's
+   ``2 ln n`` residual variances removed; the run is then refitted. A weak
+   prior keeps steps within a few times the observed range where the frames
+   cannot tell.
 4. Each gesture whose window (change to next change) holds at least
    ``local_min_frames`` frames is refitted alone with the five parameters
    ``x_f, A, B, wn, xi`` of the formula above: its own ``wn`` and ``xi``
@@ -770,15 +777,18 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
     -----
     **What the frames can tell.** With free change times, ``wn`` and ``xi`` are
     determined by how each gesture's response bends between its frames. At 30 fps
-    and 280 syllables/min a gesture lasts three frames; when the syllables are
-    also regular, the motion is nearly periodic and its frames fix only the gain
-    and phase of the response at the syllable rate: a stiffer, lighter-damped lip
-    with smaller steps and a softer, heavily damped one with larger steps give the
-    same frames (measured: a free fit of a 0.1 s alternation at 30 fps returned
-    ``xi = 0.98`` and steps 3.8 times too large, with residuals at the noise
-    level). The standard errors ``wn_sd``, ``xi_sd`` and ``Gesture.s_sd`` show
-    this (the fit's covariance). Give ``xi`` (and if known ``wn``) from a slower
-    recording, or film at 60 fps or more.
+    and 280 syllables/min a gesture lasts three frames; where the syllables are
+    also regular the motion is nearly periodic and its frames fix little more
+    than the gain and phase of the response at the syllable rate, so a stiffer
+    lip with smaller steps and a softer one with larger steps fit almost equally
+    well. The lower lip's large gestures still settle it (tests: 0.1 s targets at
+    30 fps, and the synthesizer's lower lip at 190 and 286 syllables/min), the
+    upper lip's small, contact-clipped ones do not (measured on the sample
+    videos' exact upper-lip curves at 190 and 286/min: ``xi`` 0.95-0.98 instead
+    of 0.30, steps 22-37% low). Hence :func:`fit_lips`, which gives the upper lip
+    the lower lip's change times (``changes=``); known ``xi``/``wn`` can also be
+    given. The standard errors ``wn_sd``, ``xi_sd`` and ``Gesture.s_sd`` (the
+    fit's covariance) show how well the frames fix each number.
     """
     t, x, contact = _validate(t, x, contact)
     if not isinstance(region, str) or not region:
@@ -1017,6 +1027,17 @@ def fit_lips(t, upper_mm, lower_mm, *, contact_mm=0.3, **options):
     -------
     dict
         ``{"lower_lip": GestureFit, "upper_lip": GestureFit}``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lipcal import viscoelastic as ve
+    >>> t = np.arange(0, 2.0, 1 / 60)
+    >>> def lip(s, wn, xi):
+    ...     return s * (ve.step_response(t - 0.3, xi=xi, wn=wn) - ve.step_response(t - 1.1, xi=xi, wn=wn))
+    >>> fits = fit_lips(t, lip(2.0, 40.0, 0.4), lip(6.0, 30.0, 0.35))
+    >>> [(round(g.s, 2), round(g.wn, 1)) for g in fits["upper_lip"].gestures]
+    [(2.0, 40.0), (-2.0, 40.0)]
     """
     t = np.asarray(t, dtype=float)
     up = np.asarray(upper_mm, dtype=float)

@@ -5,7 +5,9 @@ the true syllable count is the number of characters. For each speed the script
 prints the mean and RMS relative count error of both counters, and the rate
 error of lipcal's utterance rate against ``syllables / (speech duration)``,
 where the speech duration is taken from the waveform's first and last samples
-above 1% of full scale (espeak-ng pads with silence).
+above 1% of full scale (espeak-ng pads with silence). Then, on the sample
+videos (sample_videos/<label>/video.mp4), the rate of each utterance from the
+audio alone and with the transcript against truth.json.
 
     python tools/bench_rate.py            # ~1 minute on one core
 """
@@ -64,6 +66,23 @@ def main():
         rms = lambda v: 100 * np.sqrt(np.mean(np.square(v)))  # noqa: E731
         print(f"{wpm:>10} {r:>8.0f} | {pct(old):>11.1f}% {rms(old):>5.1f}% | {pct(new):>10.1f}% {rms(new):>5.1f}% "
               f"| {pct(er):>12.1f}% {rms(er):>5.1f}%")
+    samples = Path(__file__).resolve().parents[1] / "sample_videos"
+    import json
+
+    from lipcal.rate import measure_rate
+
+    for label in ("slow", "habitual", "fast"):
+        folder = samples / label
+        if not (folder / "video.mp4").exists():
+            continue
+        truth = json.loads((folder / "truth.json").read_text())
+        for text in (None, truth["text"]):
+            rep = measure_rate(folder / "video.mp4", text=text)
+            errs = [u.rate / tu["rate"] - 1 for u, tu in zip(rep.utterances, truth["utterances"])]
+            counts = [f"{u.syllables}/{tu['syllables']}" for u, tu in zip(rep.utterances, truth["utterances"])]
+            print(f"sample {label:8} ({'text' if text else 'audio'}): {len(rep.utterances)}/"
+                  f"{len(truth['utterances'])} utterances, syllables {' '.join(counts)}, rate error "
+                  + " ".join(f"{100 * e:+.1f}%" for e in errs))
     return 0
 
 
