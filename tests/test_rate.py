@@ -239,3 +239,21 @@ def test_cli_rate_json(files, capsys):
     assert [u["rate"] for u in json.loads(capsys.readouterr().out)["utterances"]] == [200.0, 250.0]
     assert main(["rate", str(files["wav"]), "--text", "，".join(SENTENCES[:3])]) == 0
     assert "transcript" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("label", ["slow", "habitual", "fast"])
+def test_sample_videos(sample_videos, label):
+    # the synthesizer's sample videos (espeak-ng speech track, utterances 1 s apart): every
+    # utterance found with its syllables, rate within the project's 5% of truth. The audio
+    # onset of a syllable starting with b is its burst, the truth's the closure before it
+    # (silent): that makes the audio rate ~1% high, well inside 5%.
+    folder = sample_videos / label
+    if not (folder / "video.mp4").exists():
+        pytest.skip("sample videos not built")
+    truth = json.loads((folder / "truth.json").read_text())
+    for text in (None, truth["text"]):
+        rep = R.measure_rate(folder / "video.mp4", text=text)
+        assert len(rep.utterances) == len(truth["utterances"])
+        for u, tu in zip(rep.utterances, truth["utterances"]):
+            assert u.syllables == tu["syllables"]
+            assert u.rate == pytest.approx(tu["rate"], rel=0.05)
