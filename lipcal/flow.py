@@ -25,9 +25,27 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   a Rauch-Tung-Striebel smoother (:func:`rts_smooth`), weighting each frame by its
   confidence and bridging rejected frames.
 
-DIS (``cv2.DISOpticalFlow``) and RLOF (``cv2.optflow``) were measured against
-LK on the same clips before LK was chosen as the core (see ``tools/bench_track.py``
-and the issue's closing note).
+Measured before choosing (``tools/bench_track.py``, one core, 640x480, RMS px over
+the six points from the true frame-0 points; sample videos at 117/190/286
+syllables/min and a synthetic clip):
+
+==========================  =====================  ===========  ====================
+method                      RMS px (slow/hab/fast)  synthetic    frames/s (tracking)
+==========================  =====================  ===========  ====================
+plain pyramidal LK          48 / 19 / 45            4.9          600-1150
+DIS fast (points sampled)   16 / 14 / 15            4.6          330-660
+DIS medium                  11 / 12 / 11            5.4          100-145
+RLOF (dense; sparse broken)  12 / 10 / 9  (60 fr.)  4.5          4-5
+this tracker                1.4 / 0.8 / 0.5         0.16         45-75
+==========================  =====================  ===========  ====================
+
+Each plain method drifts or loses the inner points within a few gestures. DIS
+follows the large, fast lip motion of the sample videos (tens of px per frame,
+teeth appearing) where LK's windows lose it; LK is more precise where it holds.
+So DIS medium on the mouth's crop predicts every frame's motion, LK with the
+forward-backward check refines it, the reference registration removes drift,
+and DIS is the fallback where LK disagrees. The cost is speed: DIS medium is
+about half of the ~15-20 ms per frame.
 
 Examples
 --------

@@ -103,8 +103,8 @@ def _carphone():
 def test_carphone_real_face(tmp_path):
     # A real 176x144 talking head (mouth ~16 px wide) that nods and, in its last fifth,
     # tilts by ~30 degrees: there the Haar cascade finds no face to re-detect the lips, and
-    # the tracker flags those frames instead of reporting them. Measured: 76% of the frames
-    # with confident lips; at least 70% must stay so (below, the tracker has regressed).
+    # the tracker flags those frames instead of reporting them. Measured: 76-82% of the
+    # frames with confident lips; at least 70% must stay so (below, the tracker has regressed).
     from lipcal.errors import NoFaceFoundError
     from lipcal.face import find_lips
     from lipcal.video import iter_frames
