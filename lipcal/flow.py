@@ -29,15 +29,13 @@ Measured before choosing (``tools/bench_track.py``, one core, 640x480, RMS px ov
 the six points from the true frame-0 points; sample videos at 117/190/286
 syllables/min and a synthetic clip):
 
-==========================  =====================  ===========  ====================
-method                      RMS px (slow/hab/fast)  synthetic    frames/s (tracking)
-==========================  =====================  ===========  ====================
-plain pyramidal LK          48 / 19 / 45            4.9          600-1150
-DIS fast (points sampled)   16 / 14 / 15            4.6          330-660
-DIS medium                  11 / 12 / 11            5.4          100-145
-RLOF (dense; sparse broken)  12 / 10 / 9  (60 fr.)  4.5          4-5
-this tracker                1.4 / 0.8 / 0.5         0.16         45-75
-==========================  =====================  ===========  ====================
+* plain pyramidal LK: 48 / 19 / 45 px on slow / habitual / fast, 4.9 px synthetic,
+  600-1150 frames/s;
+* DIS fast (sampled at the points): 16 / 14 / 15 px, 4.6 px, 330-660 frames/s;
+* DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
+* RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
+  12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
+* this tracker: 1.4 / 0.8 / 0.5 px, 0.16 px, 45-75 frames/s.
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
