@@ -23,7 +23,13 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   (:func:`fit_similarity`); lip motion is expressed in the reference face's frame;
 * **temporal smoothing that keeps peaks**: a constant-velocity Kalman filter with
   a Rauch-Tung-Striebel smoother (:func:`rts_smooth`), weighting each frame by its
-  confidence and bridging rejected frames.
+  confidence and bridging rejected frames;
+* **large motion**: DIS dense flow on the mouth's crop predicts each frame's lip
+  motion (the lips of fast speech move tens of px per frame) and LK refines it;
+* **shape**: the inner points are snapped to the inner lip edges on the middle
+  column where that moves them by little (:func:`refine_inner_edges`), the four
+  middle points keep their rest place along the corner-to-corner line, and the
+  vertical order (outer above inner, inner points never crossed) is enforced.
 
 Measured before choosing (``tools/bench_track.py``, one core, 640x480, RMS px over
 the six points from the true frame-0 points; sample videos at 117/190/286
