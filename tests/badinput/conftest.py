@@ -95,3 +95,23 @@ def sentinel(tmp_path):
     path = tmp_path / "previous_result"
     path.write_bytes(b"previous result\n")
     return path
+
+
+@pytest.fixture(scope="session")
+def track(corpus, tmp_path_factory):
+    """``track(case)`` -> (Run, Tracks or None): ``lipcal track`` on a corpus case, run once per session."""
+    from lipcal.track import Tracks
+
+    cache = {}
+    folder = tmp_path_factory.mktemp("tracked")
+
+    def run(case, *extra):
+        key = (case, *extra)
+        if key not in cache:
+            out = folder / f"{case}{len(cache)}.csv"
+            src = corpus[case] if case in corpus else make_badinput.carphone_distorted().with_name(case)
+            res = lipcal("track", src, "-o", out, *extra)
+            cache[key] = (res, Tracks.from_csv(out) if res.rc == 0 else None, out)
+        return cache[key]
+
+    return run
