@@ -24,8 +24,10 @@ value"). Its speed is the model's ``v = s / (T/4)`` (eq. 7), with
 How :func:`fit_gestures` finds them
 -----------------------------------
 1. The series is split into runs at gaps of missing frames (NaN, e.g. low
-   tracking confidence) longer than ``max_gap_s``; shorter gaps are bridged by the
-   model (their frames simply carry no residual).
+   tracking confidence) longer than ``max_gap_s``, and in the middle of every
+   0.4 s in which the lip holds still (it has settled: pauses between
+   utterances); shorter gaps are bridged by the model (their frames simply
+   carry no residual).
 2. Candidate target changes come from the turning points of the lightly
    smoothed series (alternating minima and maxima that differ by at least
    ``min_amplitude_mm / 2``): a change precedes each movement from one turning
@@ -122,6 +124,8 @@ _WN_BOUNDS = (3.0, 400.0)  # rad/s: from a 2 s to a 16 ms period
 _N_STARTS = 8  # local fits from this many starts of distinct (wn, xi)
 _SHORT_NFEV = 400  # evaluations of each start's run (to a loose tolerance; the best is then polished)
 _MAX_REL_SD = 0.25  # a step known no better than this (relative standard error) is "undetermined"
+_MAX_SEEDS = 4  # a run is also refitted seeded with up to this many other runs' dynamics
+_REST_S = 0.4  # a lip still for this long (s) has settled: runs are split there
 _PRIOR_NOISE_MM = 0.05  # scale of the weak prior on step sizes (see _RunProblem.ridge)
 
 
@@ -530,14 +534,16 @@ class _RunProblem:
         return float(r @ r)
 
 
-def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None, fix_changes=False):
+def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None, fix_changes=False, seed=None):
     """Fit (wn, xi, change times, amplitudes) of one run; returns (wn, xi, changes, beta, r, cov).
 
     Without ``start`` the dynamics are searched for: a grid of ``(wn, xi)`` and of
     leads of the changes over the turning points is scored by the projected cost
     (amplitudes solved linearly); short Levenberg-Marquardt runs start from the
     best grid points of distinct dynamics, and the lowest-cost one is run on to
-    convergence. With ``start = (wn, xi)`` (a refit) only that last step is done.
+    convergence. With ``seed = (wn, xi)`` the grid holds only those dynamics (the
+    leads are still searched). With ``start = (wn, xi)`` (a refit) only the last
+    step is done, from ``changes`` as they are.
     """
     from scipy.optimize import least_squares
 
@@ -546,8 +552,8 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
     full = _FullProblem(prob, K, wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi,
                         fixed_changes=changes if fix_changes else None)
     if start is None:
-        wn_grid = [wn0] if fix_wn else [8.0, 14.0, 24.0, 40.0, 65.0, 100.0]
-        xi_grid = [xi0] if fix_xi else [0.12, 0.25, 0.4, 0.6, 0.8]
+        wn_grid = [wn0] if fix_wn else [seed[0]] if seed else [8.0, 14.0, 24.0, 40.0, 65.0, 100.0]
+        xi_grid = [xi0] if fix_xi else [seed[1]] if seed else [0.12, 0.25, 0.4, 0.6, 0.8]
         # The target changes before the turning point, by up to half a period of the
         # response (the lip moves on until its momentum is spent): try leads of up to
         # 80% of the typical spacing of the turning points.
@@ -817,6 +823,40 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
                              xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi, known_changes=changes)
 
 
+def _split_at_rest(t, x, i0, i1, min_amp):
+    """Split a run in the middle of each stretch of at least ``_REST_S`` where the lip holds still.
+
+    A lip that has held still (within ``min_amp / 2``) for that long has settled:
+    the fit on either side loses nothing, and each piece is a much smaller
+    problem (the cost of a fit grows with the square of its number of changes).
+    """
+    idx = np.arange(i0, i1 + 1)
+    ok = np.isfinite(x[idx])
+    idx = idx[ok]
+    if idx.size < 16:
+        return [(i0, i1)]
+    dt = float(np.median(np.diff(t[idx])))
+    w = max(int(round(_REST_S / dt)), 4)
+    if idx.size < 3 * w:
+        return [(i0, i1)]
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    v = x[idx]
+    spread = maximum_filter1d(v, w) - minimum_filter1d(v, w)
+    still = spread < 0.5 * min_amp
+    edges = np.diff(np.r_[0, still.astype(np.int8), 0])
+    cuts = []
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        mid = (a + b) // 2
+        left, right = v[(cuts[-1] if cuts else 0):mid], v[mid:]
+        # cut only between movements: each side must hold a movement of min_amp
+        if left.size >= 8 and right.size >= 8 and np.ptp(left) >= min_amp and np.ptp(right) >= min_amp:
+            cuts.append(mid)
+    starts = [0] + cuts
+    ends = [c - 1 for c in cuts] + [idx.size - 1]
+    return [(int(idx[a]), int(idx[b])) for a, b in zip(starts, ends)]
+
+
 def _one_blas_thread():
     """Small least-squares problems run ~50x faster on one BLAS thread on a busy machine."""
     try:
@@ -832,7 +872,8 @@ def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, l
                   fix_wn, fix_xi, known_changes):
     gaps = np.flatnonzero(np.diff(t[obs]) > max_gap)
     run_bounds = [(obs[a], obs[b]) for a, b in zip(np.r_[0, gaps + 1], np.r_[gaps, obs.size - 1])]
-    gestures, rejected, wns, xis, runs, resid, sds, all_changes = [], [], [], [], [], [], [], []
+    run_bounds = [piece for i0, i1 in run_bounds for piece in _split_at_rest(t, x, i0, i1, min_amp)]
+    pieces = []
     for i0, i1 in run_bounds:
         sl = slice(i0, i1 + 1)
         tt, xx = t[sl], x[sl]
@@ -842,9 +883,23 @@ def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, l
         known = None
         if known_changes is not None:
             known = known_changes[(known_changes > tt[0]) & (known_changes < tt[-1])]
-        out = _fit_one_run(tt, xx, cc, region=region, min_amp=min_amp, min_frames=min_frames,
-                           local_min_frames=local_min_frames, wn0=wn0, xi0=xi0, fix_wn=fix_wn,
-                           fix_xi=fix_xi, known=known)
+        kw = dict(region=region, min_amp=min_amp, min_frames=min_frames, local_min_frames=local_min_frames,
+                  wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi, known=known)
+        pieces.append((tt, xx, cc, kw, _fit_one_run(tt, xx, cc, **kw)))
+    # A run that settled on dynamics far from another's (a local minimum of a short run) is
+    # refitted seeded with that run's dynamics; the lower cost wins.
+    if len(pieces) > 1 and not (fix_wn and fix_xi):
+        found = [(p[4][2], p[4][3]) for p in pieces]
+        for i, (tt, xx, cc, kw, out) in enumerate(pieces):
+            for j, (wn_j, xi_j) in enumerate(found[:_MAX_SEEDS + 1]):
+                if j == i or (abs(math.log(out[2] / wn_j)) < 0.15 and abs(out[3] - xi_j) < 0.05):
+                    continue
+                alt = _fit_one_run(tt, xx, cc, **kw, start=(wn_j, xi_j))
+                if float(alt[4] @ alt[4]) < float(out[4] @ out[4]):
+                    out = alt
+            pieces[i] = (tt, xx, cc, kw, out)
+    gestures, rejected, wns, xis, runs, resid, sds, all_changes = [], [], [], [], [], [], [], []
+    for tt, xx, cc, kw, out in pieces:
         gestures += out[0]
         rejected += out[1]
         wns.append(out[2])
@@ -910,7 +965,7 @@ def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
 
 
 def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi,
-                 known=None):
+                 known=None, start=None):
     from scipy.ndimage import gaussian_filter1d
 
     finite = np.isfinite(xx)
@@ -927,13 +982,13 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     changes, _ = _initial_changes(tt, xs, 0.5 * min_amp)
     prob = _RunProblem(t_obs, x_obs, c_obs, tt[0])
     dt = float(np.median(np.diff(t_obs)))
-    start = None
     if known is not None:
         changes = known
+    seed, start = start, None  # a given start seeds the search; refits start from the last fit
     for _ in range(4):
         wn, xi, ch, beta, r, cov = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi,
                                             t_lo=tt[0], t_hi=tt[-1], start=start,
-                                            fix_changes=known is not None)
+                                            fix_changes=known is not None, seed=seed)
         if known is not None:
             break
         tidy = _tidy_changes(ch, beta[3:], dt=dt, t0=tt[0], t1=tt[-1], min_step=0.25 * min_amp)
