@@ -83,6 +83,7 @@ _SILENCE_DB = 25.0  # silence = more than this below the 99th percentile (de Jon
 _NO_SPEECH_DB = 30.0  # a 99th-percentile intensity below this (dB re 2e-5, full scale ~94) is silence
 _EDGE_DB = 40.0  # a syllable edge is followed down to this far below the 99th percentile (dB)
 _EDGE_S = 0.15  # ... for at most this long (s)
+_MAX_TEXT_MISMATCH = 0.35  # a transcript whose syllables differ more than this from the audio's is refused
 _MIN_VOICED_S = 0.015  # shortest voiced stretch that gets a nucleus of its own (s)
 _MERGE_FRAC = 0.5  # nuclei closer than this fraction of the median spacing merge
 _SMOOTH_FRAC = 0.12  # second-pass Gaussian smoothing (sd), as a fraction of the median spacing
@@ -710,6 +711,10 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
         The file has no audio track and neither ``text`` nor ``rates`` is given.
     NotEnoughDataError
         The audio holds no speech (and neither ``text`` nor ``rates`` is given).
+    TextError
+        The transcript's syllables differ from the audio's count by more than 35%
+        (the counter's error is under 15% even at 600 syllables/min): it is not
+        the transcript of this recording.
     VideoError
         The file is not readable media.
 
@@ -758,6 +763,13 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
 
     if text is not None:
         if audio_utts:
+            n_text = sum(u.syllables for u in text_utts)
+            n_audio = sum(u.syllables for u in audio_utts)
+            if abs(n_text - n_audio) > _MAX_TEXT_MISMATCH * n_audio:
+                raise TextError(
+                    f"the transcript has {n_text} syllables but the audio about {n_audio}: it does not seem to "
+                    "be the transcript of this recording; give the whole text that is spoken (repetitions "
+                    "included), or leave --text out")
             return RateReport(align_utterances(text_utts, audio_utts), audio_utts, text_utts, min_pause, "audio")
         counts = np.array([u.syllables for u in text_utts], dtype=float)
         if boundaries is not None:

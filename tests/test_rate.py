@@ -198,6 +198,12 @@ def test_measure_rate_with_a_transcript_reports_both(files):
 
 
 @needs_espeak
+def test_a_transcript_that_does_not_match_is_refused(files):
+    with pytest.raises(TextError, match="does not seem to be the transcript"):
+        R.measure_rate(files["wav"], text=SENTENCES[0])
+
+
+@needs_espeak
 def test_no_audio_needs_text_or_rates(files):
     with pytest.raises(NoAudioError, match="--text.*--rates"):
         R.measure_rate(files["silent"])
