@@ -5,7 +5,7 @@ synthesizer (a talking face with known lips), random bytes, or FFmpeg
 transformations of that face video, so the corpus can be regenerated anywhere
 (`python tools/make_badinput.py DIR`). The test suite calls :func:`make_corpus`
 once per session (tests/badinput/conftest.py); tools/bench_badinput.py calls it
-with ``long_s=600`` and ``big=True`` for the 10-minute and 4K measurements.
+with ``long_s=600`` and more 4K frames for the 10-minute and 4K measurements.
 
 Each ``make_*`` function writes one file into ``out`` and returns its path.
 """
@@ -197,9 +197,9 @@ def make_rotated(out, base):
     return path
 
 
-def make_scaled(out, base, size, name, *, seconds=None):
+def make_scaled(out, base, size, name, *, frames=None):
     w, h = size
-    extra = ["-t", seconds] if seconds else []
+    extra = ["-frames:v", frames] if frames else []
     path = Path(out) / name
     _ffmpeg("-i", base, *extra, "-vf", f"scale={w}:{h}:flags=bicubic,format=yuv420p", *_x264(23), "-an", path)
     return path
@@ -219,8 +219,11 @@ def make_long(out, base, *, seconds=60.0, name=None):
 
 
 # ----------------------------------------------------------------- all
-def make_corpus(out, *, long_s=60.0, big=False):
-    """Write the whole corpus into ``out``; return {case name: path} (and the base video)."""
+def make_corpus(out, *, long_s=60.0, uhd_frames=4):
+    """Write the whole corpus into ``out``; return {case name: path} (and the base video).
+
+    ``uhd_frames``: frames of the 4K (and matching 640x480) clip; ``long_s``: seconds of the long one.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     base = make_base(out)
@@ -242,8 +245,8 @@ def make_corpus(out, *, long_s=60.0, big=False):
     c["vfr"] = make_vfr(out, base)
     c["rotated"] = make_rotated(out, base)
     c["one_frame"] = make_one_frame(out, base)
-    c["vga"] = make_scaled(out, base, (640, 480), "vga.mp4", seconds=1.0)
-    c["uhd"] = make_scaled(out, base, (3840, 2160), "uhd.mp4", seconds=1.0)
+    c["vga"] = make_scaled(out, base, (640, 480), "vga.mp4", frames=uhd_frames)
+    c["uhd"] = make_scaled(out, base, (3840, 2160), "uhd.mp4", frames=uhd_frames)
     c["long"] = make_long(out, base, seconds=long_s)
     phone = carphone_distorted()
     if phone is not None:
