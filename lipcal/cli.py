@@ -687,6 +687,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("lipcal: interrupted; no output was written", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of our stdout went away (``lipcal rate ... | head``): not an error of ours.
+        # Point stdout at devnull so the interpreter's final flush does not complain again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except Exception as exc:  # an internal fault: one line, traceback only on request
         if os.environ.get("LIPCAL_DEBUG"):
             raise

@@ -79,3 +79,14 @@ def test_import_lipcal_is_light():
             "bad = [m for m in ('torch', 'kornia', 'matplotlib') if m in sys.modules]; print(bad)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+
+
+def test_closed_stdout_is_not_an_internal_error():
+    # `lipcal profile schema | head -1`: the reader goes away; lipcal must not report a fault.
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(0.5); "
+                             "from lipcal.cli import main; import sys; sys.exit(main(['profile', 'schema']))"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=60)
+    assert b"internal error" not in err and b"Traceback" not in err, err
+    assert proc.returncode in (0, 141)
