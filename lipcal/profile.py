@@ -227,9 +227,13 @@ def _schema_error(data):
         inst = err.instance
         meant = None
         if err.validator == "oneOf" and isinstance(inst, dict) and "model" in inst:
-            for i, branch in enumerate(err.validator_value):
-                if branch.get("properties", {}).get("model", {}).get("const") == inst["model"]:
+            models = [branch.get("properties", {}).get("model", {}).get("const") for branch in err.validator_value]
+            for i, model in enumerate(models):
+                if model == inst["model"]:
                     meant = [e for e in err.context if e.schema_path and e.schema_path[0] == i]
+            if meant is None and all(isinstance(m, str) for m in models):
+                return ProfileError(f"unknown force model {inst['model']!r}; use one of {', '.join(models)}",
+                                    field=_path([*err.absolute_path, "model"]))
         err = jsonschema.exceptions.best_match(meant or err.context)
     where = _path(err.absolute_path)
     message = err.message
@@ -513,7 +517,9 @@ def loads_profile(raw, *, source="profile"):
     except RecursionError:
         raise ProfileError(f"{source} is nested too deeply to be a profile") from None
     except ValueError as exc:
-        hint = " (the file looks truncated)" if "Expecting" in str(exc) and getattr(exc, "pos", 0) >= len(raw.rstrip()) - 1 else ""
+        at_end = getattr(exc, "pos", 0) >= len(raw.rstrip()) - 1
+        cut = str(exc).startswith("Unterminated string") or ("Expecting" in str(exc) and at_end)
+        hint = " (the file looks truncated)" if cut else ""
         raise ProfileError(f"{source} is not valid JSON{hint}: {exc}") from None
     return Profile.from_dict(data)
 
