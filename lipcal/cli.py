@@ -522,6 +522,7 @@ def _add_synth(sub):
 def _run_synth(args):
     from pathlib import Path
 
+    from .errors import OutOfRangeError
     from .synth import animate
 
     outputs = [a for a in (args.output, args.curves, args.arkit, args.cues, args.gif, args.png) if a]
@@ -530,7 +531,13 @@ def _run_synth(args):
     if args.audio and not args.output:
         raise ParameterError("--audio needs a video: give -o OUT.mp4")
     profile = _load_profile_arg(args.profile)
-    anim = animate(args.text, profile=profile, rate=args.rate, fps=args.fps)
+    try:
+        anim = animate(args.text, profile=profile, rate=args.rate, fps=args.fps)
+    except OutOfRangeError as exc:  # the library's hint names --extrapolate, which synth does not offer
+        lo, hi = exc.valid_range
+        raise OutOfRangeError(f"rate {exc.rate:g} syllables/min is outside the profile's valid range [{lo:g}, {hi:g}]; "
+                              "the synthesizer does not extrapolate: ask for a rate inside it, or use a profile "
+                              "fitted at that rate", rate=exc.rate, valid_range=exc.valid_range) from None
     written = []
     try:
         if args.output:
