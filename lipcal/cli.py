@@ -664,8 +664,56 @@ def _run_fit(args):
     return 0
 
 
+# ------------------------------------------------------------ fit-corpus
+def _add_fit_corpus(sub):
+    p = sub.add_parser(
+        "fit-corpus", help="fit every speaker of a manifest on Dask (resumable); corpus summary",
+        description=("Fit one profile per speaker of MANIFEST.csv (columns speaker,video and optional "
+                     "transcript,mm_per_px; several rows per speaker = several videos) as Dask tasks. Writes "
+                     "OUTDIR/<speaker>/profile.json and report/, OUTDIR/summary.csv and summary.html. A rerun "
+                     "skips finished speakers; a failing video fails only its speaker. Needs lipcal[corpus]."))
+    p.add_argument("manifest", metavar="MANIFEST.csv", help="the corpus manifest")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder of the results")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")
+    where.add_argument("--workers", type=int, default=2, metavar="N",
+                       help="worker processes of the local cluster (default 2, one thread each)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every speaker's sampler")
+    p.add_argument("--population", action="store_true",
+                   help="also fit population priors over the speakers (pooled intervals and their narrowing)")
+    p.add_argument("--no-report", action="store_true", help="skip the per-speaker HTML reports")
+
+
+def _run_fit_corpus(args):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .corpus import fit_corpus, read_manifest
+
+    jobs = read_manifest(args.manifest)
+    with Progress(TextColumn("speakers"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=_console(stderr=True), transient=True) as bar:
+        task = bar.add_task("speakers", total=len(jobs))
+
+        def progress(outcome, done, total):
+            bar.update(task, completed=done, total=total)
+
+        res = fit_corpus(jobs, args.output, scheduler=args.scheduler, workers=args.workers, seed=args.seed,
+                         population=args.population, report=not args.no_report, progress=progress)
+    con = _console()
+    con.print(f"{len(jobs)} speakers: {res.n_fitted} fitted now, "
+              f"{len(jobs) - res.n_fitted - res.n_failed} already done, {res.n_failed} failed "
+              f"({res.seconds:.0f} s)")
+    for o in res.outcomes:
+        if o.status == "failed":
+            con.print(f"[red]failed:[/red] {o.speaker}: {o.error}")
+    for note in res.notes:
+        con.print(f"[yellow]note:[/yellow] {note}")
+    con.print(f"summary: {res.summary_csv}, {res.summary_html}")
+    return 0 if res.n_failed == 0 else 3
+
+
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit")
+_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit", "fit-corpus")
 
 
 def build_parser():

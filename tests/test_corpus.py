@@ -1,0 +1,252 @@
+"""fit-corpus on a Dask LocalCluster: recovery of known speakers, resume, failure isolation, a killed worker.
+
+The test corpus is built from the synthesizer at the GESTURE level: each speaker has a known profile, each
+"video" of the manifest is a JSON file with the opening gestures of one synthesized passage at one rate (the
+synthesizer's CV target steps and its true dynamics, with tracking-like measurement noise), fitted by
+:func:`lipcal.fit.fit_from_gestures`. Fitting real videos takes ~1.5 min per speaker on this machine (tracking
+and gesture cutting), too slow for the suite; the corrupted speaker's file is a real ``.mp4`` path and goes
+through :func:`lipcal.fit.fit_videos`, which must fail it alone.
+"""
+
+import csv
+import json
+import math
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("distributed", reason="fit-corpus needs the optional extra lipcal[corpus] (dask[distributed])")
+
+from lipcal import viscoelastic as ve  # noqa: E402
+from lipcal.cli import main  # noqa: E402
+from lipcal.corpus import fit_corpus, read_manifest  # noqa: E402
+from lipcal.errors import ParameterError  # noqa: E402
+from lipcal.profile import Estimate, Profile, default_profile  # noqa: E402
+
+TEXT = "八百标兵奔北坡，炮兵并排北边跑。"
+RATES = (117.0, 190.0, 286.0)
+# (lower s, v, xi), (upper s, v, xi), force slope as a fraction of F/m at the reference rate per syl/min,
+# strategy speed share (1 keep_velocity, 0 keep_amplitude)
+SPEAKERS = {
+    "spk1": ((5.0, 125.0, 0.27), (2.5, 62.0, 0.30), 0.0035, 1.0),
+    "spk2": ((6.5, 150.0, 0.35), (3.0, 70.0, 0.38), 0.0050, 0.0),
+    "spk3": ((4.0, 100.0, 0.22), (2.0, 48.0, 0.25), 0.0030, 1.0),
+    "spk4": ((5.5, 130.0, 0.38), (2.8, 66.0, 0.40), 0.0040, 0.0),
+    "spk5": ((4.5, 110.0, 0.31), (2.2, 55.0, 0.28), 0.0040, 1.0),
+    "spk6": ((7.0, 140.0, 0.25), (3.5, 75.0, 0.33), 0.0045, 0.0),
+}
+NOISE = {"s": 0.08, "wn": 0.05, "xi": 0.03}  # relative sd of s and wn per gesture; absolute sd of xi
+
+
+def read_rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def speaker_profile(lower, upper, frac, share):
+    base = default_profile().to_dict()
+    ref = base["model"]["reference_rate"]
+    unit = base["units"]["nonlinear_length_mm"]
+    regions = {}
+    for name, (s, v, xi) in (("lower_lip", lower), ("upper_lip", upper)):
+        a = ve.force_per_mass_from_gesture(s=s, v=v, xi=xi, nonlinear_unit_mm=unit)
+        wn = ve.natural_frequency_from_gesture(s=s, v=v, xi=xi)
+        slope = frac * a
+        regions[name] = {"xi": Estimate.exact(xi).to_dict(), "wn": Estimate.exact(round(wn, 4)).to_dict(),
+                         "s_ref": Estimate.exact(s).to_dict(), "v_ref": Estimate.exact(v).to_dict(),
+                         "force": {"model": "linear", "slope": Estimate.exact(round(slope, 4)).to_dict(),
+                                   "intercept": Estimate.exact(round(a - slope * ref, 3)).to_dict(),
+                                   "valid_range": [100.0, 320.0]}}
+    label = "keep_velocity" if share == 1.0 else "keep_amplitude"
+    base.update(regions=regions, rates=[], name="test corpus speaker",
+                strategy={"label": label, "speed_share": Estimate.exact(share).to_dict(),
+                          "evidence": {"method": "synthetic", "note": "test corpus"}})
+    return Profile.from_dict(base)
+
+
+def gesture_file(profile, rate, path, rng):
+    """Opening gestures of one synthesized passage, measured with noise; returns the true region values."""
+    from lipcal.synth import animate
+
+    a = animate(TEXT, profile=profile, rate=rate, fps=30.0)
+    syl = a.syllables
+    gestures = []
+    for g in a.gestures:
+        if g.kind != "opening" or g.syllable < 0 or g.region not in a.regions:
+            continue
+        if abs(g.onset - syl[g.syllable].initial_end) > 1e-6:  # the CV openings that define s (CONTRACTS, S1)
+            continue
+        truth = a.regions[g.region]
+        s = g.step * (1 + rng.normal(0, NOISE["s"]))
+        wn = truth.wn * (1 + rng.normal(0, NOISE["wn"]))
+        xi = float(np.clip(truth.xi + rng.normal(0, NOISE["xi"]), 0.05, 0.95))
+        v = 2 * s * wn * math.sqrt(1 - xi**2) / math.pi  # v = s / (T/4), eqs. 7-8
+        gestures.append({"region": g.region, "onset": g.onset, "s": s, "v": v, "wn": wn, "xi": xi})
+    dur = syl[-1].end - syl[0].start
+    utt = {"start": syl[0].start, "end": syl[-1].end, "syllables": len(syl), "rate": 60 * len(syl) / dur}
+    path.write_text(json.dumps({"gestures": gestures, "utterance": utt}))
+    return {r: a.regions[r] for r in ("upper_lip", "lower_lip")}, utt["rate"]
+
+
+def fit_gesture_files(videos, *, transcript=None, mm_per_px=None, seed=0):
+    """The per-speaker fit of the test corpus (runs on the Dask workers): gesture JSON, or a real video."""
+    from lipcal.fit import fit_from_gestures, fit_videos
+    from lipcal.gestures import Gesture
+    from lipcal.rate import Utterance
+
+    if any(str(v).endswith(".mp4") for v in videos):
+        return fit_videos(videos, transcript=transcript, mm_per_px=mm_per_px, seed=seed)
+    gv, uv = [], []
+    for v in videos:
+        d = json.loads(Path(v).read_text())
+        gs = []
+        for g in d["gestures"]:
+            t4 = g["s"] / g["v"]
+            gs.append(Gesture(g["region"], "opening", g["onset"], g["onset"] + t4, g["onset"] + 2 * t4, g["s"],
+                              g["v"], g["wn"], g["xi"], 0.05, 8, dynamics="local"))
+        gv.append(gs)
+        u = d["utterance"]
+        uv.append([Utterance(u["start"], u["end"], u["syllables"], u["rate"], "given")])
+    return fit_from_gestures(gv, uv, seed=seed)
+
+
+@pytest.fixture(scope="session")
+def corpus(tmp_path_factory):
+    """Six known speakers x three rates, plus one speaker whose only video is corrupted."""
+    root = tmp_path_factory.mktemp("corpus")
+    rng = np.random.default_rng(20090707)
+    truth, lines = {}, ["speaker,video"]
+    for spk, spec in SPEAKERS.items():
+        prof = speaker_profile(*spec)
+        truth[spk] = {"profile": prof, "rates": []}
+        for rate in RATES:
+            name = f"{spk}_{int(rate)}.json"
+            regions, measured = gesture_file(prof, rate, root / name, rng)
+            truth[spk]["rates"].append((measured, regions))
+            lines.append(f"{spk},{name}")
+    (root / "broken.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(rng.integers(0, 256, 4000, dtype=np.uint8)))
+    lines.append("broken,broken.mp4")
+    (root / "manifest.csv").write_text("\n".join(lines) + "\n")
+    return root, truth
+
+
+@pytest.fixture(scope="session")
+def first_run(corpus, tmp_path_factory):
+    root, _ = corpus
+    out = tmp_path_factory.mktemp("out")
+    res = fit_corpus(root / "manifest.csv", out, workers=2, seed=0, population=True, fit=fit_gesture_files)
+    return out, res
+
+
+def test_every_speaker_recovered(corpus, first_run):
+    _, truth = corpus
+    out, res = first_run
+    for spk, tr in truth.items():
+        prof = json.loads((out / spk / "profile.json").read_text())
+        for r in ("upper_lip", "lower_lip"):
+            xi = Estimate.from_dict(prof["regions"][r]["xi"])
+            true_xi = tr["profile"].region(r).xi.mean
+            # 36 checks (6 speakers x 2 regions x 3 kinds): the true value within 1.7 half-widths of the fit's own
+            # 95% interval (~3.3 sd, a 0.1% miss chance each) keeps the family-wise false alarm near 4%.
+            assert abs(xi.mean - true_xi) <= 1.7 * (xi.hi - xi.lo) / 2, (spk, r, xi, true_xi)
+            recs = sorted(prof["rates"], key=lambda d: d["rate"]["mean"])
+            assert len(recs) == 3, spk
+            for rec, (measured, regions) in zip(recs, tr["rates"]):
+                assert rec["rate"]["mean"] == pytest.approx(measured, rel=1e-6)
+                for q in ("s", "v"):
+                    e = Estimate.from_dict(rec[r][q])
+                    assert abs(e.mean - getattr(regions[r], q)) <= 1.7 * (e.hi - e.lo) / 2, (spk, r, q, e)
+    rows = read_rows(out / "summary.csv")
+    assert [r["speaker"] for r in rows] == [*SPEAKERS, "broken"]
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows[:-1])
+    assert (out / "summary.html").is_file() and (out / "summary_damping.png").is_file()
+    assert all((out / s / "report" / "report.html").is_file() for s in SPEAKERS)
+
+
+def test_corrupted_video_fails_only_its_speaker(first_run):
+    out, res = first_run
+    assert res.n_failed == 1 and res.n_fitted == 7
+    rows = {r["speaker"]: r for r in read_rows(out / "summary.csv")}
+    assert rows["broken"]["status"] == "failed" and rows["broken"]["error"]
+    assert not (out / "broken").exists()
+
+
+def test_population_narrows_intervals(first_run):
+    out, res = first_run
+    assert res.population is not None
+    rows = read_rows(out / "summary.csv")
+    for row in rows[:-1]:
+        for r in ("upper_lip", "lower_lip"):
+            n = float(row[f"{r}.xi_narrowing"])
+            assert 0.0 <= n < 1.0
+            lo, hi = float(row[f"{r}.xi_pooled_lo"]), float(row[f"{r}.xi_pooled_hi"])
+            own = float(row[f"{r}.xi_hi"]) - float(row[f"{r}.xi_lo"])
+            assert lo < float(row[f"{r}.xi_pooled"]) < hi and hi - lo <= own * 1.05  # normal approx vs quantiles
+
+
+def test_second_run_does_no_work(corpus, first_run):
+    root, _ = corpus
+    out, _ = first_run
+    before = {p: p.stat().st_mtime_ns for p in out.glob("spk*/profile.json")}
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"]  # failed ones are retried
+    res = fit_corpus(jobs, out, workers=1, fit=fit_gesture_files)
+    assert res.n_fitted == 0 and all(not o.fitted for o in res.outcomes)
+    assert {p: p.stat().st_mtime_ns for p in out.glob("spk*/profile.json")} == before
+
+
+def test_killed_worker_loses_and_duplicates_nothing(corpus, tmp_path):
+    from distributed import Client, LocalCluster
+
+    root, _ = corpus
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"][:4]
+    killed = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        def progress(outcome, done, total):
+            if killed:
+                return
+            busy = [w for w, keys in client.processing().items() if keys]
+            pids = client.run(os.getpid)
+            for w in busy[:1]:
+                os.kill(pids[w], signal.SIGKILL)
+                killed.append(w)
+
+        res = fit_corpus(jobs, tmp_path, scheduler=cluster.scheduler_address, fit=fit_gesture_files,
+                         report=False, progress=progress)
+    assert killed, "no worker was busy when the first speaker finished"
+    assert [o.status for o in res.outcomes] == ["ok"] * len(jobs)
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == sorted(
+        [j.speaker for j in jobs] + ["summary.csv", "summary.html", "summary_damping.png", "summary_force_slope.png",
+                                     "summary_strategies.png", "summary_wn.png"])
+    assert not list(tmp_path.glob(".*.partial-*"))
+    rows = read_rows(tmp_path / "summary.csv")
+    assert [r["speaker"] for r in rows] == [j.speaker for j in jobs]
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("speaker\nspk1\n", "'video'"),
+    ("speaker,video,age\nspk1,a.mp4,3\n", "unknown column 'age'"),
+    ("speaker,video\n,a.mp4\n", "line 2: empty speaker"),
+    ("speaker,video\nspk1,a.mp4\n../x,b.mp4\n", "line 3"),
+    ("speaker,video,mm_per_px\nspk1,a.mp4,-1\n", "positive"),
+    ("speaker,video,mm_per_px\nspk1,a.mp4,0.3\nspk1,b.mp4,0.4\n", "line 3"),
+    ("speaker,video\nspk1,a.mp4\nspk1,a.mp4\n", "twice"),
+    ("speaker,video\n", "no rows"),
+    ("", "empty"),
+])
+def test_manifest_errors_name_the_row(tmp_path, content, needle):
+    path = tmp_path / "m.csv"
+    path.write_text(content)
+    with pytest.raises(ParameterError, match=needle.replace("(", r"\(")):
+        read_manifest(path)
+
+
+def test_cli_fit_corpus_bad_manifest_is_one_line(tmp_path, capsys):
+    path = tmp_path / "m.csv"
+    path.write_text("speaker,video\n,a.mp4\n")
+    assert main(["fit-corpus", str(path), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "line 2" in err and len(err.strip().splitlines()) == 1
