@@ -11,7 +11,9 @@ $(STAMP): setup.cfg pyproject.toml
 	bash tools/install_system_deps.sh
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	# torch pinned first: a plain `torch` (or a range admitting newer releases) pulls a multi-GB CUDA build
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e '.[test,torch,corpus]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -74,9 +74,12 @@ def test_model_user_errors_exit_2(args, needle):
 
 
 def test_import_lipcal_is_light():
-    # `import lipcal` (and the model/profile core) must never import torch, kornia or matplotlib.
-    code = ("import sys, lipcal, lipcal.viscoelastic, lipcal.profile, lipcal.cli; "
-            "bad = [m for m in ('torch', 'kornia', 'matplotlib') if m in sys.modules]; print(bad)")
+    # `import lipcal` (and the model/profile core) must never import torch, kornia, dask or matplotlib;
+    # nor may the corpus and population modules before a corpus is fitted.
+    code = ("import sys, lipcal, lipcal.viscoelastic, lipcal.profile, lipcal.cli, lipcal.corpus, lipcal.population; "
+            "lipcal.cli.build_parser(); "
+            "bad = [m for m in ('torch', 'kornia', 'matplotlib', 'dask', 'distributed') if m in sys.modules]; "
+            "print(bad)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
 
