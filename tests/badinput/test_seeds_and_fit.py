@@ -1,0 +1,86 @@
+"""Same seed, same output (``lipcal fit --seed``, ``lipcal synth``), and ``lipcal fit`` on bad input."""
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from .conftest import assert_user_error, lipcal
+
+
+def _profile_without_clock(path):
+    d = json.loads(path.read_text(encoding="utf-8"))
+    d.get("provenance", {}).pop("created", None)      # the wall-clock time of the run, by design
+    return d
+
+
+def test_fit_same_seed_same_profile(corpus, tmp_path):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    for out in (a, b):
+        run = lipcal("fit", corpus["base"], "--text", "八百标兵奔北坡", "-o", out, "--seed", "3")
+        assert run.rc == 0, run.stderr[-1500:]
+    assert _profile_without_clock(a) == _profile_without_clock(b)
+    assert lipcal("profile", "check", a).rc == 0
+
+
+def _frames_digest(path):
+    import av
+
+    h = hashlib.sha256()
+    with av.open(str(path)) as c:
+        for frame in c.decode(video=0):
+            h.update(frame.to_ndarray(format="rgb24").tobytes())
+    return h.hexdigest()
+
+
+def _synth_three(tmp_path, size, runs=(("a", "5"), ("b", "5"), ("c", "6"))):
+    args = ["synth", "--text", "八百标兵", "--size", size, "--head-motion", "2", "--noise", "3"]
+    outs = {}
+    for name, seed in runs:
+        d = tmp_path / f"{size}_{name}"
+        d.mkdir()
+        run = lipcal(*args, "--seed", seed, "-o", d / "v.mp4", "--curves", d / "c.csv", "--arkit", d / "k.csv",
+                     "--cues", d / "q.json")
+        assert run.rc == 0, run.stderr
+        outs[name] = d
+    return outs
+
+
+def test_synth_same_seed_same_output(tmp_path):
+    outs = _synth_three(tmp_path, "320x240")
+    for f in ("c.csv", "k.csv", "q.json"):
+        assert (outs["a"] / f).read_bytes() == (outs["b"] / f).read_bytes()
+    # Curves do not depend on the render seed; the pictures (noise, head motion) do.
+    assert (outs["a"] / "c.csv").read_bytes() == (outs["c"] / "c.csv").read_bytes()
+    da, db, dc = (_frames_digest(outs[n] / "v.mp4") for n in "abc")
+    assert da == db and da != dc
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    "lipcal/synth/render.py: at 160x120 (and 176x120, 160x128) PyAV's libx264 encode of identical frames "
+    "differs from process to process (same process: identical; ffmpeg CLI: identical; 320x240 and 640x480: "
+    "identical); cause not found. Not strict: the failure itself is nondeterministic"))
+def test_synth_same_seed_same_video_at_small_sizes(tmp_path):
+    outs = _synth_three(tmp_path, "160x120", runs=(("a", "5"), ("b", "5")))
+    assert _frames_digest(outs["a"] / "v.mp4") == _frames_digest(outs["b"] / "v.mp4")
+
+
+# --------------------------------------------------------------- fit's bad input
+@pytest.mark.parametrize("case, needles", [
+    ("empty", ("empty",)), ("truncated_50", ("video",)), ("random", ("not a readable video",)),
+])
+def test_fit_refuses_a_file_that_is_not_a_video(corpus, sentinel, case, needles):
+    assert_user_error(lipcal("fit", corpus[case], "--text", "八百标兵奔北坡", "-o", sentinel), *needles)
+    assert sentinel.read_bytes() == b"previous result\n"
+
+
+def test_fit_without_audio_or_text_says_give_text(corpus, sentinel):
+    assert_user_error(lipcal("fit", corpus["video_only"], "-o", sentinel), "no audio", "--text")
+    assert sentinel.read_bytes() == b"previous result\n"
+
+
+def test_fit_one_frame_is_not_enough(corpus, sentinel):
+    line = assert_user_error(lipcal("fit", corpus["one_frame"], "--text", "八百", "-o", sentinel))
+    assert any(w in line for w in ("frame", "gesture", "too short", "not enough")), line
+    assert sentinel.read_bytes() == b"previous result\n"
