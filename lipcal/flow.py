@@ -240,6 +240,41 @@ def robust_displacement(displacements, ok, *, spread_scale=0.5):
     return med, float(conf)
 
 
+def _robust_groups(displacements, ok, cuts, *, spread_scale=0.5):
+    """:func:`robust_displacement` of each group ``cuts[k]:cuts[k + 1]`` at once (the same numbers).
+
+    Returns medians ``(G, 2)`` (NaN where a group has no accepted helper; the dtype of
+    ``displacements``) and confidences ``(G,)``. The medians are taken by sorting
+    the groups padded with inf, so one call replaces a Python loop over the points.
+    """
+    d = np.asarray(displacements)
+    cuts = np.asarray(cuts)
+    sizes = np.diff(cuts)
+    m = int(sizes.max()) if sizes.size else 0
+    col = np.arange(m)
+    valid = col[None, :] < sizes[:, None]
+    idx = np.minimum(cuts[:-1, None] + col[None, :], max(d.shape[0] - 1, 0))
+    okg = np.asarray(ok, bool)[idx] & valid
+    cnt = okg.sum(axis=1)
+    rows = np.arange(sizes.size)
+    lo, hi = np.maximum((cnt - 1) // 2, 0), np.maximum(cnt // 2, 0)
+
+    def median(values):  # (G, m[, 2]) -> (G[, 2]); rows without a value give garbage (masked below)
+        v = np.sort(np.where(okg[(...,) + (None,) * (values.ndim - 2)], values, np.inf), axis=1)
+        return (v[rows, lo] + v[rows, hi]) / 2
+
+    dg = d[idx]
+    with np.errstate(invalid="ignore", over="ignore"):
+        med = median(dg)
+        spread = median(np.sqrt(((dg - med[:, None, :]) ** 2).sum(axis=-1)))
+    have = cnt > 0
+    med = np.where(have[:, None], med, np.nan)
+    # (scalar exp, as robust_displacement takes it: numpy's vector exp may differ in the last bit)
+    conf = np.array([float(c) / float(n) * np.exp(-(float(sp) / spread_scale) ** 2) if c else 0.0
+                     for c, n, sp in zip(cnt, sizes, spread)])
+    return med, conf
+
+
 def fit_similarity(src, dst, *, threshold=1.0):
     """Similarity transform (rotation, uniform scale, translation) from ``src`` to ``dst``, RANSAC.
 
@@ -616,7 +651,7 @@ class LipFlow:
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
-        return [np.median(v[cuts[k]:cuts[k + 1]], axis=0) for k in range(6)]
+        return _robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
 
     def _track(self, a, b, points, *, init=None, **kw):
         """track_points on the smallest crop that holds the points, their guesses and a margin."""
@@ -700,9 +735,9 @@ class LipFlow:
             ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
         chain_pos = np.empty((6, 2))
         chain_conf = np.zeros(6)
+        meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
         for k in range(6):
-            sl = slice(cuts[k], cuts[k + 1])
-            d, c = robust_displacement(ch.points[sl] - all_prev[sl], ch.ok[sl])
+            d, c = meds[k], float(confs[k])
             if dense_d is not None and (not np.all(np.isfinite(d)) or c < 0.5
                                         or np.linalg.norm(d - dense_d[k]) > 1.0):
                 # LK disagrees or lost it: the dense flow, at half confidence.
@@ -717,9 +752,9 @@ class LipFlow:
             init = np.vstack([chain_pos[k] + self.offsets_[k] for k in range(6)])
             rf = self._track(ref_img, gray, ref_h, init=init, win=self.win_, levels=min(2, self.levels),
                              fb_max=self.fb_max)
+            meds, confs = _robust_groups(rf.points - ref_h, rf.ok, cuts)
             for k in range(6):
-                sl = slice(cuts[k], cuts[k + 1])
-                d, c = robust_displacement(rf.points[sl] - ref_h[sl], rf.ok[sl])
+                d, c = meds[k], float(confs[k])
                 if not np.all(np.isfinite(d)):
                     continue
                 pos = self.ref_points_[k] + d

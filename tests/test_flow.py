@@ -121,3 +121,21 @@ def test_rts_reduces_noise_on_a_slow_signal(rng):
     z = x + rng.normal(0, 0.3, t.size)
     sm = rts_smooth(z, meas_sd=0.3, accel_sd=0.03)
     assert np.sqrt(np.mean((sm - x) ** 2)) < 0.5 * 0.3
+
+
+def test_grouped_median_flow_equals_the_per_point_one(rng):
+    # the tracker's one-call median flow over the six helper groups must give exactly the
+    # numbers of robust_displacement per group (a speed-up, not a new estimator), also for
+    # groups with no accepted helper and for single helpers
+    from lipcal.flow import _robust_groups, robust_displacement
+
+    for _ in range(50):
+        sizes = rng.integers(1, 30, 6)
+        cuts = np.r_[0, np.cumsum(sizes)]
+        d = rng.normal(0.0, 3.0, (cuts[-1], 2))
+        ok = rng.random(cuts[-1]) < rng.random()
+        med, conf = _robust_groups(d, ok, cuts)
+        for k in range(6):
+            m1, c1 = robust_displacement(d[cuts[k]:cuts[k + 1]], ok[cuts[k]:cuts[k + 1]])
+            np.testing.assert_array_equal(med[k], m1)
+            assert conf[k] == c1
