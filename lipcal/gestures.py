@@ -479,16 +479,24 @@ def _basis(t, t0, changes, wn, xi):
     sig, wd, phi = xi * wn, wn * root, math.atan(xi / root)
 
     def step(tau):
-        tp = np.maximum(tau, 0.0)
-        return np.where(tau < 0, 0.0, 1.0 - np.exp(-sig * tp) / root * np.cos(wd * tp - phi))
+        # evaluated only where tau >= 0 (about half of the columns' frames): the same numbers
+        # as np.where(tau < 0, 0, ...) over the whole matrix, at about half the cost
+        out = np.zeros(tau.shape)
+        on = tau >= 0
+        tp = tau[on]
+        out[on] = 1.0 - np.exp(-sig * tp) / root * np.cos(wd * tp - phi)
+        return out
 
     tau0 = t - t0
+    changes = np.asarray(changes, float).ravel()
+    Phi = np.empty((t.size, 3 + changes.size))
     s0 = step(tau0)
-    hv = np.exp(-sig * tau0) * np.sin(wd * tau0) / wd
-    cols = [s0[:, None], (1.0 - s0)[:, None], hv[:, None]]
-    if len(changes):
-        cols.append(step(t[:, None] - np.asarray(changes, float)[None, :]))
-    return np.hstack(cols)
+    Phi[:, 0] = s0
+    Phi[:, 1] = 1.0 - s0
+    Phi[:, 2] = np.exp(-sig * tau0) * np.sin(wd * tau0) / wd
+    if changes.size:
+        Phi[:, 3:] = step(t[:, None] - changes[None, :])
+    return Phi
 
 
 def _solve_linear(Phi, x, contact, ridge):
@@ -657,8 +665,10 @@ class _FullProblem:
             root = math.sqrt(1.0 - xi * xi)
             sig, wd = xi * wn, wn * root
             tau = t[:, None] - c[None, :]
-            tp = np.maximum(tau, 0.0)
-            g = np.where(tau > 0, wn / root * np.exp(-sig * tp) * np.sin(wd * tp), 0.0)
+            g = np.zeros(tau.shape)   # only where tau > 0 (the same numbers as np.where over all)
+            on = tau > 0
+            tp = tau[on]
+            g[on] = wn / root * np.exp(-sig * tp) * np.sin(wd * tp)
             J[:n, nd:nd + K] = -g * beta[3:][None, :]
         J[:n, nd + nc:] = Phi
         if dead is not None:
