@@ -671,7 +671,8 @@ def _add_fit_corpus(sub):
         description=("Fit one profile per speaker of MANIFEST.csv (columns speaker,video and optional "
                      "transcript,mm_per_px; several rows per speaker = several videos) as Dask tasks. Writes "
                      "OUTDIR/<speaker>/profile.json and report/, OUTDIR/summary.csv and summary.html. A rerun "
-                     "skips finished speakers; a failing video fails only its speaker. Needs lipcal[corpus]."))
+                     "skips finished speakers; a failing video fails only its speaker (exit status 3 when any "
+                     "speaker failed; its error is in summary.csv). Needs lipcal[corpus]."))
     p.add_argument("manifest", metavar="MANIFEST.csv", help="the corpus manifest")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder of the results")
     where = p.add_mutually_exclusive_group()

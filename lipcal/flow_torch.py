@@ -25,8 +25,9 @@ of the fast sample with the largest motion (6-16 px), sampled at the true lip
 points, DIS errs by 1.7 px on average and this flow by 3.0 px (max 14 vs
 22 px); through the whole tracker, over the first 60 frames of the fast and
 slow samples, the points differ from the OpenCV backend's by a median of
-0.9 / 0.6 px and up to 22 / 40 px (frames where the torch prediction lost a
-lip). The 0.1 px agreement the issue asks for is not reached: use the default
+0.22 / 0.51 px and up to 22 / 19 px, the head-compensated lip displacements by
+up to 1.0 / 4.2 px; on CPU it runs at ~1 frame/s against OpenCV's ~15-18. The
+0.1 px agreement the issue asks for is not reached: use the default
 backend for calibration; this one is a batched, GPU-capable starting point.
 """
 
