@@ -3,7 +3,9 @@
 Generates the corpus of tools/make_badinput.py (plus a long video, 10 minutes by
 default, made by stream copy, and 4K clips of two lengths) into a temporary folder,
 runs each case through the CLI in a child process, and prints a Markdown table. Peak
-RSS is the child's own (``os.wait4``'s ``ru_maxrss``), not this script's.
+RSS is the child's own (``os.wait4``'s ``ru_maxrss``). Linux counts a forked child's
+inherited pages in its peak, so this script stays small: it never imports lipcal (the
+corpus is made by a child running tools/make_badinput.py).
 
     python tools/bench_badinput.py               # full: 10-minute video tracked to the end
     python tools/bench_badinput.py --long-s 60   # quicker
@@ -12,7 +14,6 @@ RSS is the child's own (``os.wait4``'s ``ru_maxrss``), not this script's.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import signal
@@ -25,11 +26,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("make_badinput", ROOT / "tools" / "make_badinput.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def _make_corpus(work, long_s):
+    """Run tools/make_badinput.py in a child (keeps lipcal out of this process); return {case: Path}."""
+    res = subprocess.run([sys.executable, str(ROOT / "tools" / "make_badinput.py"), str(work), "--long-s", str(long_s),
+                          "--uhd-frames", "4", "--uhd16"], capture_output=True, text=True, check=True)
+    return {k: Path(v) for k, v in json.loads(res.stdout).items()}
 
 
 def run(args, *, interrupt_after=None, stdin_tty=False):
@@ -67,13 +68,16 @@ def _behaviour(rc, stdout, stderr):
 
 
 def _confident(csv_path):
-    try:
-        from lipcal.track import Tracks
+    """Share of frames whose six confidences are all >= lipcal.track.MIN_CONF (0.3), read with csv."""
+    import csv
 
-        t = Tracks.from_csv(csv_path)
-        return f"{t.valid.mean():.0%} of {t.t.size} frames confident"
-    except Exception as exc:       # the table reports whatever happened
-        return f"(no tracks: {type(exc).__name__})"
+    try:
+        with open(csv_path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as exc:
+        return f"(no tracks: {exc.strerror})"
+    ok = sum(all(float(v) >= 0.3 for k, v in r.items() if k.endswith("_conf")) for r in rows)
+    return f"{ok / max(1, len(rows)):.0%} of {len(rows)} frames confident"
 
 
 def main(argv=None):
@@ -81,11 +85,12 @@ def main(argv=None):
     ap.add_argument("--long-s", type=float, default=600.0, help="length of the long video, s (default 600)")
     ap.add_argument("--keep", metavar="DIR", help="write the corpus here and keep it")
     args = ap.parse_args(argv)
-    mb = _tool()
+    # A shell's background job starts with SIGINT ignored, and exec keeps that: give the children
+    # the default Ctrl-C (a handler here becomes SIG_DFL in them, which Python then catches).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="lipcal_badinput_"))
     t0 = time.perf_counter()
-    c = mb.make_corpus(work, long_s=args.long_s, uhd_frames=4)
-    c["uhd16"] = mb.make_scaled(work, c["base"], (3840, 2160), "uhd16.mp4", frames=16)
+    c = _make_corpus(work, args.long_s)
     print(f"corpus: {work} ({time.perf_counter() - t0:.1f} s to make)", file=sys.stderr)
     o = work / "out"
     o.mkdir(exist_ok=True)
@@ -142,8 +147,8 @@ def main(argv=None):
         "profile: version 2 (future)": json.dumps({**prof, "version": 2}),
         "profile: truncated JSON": json.dumps(prof)[:1000],
     }
-    for name, content in bad_profiles.items():
-        f = o / (name.split(":")[1].strip().split(" ")[0] + ".json")
+    for i, (name, content) in enumerate(bad_profiles.items()):
+        f = o / f"profile{i}.json"
         f.write_text(content, encoding="utf-8")
         cases.append((name + ": check", ["profile", "check", f]))
         cases.append((name + ": synth", ["synth", "--text", "八百", "--profile", f, "--curves", o / "s.csv"]))

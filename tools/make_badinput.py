@@ -258,10 +258,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", help="folder to write the corpus into")
     ap.add_argument("--long-s", type=float, default=60.0, help="length of the long video (s)")
+    ap.add_argument("--uhd-frames", type=int, default=4, help="frames of the 4K and 640x480 clips")
+    ap.add_argument("--uhd16", action="store_true", help="also a 16-frame 4K clip (uhd16)")
     args = ap.parse_args(argv)
     if shutil.which("ffmpeg") is None:
         sys.exit("make_badinput: needs ffmpeg on PATH")
-    corpus = make_corpus(args.out, long_s=args.long_s)
+    corpus = make_corpus(args.out, long_s=args.long_s, uhd_frames=args.uhd_frames)
+    if args.uhd16:
+        corpus["uhd16"] = make_scaled(args.out, corpus["base"], (3840, 2160), "uhd16.mp4", frames=16)
     print(json.dumps({k: str(v) for k, v in corpus.items()}, indent=2))
 
 

@@ -40,13 +40,19 @@ def test_rotation_metadata_is_applied(track, base_tracks):
     assert np.abs(tr.lower_lip_px - base_tracks.lower_lip_px).max() < TOL_PX
 
 
+# Linux counts the pages a child inherits at fork in its peak RSS, so the child is started by
+# a small launcher process (a fresh interpreter, ~10 MiB), not by this test process.
+_LAUNCHER = ("import os, subprocess, sys; p = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, "
+             "stderr=subprocess.DEVNULL); _, st, ru = os.wait4(p.pid, 0); "
+             "print(os.waitstatus_to_exitcode(st), ru.ru_maxrss)")
+
+
 def _peak_rss_mb(*args):
     """Run ``python -m lipcal ARGS``; return (exit code, the child's own peak RSS in MiB)."""
-    p = subprocess.Popen([sys.executable, "-m", "lipcal", *map(str, args)], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, env=cli_env())
-    _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
-    return p.returncode, usage.ru_maxrss / 1024.0      # Linux: ru_maxrss in KiB
+    res = subprocess.run([sys.executable, "-c", _LAUNCHER, sys.executable, "-m", "lipcal", *map(str, args)],
+                         capture_output=True, text=True, env=cli_env(), check=True)
+    rc, kib = res.stdout.split()
+    return int(rc), int(kib) / 1024.0      # Linux: ru_maxrss in KiB
 
 
 def test_4k_memory_stays_bounded(corpus, tmp_path):
@@ -74,6 +80,17 @@ def test_one_frame_video_gives_one_row(track):
 def _interrupt(args, cwd, *, until, timeout=120):
     """Start lipcal with stderr on a terminal (so rich draws its progress bar), wait until the
     terminal shows ``until(text)``, send SIGINT (Ctrl-C), return (exit code, terminal text)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN:
+        # started as a shell's background job: exec would keep SIGINT ignored in the child
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return _interrupt_child(args, cwd, until=until, timeout=timeout)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_child(args, cwd, *, until, timeout):
     master, slave = pty.openpty()
     p = subprocess.Popen([sys.executable, "-m", "lipcal", *map(str, args)], cwd=cwd, stdout=subprocess.DEVNULL,
                          stderr=slave, stdin=subprocess.DEVNULL, env={**cli_env(), "TERM": "xterm"})
