@@ -10,20 +10,25 @@ Stages, each its own module:
    rest mouth width), then :func:`lipcal.gestures.fit_gestures` per lip region,
    frames where the lips touch censored; gestures assigned to utterances;
 4. utterances grouped by rate (a new group where the rate jumps by more than
-   12%); per group and region :class:`lipcal.identify.LipDynamicsIdentifier`
-   (pooled step-response least squares over the group's runs, switch times from
-   the gestures, refined) gives ``xi`` and ``wn`` with standard errors;
-   :func:`lipcal.identify.compare_libraries` asks whether a cubic stiffness is
-   needed. The damping ratio does not change with rate (the model), so the
-   gestures are refitted with the pooled ``xi`` held fixed: at 30 fps and fast
-   rates the frames alone cannot separate ``xi`` from the step size (see
-   :func:`lipcal.gestures.fit_gestures`, Notes);
+   12%); the gestures' onsets are the target switch times of the trajectories
+   (runs of frames inside the group's utterances, contact frames masked);
+   per group and region :class:`lipcal.identify.LipDynamicsIdentifier`
+   (pooled step-response least squares, switch times refined) gives ``xi``;
+   the damping ratio does not change with rate (the model), so it is pooled
+   over the groups and held while each group is fitted again for ``wn`` and
+   the target steps (at 30 fps and fast rates the frames alone cannot separate
+   ``xi`` from the step sizes, see :func:`lipcal.gestures.fit_gestures`, Notes).
+   The opening steps are the gestures' ``s``, ``v = s / (T/4)``;
+   :func:`lipcal.identify.compare_libraries` asks whether a cubic stiffness
+   is needed;
 5. :func:`lipcal.infer.infer` on the opening gestures' ``(s, v)`` per group and
    the identified ``xi``;
 6. a :class:`lipcal.profile.Profile`, validated, with diagnostics and provenance.
 
-:func:`fit_from_gestures` starts at stage 4 with gestures already measured
-(tests, corpora), :func:`fit_videos` runs everything.
+:func:`fit_trajectories` starts at stage 4 with trajectories (the synthesizer's
+curves, tracks from elsewhere), :func:`fit_from_gestures` with gestures already
+measured (their ``s`` and ``v`` as given), :func:`fit_observations` with per-rate
+summaries; :func:`fit_videos` runs everything.
 
 The same inputs and seed give the same profile (except ``provenance.created``).
 
@@ -49,8 +54,8 @@ from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "FitResult", "group_utterances", "fit_observations",
-           "fit_from_gestures", "fit_videos"]
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
+           "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
 """Fewest opening gestures per region in a rate group for it to enter the fit."""
@@ -475,19 +480,172 @@ def _identify(groups, trajectories):
     return out
 
 
+# --------------------------------------------------------- trajectories
+def _pooled_xi(free, region):
+    """Precision-weighted damping ratio of a region over the rate groups' free fits."""
+    est = [(e.xi_, e.xi_sd_) for (_, r), e in free.items()
+           if r == region and np.isfinite(e.xi_sd_) and e.xi_sd_ > 0 and 0 < e.xi_ < 1]
+    if not est:
+        return None
+    w = np.array([1.0 / sd**2 for _, sd in est])
+    return float(np.clip(np.sum(w * np.array([x for x, _ in est])) / w.sum(), 0.03, 0.97))
+
+
+def _gestures_from_ident(ident, trajs, region, min_amplitude_mm):
+    """Opening gestures (lipcal.gestures.Gesture) from the identified target steps."""
+    from .gestures import Gesture
+
+    wd = ident.wn_ * math.sqrt(1.0 - ident.xi_**2)
+    out = []
+    for tr, sw, steps in zip(trajs, ident.switches_, ident.steps_):
+        ends = list(sw[1:]) + [float(tr.t[-1])]
+        for onset, end, step in zip(sw, ends, steps):
+            if step < min_amplitude_mm:
+                continue
+            n = int(np.sum((tr.t >= onset) & (tr.t < end) & tr.used))
+            peak = min(onset + math.pi / wd, end)
+            out.append(Gesture(region=region, kind="opening", onset=float(onset), peak=float(peak),
+                               offset=float(end), s=float(step), v=float(step * 2.0 * wd / math.pi),
+                               wn=float(ident.wn_), xi=float(ident.xi_), rmse=float(ident.rmse_), n_frames=n,
+                               start_level=0.0, final=float(step), dynamics="shared",
+                               cut_off=bool(end - onset < (math.pi - math.acos(ident.xi_)) / wd)))
+    return tuple(out)
+
+
+def _observation_from_steps(region, group, gestures, ident, xi_obs):
+    from .infer import Observation
+
+    s = np.array([g.s for g in gestures])
+    n = s.size
+    mean = float(s.mean())
+    se_log_s = max(float(s.std(ddof=1) / math.sqrt(n)) / mean, 1e-3)
+    wd_rel = ident.wn_sd_ / ident.wn_ if ident.wn_sd_ > 0 else 1e-3
+    se_log_v = math.hypot(se_log_s, wd_rel)
+    v = mean * 2.0 * ident.wn_ * math.sqrt(1.0 - ident.xi_**2) / math.pi
+    xi, xi_se = xi_obs if xi_obs is not None else (None, None)
+    return Observation(region=region, rate=group.rate.mean, s=mean, v=v, s_se=se_log_s * mean,
+                       v_se=se_log_v * v, n=n, corr=se_log_s / se_log_v, xi=xi, xi_se=xi_se, label=group.label)
+
+
+def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold_xi=True, scale=None,
+                     sources=(), extra_diagnostics=None, rate_source="given", progress=None, **infer_options):
+    """Fit from lip trajectories grouped by rate (stages 4-6 on trajectories).
+
+    For each rate group and region the trajectories are identified by pooled
+    step-response least squares (switch times refined by up to 20 ms). The
+    damping ratio, which the model holds constant over rates, is then pooled
+    over the groups (precision-weighted) and held while each group is fitted
+    again for ``wn`` and the target steps: at fast rates and 30 fps the frames
+    cannot separate ``xi`` from the step sizes. The opening steps are the
+    gestures' ``s`` (final target minus the one before), ``v = s / (T/4)`` with
+    the group's ``wn``; each group's free ``xi`` (with its standard error) is the
+    damping evidence for :func:`lipcal.infer.infer`.
+
+    Parameters
+    ----------
+    trajectories : dict
+        ``{(group label, region): [Trajectory]}``, switch times at the target
+        changes (e.g. gesture onsets), contact frames masked.
+    groups : sequence of RateGroup
+        Their rates (``gestures`` may be empty; they are filled in).
+    seed : int
+    min_amplitude_mm : float
+        Smallest opening step counted as a gesture (mm).
+    hold_xi : bool
+        Refit with the pooled ``xi`` held (default); else keep the free fits.
+    scale, sources, extra_diagnostics, rate_source, progress, **infer_options
+        As :func:`fit_observations`.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    NotEnoughDataError
+        Fewer than :data:`MIN_GESTURES` opening gestures per region at every rate.
+    """
+    from .identify import LipDynamicsIdentifier
+
+    t0 = time.perf_counter()
+    free = _identify(groups, trajectories)
+    if progress is not None:
+        progress("identify", 1, 2)
+    xi_pooled = {r: _pooled_xi(free, r) for r in REGIONS}
+    final = {}
+    for g in groups:
+        for r in REGIONS:
+            key = (g.label, r)
+            if key not in free:
+                continue
+            if hold_xi and xi_pooled[r] is not None:
+                try:
+                    final[key] = LipDynamicsIdentifier(refine_switches=True, max_shift=0.02,
+                                                       xi=xi_pooled[r]).fit(trajectories[key])
+                except LipcalError:
+                    final[key] = free[key]
+            else:
+                final[key] = free[key]
+    if progress is not None:
+        progress("identify", 2, 2)
+    t_ident = time.perf_counter() - t0
+    kept, warnings, obs, counts = [], [], [], []
+    for g in groups:
+        gests = {}
+        for r in REGIONS:
+            e = final.get((g.label, r))
+            gests[r] = () if e is None else _gestures_from_ident(e, trajectories[(g.label, r)], r, min_amplitude_mm)
+        n = min(len(v) for v in gests.values())
+        counts.append(n)
+        if n < MIN_GESTURES:
+            warnings.append(f"rate group {g.label} ({g.rate.mean:.0f} syllables/min) has {n} opening gestures in "
+                            f"a region; {MIN_GESTURES} are needed: left out")
+            continue
+        kept.append(RateGroup(label=g.label, utterances=g.utterances, rate=g.rate, start=g.start, end=g.end,
+                              syllables=g.syllables, gestures=gests))
+    if not kept:
+        found = max(counts) if counts else 0
+        raise NotEnoughDataError(
+            f"too few gestures: the best rate group has {found} opening gestures per lip region, {MIN_GESTURES} "
+            "are needed; record longer speech (a few sentences per rate) or check the tracking",
+            found=found, needed=MIN_GESTURES)
+    for g in kept:
+        for r in REGIONS:
+            e_free = free[(g.label, r)]
+            xi_obs = ((float(np.clip(e_free.xi_, 0.02, 0.98)), float(max(e_free.xi_sd_, 1e-3)))
+                      if np.isfinite(e_free.xi_sd_) else None)
+            obs.append(_observation_from_steps(r, g, g.gestures[r], final[(g.label, r)], xi_obs))
+    diag = {
+        "warnings": warnings + list((extra_diagnostics or {}).get("warnings", [])),
+        "identification": {
+            f"{lab}.{r}": {"method": "step response least squares, switch times refined",
+                           "xi_free": free[(lab, r)].xi_, "xi_free_sd": free[(lab, r)].xi_sd_,
+                           "xi_held": xi_pooled[r] if hold_xi else None, "wn": e.wn_, "wn_sd": e.wn_sd_,
+                           "rmse_mm": e.rmse_, "trajectories": e.n_trajectories_, "samples": e.n_samples_}
+            for (lab, r), e in final.items()},
+        "gestures": {"used": _gesture_diagnostics(kept)},
+    }
+    for k, v in (extra_diagnostics or {}).items():
+        if k != "warnings":
+            diag[k] = v
+    res = fit_observations(obs, groups=kept, seed=seed, scale=scale, sources=sources, extra_diagnostics=diag,
+                           rate_source=rate_source, progress=progress, **infer_options)
+    timings = dict(res.timings)
+    timings["identify"] = t_ident
+    return _replace(res, identification=final, trajectories=dict(trajectories), timings=timings)
+
+
 # ---------------------------------------------------------------- video
-def _runs(t, x, ok, gestures, rejected, *, min_frames=8):
-    """Trajectories for identification: runs of usable frames, switches at the gestures' onsets."""
+def _runs(t, x, ok, switch_times, *, min_frames=8):
+    """Trajectories: runs of finite frames, switches at the given times, ``ok`` as the mask."""
     from .identify import Trajectory
 
-    onsets = np.sort(np.array([g.onset for g in gestures] + [g.onset for g in rejected], dtype=float))
-    good = np.isfinite(x)
+    onsets = np.sort(np.asarray(switch_times, dtype=float))
+    idx = np.flatnonzero(np.isfinite(x))
     out = []
-    idx = np.flatnonzero(good)
     if idx.size == 0:
         return out
-    breaks = np.flatnonzero(np.diff(idx) > 1)
-    for seg in np.split(idx, breaks + 1):
+    for seg in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
         if seg.size < min_frames:
             continue
         tt, xx, mm = t[seg], x[seg], ok[seg]
@@ -496,6 +654,15 @@ def _runs(t, x, ok, gestures, rejected, *, min_frames=8):
             continue
         out.append(Trajectory(tt, xx, switches=sw, mask=mm))
     return out
+
+
+def utterance_groups(utterances_by_video, *, fps=30.0):
+    """RateGroups (without gestures) from utterances per video, grouped by rate."""
+    items = [(vi, u) for vi, utts in enumerate(utterances_by_video) for u in utts]
+    raw = group_utterances(items, fps=fps)
+    return [RateGroup(label=lab, utterances=tuple(m), rate=_group_rate(m, fps), start=min(u.start for _, u in m),
+                      end=max(u.end for _, u in m), syllables=sum(u.syllables for _, u in m), gestures={})
+            for lab, m in zip(_labels(len(raw)), raw)]
 
 
 def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
@@ -507,7 +674,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     paths : sequence of path
         One video with several rates separated by pauses, or one video per rate.
     text : str, optional
-        Transcript (all videos read the same text, or one video).
+        Transcript (every video reads it).
     transcript : path, optional
         File holding the transcript (UTF-8), instead of ``text``.
     mm_per_px : float, optional
@@ -518,7 +685,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         ``progress(stage, done, total)`` with stage ``track``, ``rate``,
         ``gestures``, ``identify``, ``posterior``.
     contact_mm : float
-        Aperture (mm) below which the lips are taken to touch (censored frames).
+        Aperture (mm) below which the lips touch: those frames are not fitted.
     **infer_options
         Passed to :func:`lipcal.infer.infer`.
 
@@ -570,10 +737,10 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         if progress is not None:
             progress("rate", i + 1, len(paths))
 
-    # --- scale and gestures (pass 1: free dynamics)
+    # --- millimetres, contact, target switch times from the gestures
     t0 = time.perf_counter()
-    series, scales = [], []
-    for tr in tracks:
+    series, scales, fits = [], [], []
+    for vi, tr in enumerate(tracks):
         ap_px = tr.upper_lip_px + tr.lower_lip_px
         if mm_per_px is not None:
             sc = G.pixel_scale(mm_per_px=mm_per_px)
@@ -581,69 +748,38 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
             sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px), mouth_width_mm=mouth_width_mm)
         scales.append(sc)
         valid = tr.valid
-        up = np.where(valid, G.px_to_mm(tr.upper_lip_px, sc), np.nan)
-        lo = np.where(valid, G.px_to_mm(tr.lower_lip_px, sc), np.nan)
-        contact = (up + lo) < contact_mm
-        series.append((tr.t, {"upper_lip": up, "lower_lip": lo}, contact))
-
-    def gesture_pass(xi_fixed):
-        fits = []
-        for vi, (t, xs, contact) in enumerate(series):
-            fits.append({r: G.fit_gestures(t, xs[r], region=r, contact=contact,
-                                           xi=None if xi_fixed is None else xi_fixed[r])
-                         for r in REGIONS})
-            if progress is not None:
-                progress("gestures", vi + 1 + (0 if xi_fixed is None else len(series)), 2 * len(series))
-        return fits
-
-    fits1 = gesture_pass(None)
+        xs = {r: np.where(valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
+        contact = (xs["upper_lip"] + xs["lower_lip"]) < contact_mm
+        series.append((tr.t, xs, contact))
+        fits.append({r: G.fit_gestures(tr.t, xs[r], region=r, contact=contact) for r in REGIONS})
+        if progress is not None:
+            progress("gestures", vi + 1, len(tracks))
     timings["gestures"] += time.perf_counter() - t0
 
-    # --- identification per rate group, pooled xi
+    fps = float(np.median([tr.fps for tr in tracks]))
+    groups = utterance_groups(utterances, fps=fps)
+    trajectories = {}
+    for g in groups:
+        for r in REGIONS:
+            trajs = []
+            for vi, u in g.utterances:
+                t, xs, contact = series[vi]
+                sel = (t >= u.start - 0.3) & (t <= u.end + 0.3)
+                f = fits[vi][r]
+                onsets = [h.onset for h in (*f.gestures, *f.rejected) if u.start - 0.3 <= h.onset <= u.end + 0.3]
+                trajs += _runs(t, np.where(sel, xs[r], np.nan), ~contact, onsets)
+            trajectories[(g.label, r)] = trajs
+
     t0 = time.perf_counter()
-    gv1 = [{r: f[r].gestures for r in REGIONS} for f in fits1]
-    groups1, _ = _make_groups(gv1, utterances, fps=float(np.median([tr.fps for tr in tracks])))
-    trajectories = _video_trajectories(groups1, series, fits1, utterances)
-    ident = _identify(groups1, trajectories)
-    if progress is not None:
-        progress("identify", 1, 2)
-    xi_pooled = {}
-    for r in REGIONS:
-        est = [(e.xi_, e.xi_sd_) for (lab, rr), e in ident.items() if rr == r and e.xi_sd_ > 0]
-        if est:
-            w = np.array([1.0 / s**2 for _, s in est])
-            xi_pooled[r] = float(np.clip(np.sum(w * np.array([x for x, _ in est])) / w.sum(), 0.03, 0.97))
     libraries, sindy = {}, {}
     for r in REGIONS:
-        pooled = [tr for (lab, rr), trs in trajectories.items() if rr == r for tr in trs]
+        pooled = [tr for (_, rr), trs in trajectories.items() if rr == r for tr in trs]
         try:
             libraries[r] = compare_libraries(pooled, folds=min(5, max(2, len(pooled))))
             sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
         except LipcalError as exc:
             sindy[r] = f"not identified: {exc}"
-    timings["identify"] += time.perf_counter() - t0
-    if progress is not None:
-        progress("identify", 2, 2)
-
-    # --- gestures, pass 2 with the pooled xi held fixed
-    t0 = time.perf_counter()
-    fits = gesture_pass(xi_pooled if len(xi_pooled) == len(REGIONS) else None)
-    timings["gestures"] += time.perf_counter() - t0
-    gv = [{r: f[r].gestures for r in REGIONS} for f in fits]
-    fps = float(np.median([tr.fps for tr in tracks]))
-    groups, warnings = _make_groups(gv, utterances, fps=fps)
-    # identification is per group; keep the pass-1 results under the final labels
-    by_rate = {round(g.rate.mean, 6): g.label for g in groups1}
-    relabel = {by_rate.get(round(g.rate.mean, 6)): g.label for g in groups}
-    ident = {(relabel[lab], r): e for (lab, r), e in ident.items() if lab in relabel}
-    trajectories = {(relabel[lab], r): v for (lab, r), v in trajectories.items() if lab in relabel}
-    xi_obs = {}
-    for g in groups:
-        for r in REGIONS:
-            e = ident.get((g.label, r))
-            xi_obs[(g.label, r)] = ((float(np.clip(e.xi_, 0.02, 0.98)), float(max(e.xi_sd_, 1e-3)))
-                                    if e is not None else _gesture_xi(fits1[0][r].gestures))
-    obs = _observations_for(groups, xi_obs)
+    t_sindy = time.perf_counter() - t0
     rejected = {}
     for f in fits:
         for r in REGIONS:
@@ -655,39 +791,19 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     scale = {"mm_per_px": sc0.mm_per_px, "method": "given" if sc0.source == "given" else "mouth_width",
              "mouth_width_mm": sc0.mouth_width_mm, "rest_width_mm": rest_mm}
     extra = {
-        "warnings": warnings,
-        "gestures": {"used": _gesture_diagnostics(groups), "rejected": rejected},
-        "identification": {f"{lab}.{r}": {"method": "step", "xi": e.xi_, "xi_sd": e.xi_sd_, "wn": e.wn_,
-                                          "wn_sd": e.wn_sd_, "rmse_mm": e.rmse_, "trajectories": e.n_trajectories_,
-                                          "samples": e.n_samples_}
-                           for (lab, r), e in ident.items()},
-        "xi_held_fixed_in_gestures": xi_pooled,
+        "gesture_detection": {"switch_times": "onsets of lipcal.gestures.fit_gestures (accepted and rejected)",
+                              "rejected": rejected},
         "libraries": {r: {"chosen": c.chosen, "bic_linear": c.bic_linear, "bic_cubic": c.bic_cubic,
                           "heldout_linear_mm": c.heldout_linear, "heldout_cubic_mm": c.heldout_cubic,
                           "cubic_coefficient": c.cubic_coefficient} for r, c in libraries.items()},
         "sindy": sindy,
+        "tracking": [{"frames": int(tr.n_frames), "confident": float(tr.valid.mean()), "fps": float(tr.fps)}
+                     for tr in tracks],
     }
     rate_source = rate_sources[0] if rate_sources[0] in ("audio", "transcript", "given") else "audio"
-    res = fit_observations(obs, groups=groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
+    res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
                            rate_source=rate_source, progress=progress, **infer_options)
+    timings["identify"] = res.timings["identify"] + t_sindy
     timings["posterior"] = res.timings["posterior"]
-    return _replace(res, identification=ident, sindy=sindy, libraries=libraries, trajectories=trajectories,
-                    gesture_fits=tuple(fits), tracks=tuple(tracks), rejected=rejected, timings=timings)
-
-
-def _video_trajectories(groups, series, fits, utterances):
-    """Per (group, region): the runs of frames inside the group's utterances, with switch times."""
-    out = {}
-    for g in groups:
-        for r in REGIONS:
-            trajs = []
-            for vi, u in g.utterances:
-                t, xs, contact = series[vi]
-                sel = (t >= u.start - 0.3) & (t <= u.end + 0.3)
-                x = np.where(sel, xs[r], np.nan)
-                f = fits[vi][r]
-                gs = [h for h in f.gestures if u.start - 0.3 <= h.onset <= u.end + 0.3]
-                rj = [h for h in f.rejected if u.start - 0.3 <= h.onset <= u.end + 0.3]
-                trajs += _runs(t, x, ~contact, gs, rj)
-            out[(g.label, r)] = trajs
-    return out
+    return _replace(res, sindy=sindy, libraries=libraries, gesture_fits=tuple(fits), tracks=tuple(tracks),
+                    rejected=rejected, timings=timings)

@@ -245,6 +245,17 @@ def piecewise_response(t, *, xi, wn, switch_times, targets, x0=0.0, v0=0.0):
     return np.where(t < sw[0], x0, x)
 
 
+def _one_blas_thread():
+    """Small least-squares problems run far faster on one BLAS thread (50x on a busy machine)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn (pysindy)
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 # ----------------------------------------------------------- step (VarPro)
 def _unit_step(tau, sigma, wd):
     """Unit step response at times ``tau`` (0 for tau <= 0), from sigma = xi wn and wd."""
@@ -266,13 +277,19 @@ class _StepProblem:
     trajs: list
     max_shift: float
     refine: bool
+    xi_fixed: float | None = None
 
     def __post_init__(self):
         self.n_shift = sum(len(tr.switches) for tr in self.trajs) if self.refine else 0
+        self.n_dyn = 1 if self.xi_fixed is not None else 2
 
     def split(self, p):
-        sigma, wd = np.exp(p[0]), np.exp(p[1])
-        shifts = p[2:]
+        if self.xi_fixed is not None:
+            wn = np.exp(p[0])
+            sigma, wd = self.xi_fixed * wn, wn * np.sqrt(1.0 - self.xi_fixed**2)
+        else:
+            sigma, wd = np.exp(p[0]), np.exp(p[1])
+        shifts = p[self.n_dyn:]
         out, i = [], 0
         for tr in self.trajs:
             k = len(tr.switches)
@@ -299,7 +316,7 @@ class _StepProblem:
 
     def full_prediction(self, q, n_lin):
         """Prediction of every used sample from nonlinear params q and all linear coefs."""
-        p, lin = q[: 2 + self.n_shift], q[2 + self.n_shift:]
+        p, lin = q[: self.n_dyn + self.n_shift], q[self.n_dyn + self.n_shift:]
         sigma, wd, switches = self.split(p)
         out, i = [], 0
         for tr, sw, k in zip(self.trajs, switches, n_lin):
@@ -309,15 +326,15 @@ class _StepProblem:
         return np.concatenate(out)
 
 
-def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds):
+def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
     n_used = sum(int(tr.used.sum()) for tr in trajs)
     n_lin = [3 + len(tr.switches) for tr in trajs]
-    n_par = 2 + sum(n_lin) + (sum(len(tr.switches) for tr in trajs) if refine_switches else 0)
+    n_par = (2 if xi_fixed is None else 1) + sum(n_lin) + (sum(len(tr.switches) for tr in trajs) if refine_switches else 0)
     if n_used <= n_par:
         raise NotEnoughDataError(
             f"{n_used} samples cannot identify {n_par} parameters; give more or longer gesture trajectories",
             found=n_used, needed=n_par + 1)
-    prob = _StepProblem(trajs, max_shift, refine_switches)
+    prob = _StepProblem(trajs, max_shift, refine_switches, xi_fixed)
     lo_wn, hi_wn = wn_bounds
     # Sampled at interval dt, a damped frequency wd and its alias 2 pi / dt - wd fit equally
     # well; only wd below the Nyquist frequency pi / dt is identifiable.
@@ -325,17 +342,23 @@ def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds):
     hi_wd = min(hi_wn, 0.98 * np.pi / dt)
     # coarse grid over (wn, xi), then refine
     best = None
-    for wn in np.geomspace(lo_wn, hi_wn, 28):
-        for xi in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9):
+    xis = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9) if xi_fixed is None else (xi_fixed,)
+    for wn in np.geomspace(lo_wn, hi_wn, 28 if xi_fixed is None else 60):
+        for xi in xis:
             if wn * np.sqrt(1 - xi**2) >= hi_wd:
                 continue
-            p = np.r_[np.log(xi * wn), np.log(wn * np.sqrt(1 - xi**2)), np.zeros(prob.n_shift)]
+            dyn = [np.log(wn)] if xi_fixed is not None else [np.log(xi * wn), np.log(wn * np.sqrt(1 - xi**2))]
+            p = np.r_[dyn, np.zeros(prob.n_shift)]
             cost = float(np.sum(prob.residuals(p) ** 2))
             if best is None or cost < best[0]:
                 best = (cost, p)
     p0 = best[1]
-    lb = np.r_[np.log(0.01 * lo_wn), np.log(0.1 * lo_wn), -max_shift * np.ones(prob.n_shift)]
-    ub = np.r_[np.log(hi_wn), np.log(hi_wd), max_shift * np.ones(prob.n_shift)]
+    if xi_fixed is None:
+        lb = np.r_[np.log(0.01 * lo_wn), np.log(0.1 * lo_wn), -max_shift * np.ones(prob.n_shift)]
+        ub = np.r_[np.log(hi_wn), np.log(hi_wd), max_shift * np.ones(prob.n_shift)]
+    else:
+        lb = np.r_[np.log(lo_wn), -max_shift * np.ones(prob.n_shift)]
+        ub = np.r_[np.log(min(hi_wn, hi_wd / np.sqrt(1 - xi_fixed**2))), max_shift * np.ones(prob.n_shift)]
     p0 = np.clip(p0, lb + 1e-9, ub - 1e-9)
     sol = optimize.least_squares(prob.residuals, p0, bounds=(lb, ub), x_scale="jac", method="trf",
                                  xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
@@ -354,9 +377,13 @@ def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds):
     # (log sigma, log wd) -> (wn, xi)
     wn = float(np.hypot(sigma, wd))
     xi = float(sigma / wn)
-    G = np.array([[sigma**2 / wn, wd**2 / wn],                      # d wn / d log(sigma), d log(wd)
-                  [sigma * wd**2 / wn**3, -sigma * wd**2 / wn**3]])  # d xi / ...
-    cov_wx = G @ cov[:2, :2] @ G.T
+    if xi_fixed is None:
+        G = np.array([[sigma**2 / wn, wd**2 / wn],                      # d wn / d log(sigma), d log(wd)
+                      [sigma * wd**2 / wn**3, -sigma * wd**2 / wn**3]])  # d xi / ...
+        cov_wx = G @ cov[:2, :2] @ G.T
+    else:
+        xi = float(xi_fixed)
+        cov_wx = np.array([[wn**2 * cov[0, 0], 0.0], [0.0, 0.0]])
     steps, initial = [], []
     for c in coefs:
         steps.append(np.asarray(c[3:], dtype=float))
@@ -531,6 +558,11 @@ class LipDynamicsIdentifier:
         Largest shift of a switch time (s).
     wn_bounds : (float, float)
         Natural frequencies searched (rad/s).
+    xi : float, optional
+        ``"step"`` only: hold the damping ratio at this value and fit ``wn`` (the
+        model's ``xi`` does not change with rate: identify it where gestures are
+        long, then hold it where they are too short to separate it from ``wn``
+        and the step sizes). ``xi_sd_`` is then 0.
 
     Attributes
     ----------
@@ -563,7 +595,8 @@ class LipDynamicsIdentifier:
     """
 
     def __init__(self, *, method="step", library="linear", refine_switches=False, max_shift=0.02,
-                 wn_bounds=(5.0, 200.0)):
+                 wn_bounds=(5.0, 200.0), xi=None):
+        self.xi = xi
         self.method = method
         self.library = library
         self.refine_switches = refine_switches
@@ -586,6 +619,10 @@ class LipDynamicsIdentifier:
         lo, hi = (float(b) for b in self.wn_bounds)
         if not 0 < lo < hi:
             raise ParameterError(f"wn_bounds must satisfy 0 < low < high, got {self.wn_bounds!r}")
+        if self.xi is not None and not (isinstance(self.xi, (int, float)) and 0 < self.xi < 1):
+            raise ParameterError(f"xi must be in (0, 1) to be held fixed, got {self.xi!r}")
+        if self.xi is not None and self.method != "step":
+            raise ParameterError("a fixed xi is available for the 'step' method only")
         if not self.max_shift >= 0:
             raise ParameterError(f"max_shift must be >= 0 s, got {self.max_shift!r}")
 
@@ -599,13 +636,18 @@ class LipDynamicsIdentifier:
         """
         self._validate()
         trajs = _as_trajectories(trajectories)
+        with _one_blas_thread():
+            return self._fit(trajs)
+
+    def _fit(self, trajs):
         nan = float("nan")
         self.n_trajectories_ = len(trajs)
         self.n_samples_ = int(sum(tr.used.sum() for tr in trajs))
         cubic = self.library == "cubic"
         if self.method == "step":
             r = _fit_step(trajs, refine_switches=self.refine_switches, max_shift=float(self.max_shift),
-                          wn_bounds=tuple(float(b) for b in self.wn_bounds))
+                          wn_bounds=tuple(float(b) for b in self.wn_bounds),
+                          xi_fixed=None if self.xi is None else float(self.xi))
             self.wn_, self.xi_ = r["wn"], r["xi"]
             self.wn_sd_, self.xi_sd_ = r["wn_sd"], r["xi_sd"]
             self.cov_ = r["cov"]
@@ -738,6 +780,11 @@ def compare_libraries(trajectories, *, folds=5):
         raise NotEnoughDataError(
             f"{len(trajs)} trajectories cannot be split into {folds} folds; give more gestures or fewer folds",
             found=len(trajs), needed=folds)
+    with _one_blas_thread():
+        return _compare(trajs, folds)
+
+
+def _compare(trajs, folds):
     lin = _fit_discrete(trajs, cubic=False)
     cub = _fit_discrete(trajs, cubic=True)
     n = lin["resid"].size

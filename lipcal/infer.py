@@ -248,7 +248,7 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     for name in profile.region_names:
         xi = profile.region(name).xi.mean
         for rate in rates:
-            k = profile.kinematics(name, rate)
+            k = profile.kinematics(name, rate, extrapolate=True)
             if rng is None:
                 se = spread / np.sqrt(n)
                 se_v = np.hypot(spread, speed_noise) / np.sqrt(n)
@@ -984,9 +984,19 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
     NotEnoughDataError, ParameterError
         Bad or missing data.
     """
-    import emcee
+    from .identify import _one_blas_thread
 
     obs, ref, vr = _validate(observations, reference_rate, valid_range, rope)
+    with _one_blas_thread():
+        return _infer(obs, ref, vr, seed=seed, n_walkers=n_walkers, max_steps=max_steps, block=block,
+                      pilot_steps=pilot_steps, rope=rope, alpha=alpha, nonlinear_unit_mm=nonlinear_unit_mm,
+                      progress=progress)
+
+
+def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope, alpha, nonlinear_unit_mm,
+           progress):
+    import emcee
+
     model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm)
     rng = np.random.default_rng(seed)
     nw = int(n_walkers) if n_walkers is not None else max(24, 2 * model.ndim + 2)
@@ -999,10 +1009,20 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
                                  "posterior density); check the gestures' s and v")
     sc = _scales(model)
     p0 = []
-    while len(p0) < nw:
-        cand = theta0 + sc * rng.normal(size=(4 * nw, model.ndim))
+    guess = model.initial_guess()
+    centres = [theta0] + ([guess] if np.isfinite(model.log_prob(guess[None])[0]) else [])
+    for attempt in range(60):
+        # shrink the ball while the start sits where most neighbours are impossible; fall back on
+        # the data's own starting guess when the mode is pressed against a bound of the model
+        centre = centres[(attempt // 2) % len(centres)]
+        cand = centre + sc * 0.5 ** (attempt // 4) * rng.normal(size=(4 * nw, model.ndim))
         good = cand[np.isfinite(model.log_prob(cand))]
         p0.extend(good[: nw - len(p0)])
+        if len(p0) >= nw:
+            break
+    else:
+        raise NotEnoughDataError("the posterior has no room around its mode to start the sampler (the data sit "
+                                 "at a bound of the lip model: check the gestures' s and v, or give more data)")
     p0 = np.asarray(p0)
     # Pilot run (discarded): differential-evolution moves find the posterior's location and
     # scale; the chain proper mixes those with independence Metropolis-Hastings proposals from

@@ -68,7 +68,7 @@ def _plt():
 
 def _png(fig):
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=96, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=80)
     _plt().close(fig)
     return buf.getvalue()
 
@@ -145,7 +145,7 @@ def _band(ax, x, samples, color, label):
         ax.errorbar(x, q[1], yerr=[q[1] - q[0], q[2] - q[1]], fmt="s", color=color, capsize=4, label=label)
 
 
-def _thin(samples, n=800):
+def _thin(samples, n=400):
     if samples.shape[0] <= n:
         return samples
     idx = np.linspace(0, samples.shape[0] - 1, n).astype(int)
@@ -208,10 +208,10 @@ def _fig_force(res):
     return fig
 
 
-def _fig_corner(res, bins=30):
+def _fig_corner(res, bins=20):
     plt = _plt()
     post = res.posterior
-    x = _thin(post.samples, 4000)
+    x = _thin(post.samples, 1500)
     names = list(post.names)
     d = len(names)
     fig, axes = plt.subplots(d, d, figsize=(1.35 * d + 1, 1.35 * d + 1), squeeze=False)

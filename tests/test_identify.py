@@ -137,3 +137,18 @@ def test_errors():
         Trajectory([0, 1, 1], [0, 0, 0])
     with pytest.raises(ParameterError):
         Trajectory([0, 1, 2], [0, np.nan, 0])
+
+
+def test_fixed_xi_fits_wn_and_steps(rng):
+    fps, xi, wn = 30.0, 0.3, 55.0
+    sw = np.cumsum(np.full(16, 0.105))
+    targets = np.where(np.arange(16) % 2 == 0, 4.0, -0.5) + rng.uniform(-1, 1, 16)
+    t = np.arange(0, sw[-1] + 0.2, 1 / fps)
+    x = piecewise_response(t, xi=xi, wn=wn, switch_times=np.r_[0.0, sw], targets=np.r_[0.0, targets])
+    tr = Trajectory(t, x + rng.normal(0, 0.05, t.size), switches=tuple(sw))
+    held = LipDynamicsIdentifier(xi=xi).fit([tr])
+    assert held.xi_ == xi and held.xi_sd_ == 0.0
+    assert held.wn_ == pytest.approx(wn, rel=0.03)
+    np.testing.assert_allclose(held.steps_[0], np.diff(np.r_[0.0, targets]), atol=0.3)
+    with pytest.raises(ParameterError):
+        LipDynamicsIdentifier(xi=1.5).fit([tr])
