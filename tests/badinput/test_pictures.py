@@ -52,9 +52,8 @@ def test_face_leaving_the_frame_is_flagged(track, base_tracks):
     assert _disp_error(tr, base_tracks, before & tr.valid) < TOL_PX
 
 
-@pytest.mark.xfail(strict=True, reason="lipcal/track.py (owner T): numpy 'Mean of empty slice' RuntimeWarning "
-                                        "leaks to stderr when the lips leave the frame (track.py:214)")
 def test_face_leaving_the_frame_prints_no_warning(track):
+    # (a numpy 'Mean of empty slice' warning leaked here until track.py's _mean_finite)
     assert_clean_success(track("leaves_frame")[0])
 
 
