@@ -211,9 +211,16 @@ def _lip_contrast(frame, p):
 
     upper = mean_hue(0.5 * (p[2, 1] + p[3, 1]), max(0.5, 0.25 * (p[3, 1] - p[2, 1])))
     lower = mean_hue(0.5 * (p[4, 1] + p[5, 1]), max(0.5, 0.25 * (p[5, 1] - p[4, 1])))
-    skin = np.nanmean([mean_hue(p[2, 1] - d, 1.0), mean_hue(p[5, 1] + d, 1.0)])
-    value = np.nanmean([upper, lower]) - skin
+    skin = _mean_finite(mean_hue(p[2, 1] - d, 1.0), mean_hue(p[5, 1] + d, 1.0))
+    value = _mean_finite(upper, lower) - skin
     return float(value) if np.isfinite(value) else 0.0
+
+
+def _mean_finite(*values):
+    """Mean of the finite values; NaN when there is none (np.nanmean without its warning:
+    the lips may have left the picture)."""
+    v = [x for x in values if np.isfinite(x)]
+    return float(np.mean(v)) if v else np.nan
 
 
 def _find_start(frames, search_frames, path):
