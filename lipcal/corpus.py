@@ -422,7 +422,11 @@ def _client(scheduler, workers):
             return Client(scheduler, timeout="20s"), None
         except (OSError, TimeoutError) as exc:
             raise ParameterError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    except (RuntimeError, OSError) as exc:
+        raise ParameterError(f"cannot start a local Dask cluster of {workers} workers ({exc}); from Python, call "
+                             "fit_corpus in a script guarded by if __name__ == '__main__'") from None
     return Client(cluster), cluster
 
 

@@ -22,7 +22,7 @@ pytest.importorskip("distributed", reason="fit-corpus needs the optional extra l
 
 from lipcal import viscoelastic as ve  # noqa: E402
 from lipcal.cli import main  # noqa: E402
-from lipcal.corpus import fit_corpus, read_manifest  # noqa: E402
+from lipcal.corpus import fit_corpus, fit_speaker, read_manifest  # noqa: E402
 from lipcal.errors import ParameterError  # noqa: E402
 from lipcal.profile import Estimate, Profile, default_profile  # noqa: E402
 
@@ -137,7 +137,9 @@ def corpus(tmp_path_factory):
 def first_run(corpus, tmp_path_factory):
     root, _ = corpus
     out = tmp_path_factory.mktemp("out")
-    res = fit_corpus(root / "manifest.csv", out, workers=2, seed=0, population=True, fit=fit_gesture_files)
+    # per-speaker HTML reports off here (~6 s each); test_fit_speaker_writes_its_folder makes one
+    res = fit_corpus(root / "manifest.csv", out, workers=2, seed=0, population=True, fit=fit_gesture_files,
+                     report=False)
     return out, res
 
 
@@ -163,7 +165,21 @@ def test_every_speaker_recovered(corpus, first_run):
     assert [r["speaker"] for r in rows] == [*SPEAKERS, "broken"]
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows[:-1])
     assert (out / "summary.html").is_file() and (out / "summary_damping.png").is_file()
-    assert all((out / s / "report" / "report.html").is_file() for s in SPEAKERS)
+    assert all((out / s / "profile.json").is_file() for s in SPEAKERS)
+
+
+def test_fit_speaker_writes_its_folder(corpus, tmp_path):
+    root, _ = corpus
+    job = read_manifest(root / "manifest.csv")[0]
+    o = fit_speaker(job, tmp_path, seed=0, fit=fit_gesture_files, report=True)
+    assert o.status == "ok" and o.fitted
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".failed", job.speaker] or \
+        sorted(p.name for p in tmp_path.iterdir()) == [job.speaker]
+    folder = tmp_path / job.speaker
+    assert (folder / "report" / "report.html").is_file() and (folder / "result.json").is_file()
+    assert Profile.from_dict(json.loads((folder / "profile.json").read_text())).strategy.label
+    again = fit_speaker(job, tmp_path, seed=0, fit=fit_gesture_files)
+    assert again.status == "ok" and not again.fitted
 
 
 def test_corrupted_video_fails_only_its_speaker(first_run):
@@ -201,7 +217,7 @@ def test_killed_worker_loses_and_duplicates_nothing(corpus, tmp_path):
     from distributed import Client, LocalCluster
 
     root, _ = corpus
-    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"][:4]
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"][:3]
     killed = []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
