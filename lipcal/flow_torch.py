@@ -110,7 +110,7 @@ def dense_flow(prev, nxt, *, levels=4, win=15, iters=4, reg_share=0.05, max_step
     >>> rng = np.random.default_rng(0)
     >>> a = cv2.GaussianBlur((rng.random((64, 64)) * 255).astype(np.uint8), (0, 0), 2.0)
     >>> b = np.roll(a, (1, 3), axis=(0, 1))              # 3 px right, 1 px down
-    >>> f = dense_flow(a[None], b[None], device="cpu")   # doctest: +SKIP (needs torch)
+    >>> f = dense_flow(a[None], b[None], device="cpu")   # doctest: +SKIP
     >>> np.round(np.median(f[0, 16:48, 16:48], axis=(0, 1)), 1).tolist()   # doctest: +SKIP
     [3.0, 1.0]
     """
