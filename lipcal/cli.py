@@ -706,10 +706,10 @@ def _run_fit_corpus(args):
               f"({res.seconds:.0f} s)")
     for o in res.outcomes:
         if o.status == "failed":
-            con.print(f"[red]failed:[/red] {o.speaker}: {o.error}")
+            con.print(f"[red]failed:[/red] {o.speaker}: {o.error}", soft_wrap=True)
     for note in res.notes:
         con.print(f"[yellow]note:[/yellow] {note}")
-    con.print(f"summary: {res.summary_csv}, {res.summary_html}")
+    con.print(f"summary: {res.summary_csv}, {res.summary_html}", soft_wrap=True)
     return 0 if res.n_failed == 0 else 3
 
 

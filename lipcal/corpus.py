@@ -127,8 +127,8 @@ class CorpusResult:
 
     @property
     def n_fitted(self):
-        """Speakers fitted in this run (not reused from an earlier one)."""
-        return sum(o.fitted for o in self.outcomes)
+        """Speakers fitted successfully in this run (not reused from an earlier one)."""
+        return sum(o.fitted and o.status == "ok" for o in self.outcomes)
 
     @property
     def n_failed(self):

@@ -184,7 +184,7 @@ def test_fit_speaker_writes_its_folder(corpus, tmp_path):
 
 def test_corrupted_video_fails_only_its_speaker(first_run):
     out, res = first_run
-    assert res.n_failed == 1 and res.n_fitted == 7
+    assert res.n_failed == 1 and res.n_fitted == 6
     rows = {r["speaker"]: r for r in read_rows(out / "summary.csv")}
     assert rows["broken"]["status"] == "failed" and rows["broken"]["error"]
     assert not (out / "broken").exists()
@@ -266,3 +266,13 @@ def test_cli_fit_corpus_bad_manifest_is_one_line(tmp_path, capsys):
     assert main(["fit-corpus", str(path), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "line 2" in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_fit_corpus_missing_video_fails_its_speaker(tmp_path, capsys):
+    path = tmp_path / "m.csv"
+    path.write_text("speaker,video\nonly,missing.mp4\n")
+    code = main(["fit-corpus", str(path), "-o", str(tmp_path / "out"), "--workers", "1"])
+    out = capsys.readouterr().out
+    assert code == 3 and "failed: only" in out and "no such video file" in out
+    (row,) = read_rows(tmp_path / "out" / "summary.csv")
+    assert row["status"] == "failed" and "missing.mp4" in row["error"]
