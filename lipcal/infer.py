@@ -692,7 +692,9 @@ class _Model:
                 for n, dist in (("d_low", self.lo - self.ref), ("d_high", self.hi - self.ref)):
                     d = self.get(theta, f"{r}.{n}")
                     if dist == 0:
-                        bad |= d != 0
+                        # the reference rate is this end of the range: d has no effect there, and a
+                        # proper prior keeps it a harmless free parameter
+                        lp += -0.5 * (d / PRIOR_SLOPE_SD) ** 2
                         continue
                     lp += -0.5 * ((d - PRIOR_SLOPE_MEAN * dist) / (PRIOR_SLOPE_SD * abs(dist))) ** 2
         return np.where(bad, -np.inf, lp)
