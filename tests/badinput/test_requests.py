@@ -115,7 +115,7 @@ def test_any_text_is_a_result_or_a_one_line_error(tmp_path, text):
     out.unlink(missing_ok=True)
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        rc = main(["synth", "--text", text, "--curves", str(out)])
+        rc = main(["synth", f"--text={text}", "--curves", str(out)])  # = : a text may start with "-"
     assert rc in (0, 2), err.getvalue()
     if rc == 2:
         assert len(err.getvalue().strip().splitlines()) == 1 and not out.exists()
