@@ -89,7 +89,7 @@ def test_closed_loop_recovers_the_speaker(closed_loop):
     assert probs[prof.strategy.label] >= 0.05
     p = res.profile
     assert isinstance(p, Profile) and p.data["provenance"]["seed"] == 0
-    assert len(p.data["rates"]) == 3 and p.data["rates"][0]["lower_lip"]["gestures"] >= 5
+    assert len(p.data["rates"]) == len(res.groups) and p.data["rates"][0]["lower_lip"]["gestures"] >= 5
     assert p.region("upper_lip").force_block["model"] == "piecewise_linear"
 
 
