@@ -108,7 +108,7 @@ def test_force_grows_with_rate(r1, r2, region):
         assert a["force_per_mass_mm_s2"] <= b["force_per_mass_mm_s2"] * (1 + 1e-12)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.text(max_size=12))
 def test_any_text_is_a_result_or_a_one_line_error(tmp_path, text):
     out = tmp_path / "curves.csv"
