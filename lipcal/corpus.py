@@ -16,8 +16,9 @@ exists only for finished speakers and a rerun skips them. A speaker whose fit
 raises a :class:`~lipcal.errors.LipcalError` (a corrupted video, too few
 gestures) is recorded as failed in ``OUTDIR/summary.csv`` and the others go
 on. A worker that dies mid-task loses nothing: the scheduler runs the task
-again elsewhere (Dask's ``allowed-failures``); a task that raises an
-unexpected exception is retried ``retries`` times. If two attempts of one
+again elsewhere (Dask's ``allowed-failures``, default 3); a task that
+raises an unexpected exception is retried ``retries`` times, then recorded as
+that speaker's internal error (the others go on). If two attempts of one
 speaker both finish, the second finds the folder in place and discards its
 copy: one result per speaker.
 
@@ -489,12 +490,19 @@ def fit_corpus(manifest, outdir, *, scheduler=None, workers=2, seed=0, populatio
 
         client, cluster = _client(scheduler, workers)
         try:
-            futs = [client.submit(fit_speaker, j, str(outdir.resolve()), seed=seed, fit=fit, report=report,
+            futs = {client.submit(fit_speaker, j, str(outdir.resolve()), seed=seed, fit=fit, report=report,
                                   key=f"lipcal-speaker-{j.speaker}-{uuid.uuid4().hex[:8]}", retries=retries,
-                                  pure=False)
-                    for j in todo]
-            for fut in as_completed(futs):
-                o = fut.result()
+                                  pure=False): j
+                    for j in todo}
+            for fut in as_completed(list(futs)):
+                try:
+                    o = fut.result()
+                except Exception as exc:  # a fault in the fit (after retries) or a worker lost too often
+                    spk = futs[fut].speaker
+                    err = f"internal error ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                    _write_json(_failure_path(outdir, spk), {"speaker": spk, "error": err,
+                                                             "error_type": type(exc).__name__})
+                    o = SpeakerOutcome(spk, "failed", True, err)
                 outcomes[o.speaker] = o
                 done += 1
                 if progress is not None:

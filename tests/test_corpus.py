@@ -97,6 +97,8 @@ def fit_gesture_files(videos, *, transcript=None, mm_per_px=None, seed=0):
     from lipcal.gestures import Gesture
     from lipcal.rate import Utterance
 
+    if any(Path(v).name == "bug.json" for v in videos):
+        raise RuntimeError("a fault in the fitter")  # not a LipcalError: retried, then recorded as internal
     if any(str(v).endswith(".mp4") for v in videos):
         return fit_videos(videos, transcript=transcript, mm_per_px=mm_per_px, seed=seed)
     gv, uv = [], []
@@ -115,7 +117,7 @@ def fit_gesture_files(videos, *, transcript=None, mm_per_px=None, seed=0):
 
 @pytest.fixture(scope="session")
 def corpus(tmp_path_factory):
-    """Six known speakers x three rates, plus one speaker whose only video is corrupted."""
+    """Six known speakers x three rates, one speaker whose only video is corrupted, one that trips a fault."""
     root = tmp_path_factory.mktemp("corpus")
     rng = np.random.default_rng(20090707)
     truth, lines = {}, ["speaker,video"]
@@ -129,6 +131,8 @@ def corpus(tmp_path_factory):
             lines.append(f"{spk},{name}")
     (root / "broken.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(rng.integers(0, 256, 4000, dtype=np.uint8)))
     lines.append("broken,broken.mp4")
+    (root / "bug.json").write_text("{}")
+    lines.append("buggy,bug.json")
     (root / "manifest.csv").write_text("\n".join(lines) + "\n")
     return root, truth
 
@@ -162,8 +166,8 @@ def test_every_speaker_recovered(corpus, first_run):
                     e = Estimate.from_dict(rec[r][q])
                     assert abs(e.mean - getattr(regions[r], q)) <= 1.7 * (e.hi - e.lo) / 2, (spk, r, q, e)
     rows = read_rows(out / "summary.csv")
-    assert [r["speaker"] for r in rows] == [*SPEAKERS, "broken"]
-    assert all(r["status"] == "ok" and r["error"] == "" for r in rows[:-1])
+    assert [r["speaker"] for r in rows] == [*SPEAKERS, "broken", "buggy"]
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows[:-2])
     assert (out / "summary.html").is_file() and (out / "summary_damping.png").is_file()
     assert all((out / s / "profile.json").is_file() for s in SPEAKERS)
 
@@ -184,17 +188,19 @@ def test_fit_speaker_writes_its_folder(corpus, tmp_path):
 
 def test_corrupted_video_fails_only_its_speaker(first_run):
     out, res = first_run
-    assert res.n_failed == 1 and res.n_fitted == 6
+    assert res.n_failed == 2 and res.n_fitted == 6
     rows = {r["speaker"]: r for r in read_rows(out / "summary.csv")}
     assert rows["broken"]["status"] == "failed" and rows["broken"]["error"]
     assert not (out / "broken").exists()
+    # a fault that is not a LipcalError: retried, then recorded for its speaker only
+    assert rows["buggy"]["status"] == "failed" and "RuntimeError: a fault in the fitter" in rows["buggy"]["error"]
 
 
 def test_population_narrows_intervals(first_run):
     out, res = first_run
     assert res.population is not None
     rows = read_rows(out / "summary.csv")
-    for row in rows[:-1]:
+    for row in rows[:-2]:
         for r in ("upper_lip", "lower_lip"):
             n = float(row[f"{r}.xi_narrowing"])
             assert 0.0 <= n < 1.0
@@ -207,7 +213,7 @@ def test_second_run_does_no_work(corpus, first_run):
     root, _ = corpus
     out, _ = first_run
     before = {p: p.stat().st_mtime_ns for p in out.glob("spk*/profile.json")}
-    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"]  # failed ones are retried
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker in SPEAKERS]  # failed ones are retried
     res = fit_corpus(jobs, out, workers=1, fit=fit_gesture_files)
     assert res.n_fitted == 0 and all(not o.fitted for o in res.outcomes)
     assert {p: p.stat().st_mtime_ns for p in out.glob("spk*/profile.json")} == before
@@ -217,7 +223,7 @@ def test_killed_worker_loses_and_duplicates_nothing(corpus, tmp_path):
     from distributed import Client, LocalCluster
 
     root, _ = corpus
-    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker != "broken"][:3]
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker in SPEAKERS][:3]
     killed = []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
