@@ -239,7 +239,7 @@ class TorchLipFlow(LipFlow):
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
-        return [np.median(v[cuts[k]:cuts[k + 1]], axis=0) for k in range(6)]
+        return np.array([np.median(v[cuts[k]:cuts[k + 1]], axis=0) for k in range(len(cuts) - 1)])
 
 
 def track_video(path, *, batch=32, device=None, **options):
