@@ -62,10 +62,12 @@ def test_splice_is_idempotent_and_keeps_hand_written_text(make_docs, readme):
 
 
 def _readme_commands(text):
-    """Every ``lipcal ...`` line of the README's fenced code blocks (outside the generated help)."""
+    """Every ``lipcal ...`` line of the README's command blocks (not ```text output, not the generated help)."""
     text = re.sub(r"<!-- BEGIN GENERATED.*?<!-- END GENERATED: [a-z-]+ -->", "", text, flags=re.S)
     commands = []
-    for block in re.findall(r"```[a-z]*\n(.*?)```", text, flags=re.S):
+    for lang, block in re.findall(r"```([a-z]*)\n(.*?)```", text, flags=re.S):
+        if lang == "text":       # program output, not commands
+            continue
         joined = block.replace("\\\n", " ")
         for line in joined.splitlines():
             words = shlex.split(line, comments=True)
