@@ -41,7 +41,9 @@ def bench_corpus(n_speakers, tmp):
             tc.gesture_file(prof, rate, tmp / name, rng)
             lines.append(f"s{i},{name}")
     (tmp / "manifest.csv").write_text("\n".join(lines) + "\n")
-    out = {}
+    from distributed import Client, LocalCluster
+
+    out, warm = {}, {}
     for workers in (1, 2):
         d = tmp / f"out{workers}"
         t0 = time.perf_counter()
@@ -49,9 +51,19 @@ def bench_corpus(n_speakers, tmp):
         secs = time.perf_counter() - t0
         assert res.n_failed == 0, [o.error for o in res.outcomes]
         out[workers] = 60.0 * n_speakers / secs
+        # steady state: a running cluster whose workers have imported the fit already
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+                Client(cl) as client:
+            client.run(lambda: __import__("lipcal.fit") and __import__("lipcal.infer"))
+            t0 = time.perf_counter()
+            fit_corpus(tmp / "manifest.csv", tmp / f"warm{workers}", scheduler=cl.scheduler_address,
+                       fit=tc.fit_gesture_files, report=False)
+            wsecs = time.perf_counter() - t0
+        warm[workers] = 60.0 * n_speakers / wsecs
         print(f"fit-corpus, {workers} worker(s): {n_speakers} speakers in {secs:.1f} s = {out[workers]:.1f} "
-              "speakers/min (cluster start included)", flush=True)
-    print(f"scaling 2 workers / 1 worker: {out[2] / out[1]:.2f}x")
+              f"speakers/min with the cluster's start; {wsecs:.1f} s = {warm[workers]:.1f} speakers/min on a "
+              "running cluster", flush=True)
+    print(f"scaling 2 workers / 1 worker: {out[2] / out[1]:.2f}x (cold), {warm[2] / warm[1]:.2f}x (running cluster)")
 
 
 def bench_backends(videos, frames, tmp):
