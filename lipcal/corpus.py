@@ -250,6 +250,7 @@ def _is_done(folder):
 def _write_json(path, obj):
     from .profile import atomic_write_bytes
 
+    Path(path).parent.mkdir(exist_ok=True)
     atomic_write_bytes(path, (json.dumps(obj, indent=1, ensure_ascii=False) + "\n").encode("utf-8"))
 
 
@@ -310,11 +311,13 @@ def fit_speaker(job, outdir, *, seed=0, fit=None, report=True):
             if _is_done(final):  # another attempt of this speaker finished first: keep its result
                 shutil.rmtree(tmp, ignore_errors=True)
                 return SpeakerOutcome(job.speaker, "ok", False, "", secs, worker)
-            if final.exists():  # a stale folder without a finished result: replace it
-                shutil.rmtree(final)
-                os.rename(tmp, final)
-            else:
+            if not final.exists():
                 raise
+            # a folder of that name that holds no finished result (not ours to delete): fail the speaker
+            err = f"{final} exists but holds no finished result; move it away to fit {job.speaker}"
+            _write_json(_failure_path(outdir, job.speaker), {"speaker": job.speaker, "error": err,
+                                                             "error_type": "ParameterError"})
+            return SpeakerOutcome(job.speaker, "failed", True, err, secs, worker)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

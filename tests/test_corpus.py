@@ -282,3 +282,14 @@ def test_cli_fit_corpus_missing_video_fails_its_speaker(tmp_path, capsys):
     assert code == 3 and "failed: only" in out and "no such video file" in out
     (row,) = read_rows(tmp_path / "out" / "summary.csv")
     assert row["status"] == "failed" and "missing.mp4" in row["error"]
+
+
+def test_fit_speaker_never_deletes_a_foreign_folder(corpus, tmp_path):
+    root, _ = corpus
+    job = read_manifest(root / "manifest.csv")[0]
+    (tmp_path / job.speaker).mkdir()
+    (tmp_path / job.speaker / "notes.txt").write_text("the user's")
+    o = fit_speaker(job, tmp_path, fit=fit_gesture_files, report=False)
+    assert o.status == "failed" and "move it away" in o.error
+    assert (tmp_path / job.speaker / "notes.txt").read_text() == "the user's"
+    assert not list(tmp_path.glob(".*.partial-*"))
