@@ -7,8 +7,9 @@ Stages, each its own module:
 2. :func:`lipcal.rate.measure_rate`: utterances and their rates (from the audio,
    or the transcript aligned to it);
 3. pixels to millimetres (:func:`lipcal.gestures.pixel_scale`: given, or from the
-   rest mouth width), then :func:`lipcal.gestures.fit_gestures` per lip region,
-   frames where the lips touch censored; gestures assigned to utterances;
+   rest mouth width), then :func:`lipcal.gestures.fit_lips` (the lower lip, then
+   the upper lip with the lower lip's change times), frames where the lips touch
+   censored; gestures assigned to utterances;
 4. utterances grouped by rate (a new group where the rate jumps by more than
    12%); the gestures' onsets are the target switch times of the trajectories
    (runs of frames inside the group's utterances, contact frames masked);
@@ -751,7 +752,9 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         xs = {r: np.where(valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
         contact = (xs["upper_lip"] + xs["lower_lip"]) < contact_mm
         series.append((tr.t, xs, contact))
-        fits.append({r: G.fit_gestures(tr.t, xs[r], region=r, contact=contact) for r in REGIONS})
+        # Both lips together: the lower lip first, the upper lip with its change times (alone, the
+        # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
+        fits.append(G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=contact_mm))
         if progress is not None:
             progress("gestures", vi + 1, len(tracks))
     timings["gestures"] += time.perf_counter() - t0
@@ -791,7 +794,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     scale = {"mm_per_px": sc0.mm_per_px, "method": "given" if sc0.source == "given" else "mouth_width",
              "mouth_width_mm": sc0.mouth_width_mm, "rest_width_mm": rest_mm}
     extra = {
-        "gesture_detection": {"switch_times": "onsets of lipcal.gestures.fit_gestures (accepted and rejected)",
+        "gesture_detection": {"switch_times": "onsets of lipcal.gestures.fit_lips (accepted and rejected)",
                               "rejected": rejected},
         "libraries": {r: {"chosen": c.chosen, "bic_linear": c.bic_linear, "bic_cubic": c.bic_cubic,
                           "heldout_linear_mm": c.heldout_linear, "heldout_cubic_mm": c.heldout_cubic,
