@@ -153,7 +153,7 @@ def _open(path):
     if not p.is_file():
         raise VideoError(f"{path}: no such file")
     if p.stat().st_size == 0:
-        raise VideoError(f"{path}: the file is empty, not a video")
+        raise VideoError(f"{path}: the file is empty, not a video; copy or export the video again")
     try:
         container = av.open(str(p), "r")
     except (av.error.FFmpegError, OSError, UnicodeDecodeError) as exc:
@@ -171,6 +171,11 @@ def _video_stream(container, path):
     if not container.streams.video:
         container.close()
         raise VideoError(f"{path}: has no video track")
+    fmt = container.format.name
+    if (fmt.endswith("_pipe") and fmt != "gif_pipe") or fmt == "image2":   # FFmpeg reads images by content
+        container.close()
+        raise VideoError(f"{path}: is a still image ({fmt.replace('_pipe', '').upper()}), not a video; "
+                         "give a video of the speaker talking")
     stream = container.streams.video[0]
     _check_complete(container, stream, path)
     return stream

@@ -6,8 +6,7 @@ from .conftest import assert_user_error, lipcal
 
 # (case, words the message must hold: the problem named)
 NOT_VIDEOS = [
-    pytest.param("empty", ("empty",), marks=pytest.mark.xfail(
-        strict=True, reason="lipcal/video.py (owner T): 'the file is empty, not a video' does not say what to do")),
+    ("empty", ("empty",)),
     ("random", ("not a readable video",)),
     ("truncated_10", ("video",)),
     ("truncated_50", ("video",)),
@@ -27,8 +26,6 @@ def test_rate_refuses_a_file_that_is_not_a_video(corpus, case):
     assert_user_error(lipcal("rate", corpus[case]), corpus[case].name)
 
 
-@pytest.mark.xfail(strict=True, reason="lipcal/video.py (owner T): FFmpeg opens a PNG by its content, so a "
-                                        "still picture named .mp4 is tracked as a 1-frame video")
 def test_png_named_mp4_is_refused_as_a_still_image(corpus, sentinel):
     # A still photograph is not a recording of speech: lipcal should say so rather than
     # write a one-row tracks file that no later step can use.
