@@ -456,6 +456,8 @@ def _add_track(sub):
     p.add_argument("--init", metavar="POINTS.json",
                    help='six lip points of frame 0: {"frame": 0, "points": {"left_corner": [x, y], ...}}')
     p.add_argument("--no-smooth", action="store_true", help="skip the RTS smoothing")
+    p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
+                   help="dense flow of the tracker: OpenCV DIS (default) or batched torch/kornia (lipcal[torch])")
 
 
 def _run_track(args):
@@ -470,7 +472,8 @@ def _run_track(args):
         def progress(done, total):
             bar.update(task, completed=done, total=total)
 
-        tracks = track_video(args.video, init=args.init, progress=progress, smooth=not args.no_smooth)
+        tracks = track_video(args.video, init=args.init, progress=progress, smooth=not args.no_smooth,
+                             backend=args.backend)
         tracks.to_csv(args.output)
         if args.overlay:
             otask = bar.add_task("overlay", total=tracks.n_frames)

@@ -247,7 +247,7 @@ def _find_start(frames, search_frames, path):
 
 
 def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True, redetect=True,
-                lost_frames=3, flow=None):
+                lost_frames=3, flow=None, backend="opencv"):
     """Track the six lip points through a video.
 
     Parameters
@@ -270,6 +270,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         third frame until found (default True).
     flow : LipFlow, optional
         A configured (unstarted) tracker; default ``LipFlow()``.
+    backend : {"opencv", "torch"}
+        The dense step of the default tracker: OpenCV's DIS (default) or the batched torch/kornia flow of
+        :mod:`lipcal.flow_torch` (needs ``lipcal[torch]``; reads the gray frames into memory first).
 
     Returns
     -------
@@ -301,6 +304,13 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     else:
         start, start_points, buffered = _find_start(frames, search_frames, path)
     total = max(info.n_frames, 1)
+    if backend not in ("opencv", "torch"):
+        raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
+    if backend == "torch" and flow is None:
+        from .flow_torch import TorchLipFlow, _require
+
+        _require()
+        flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
     tracker = flow if flow is not None else LipFlow()
 
     n_est = info.n_frames + 16

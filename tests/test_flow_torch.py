@@ -1,5 +1,7 @@
 """The torch/kornia dense backend: known shifts (closed form), batching, and its use inside LipFlow."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,8 @@ import cv2  # noqa: E402
 
 from lipcal.errors import ParameterError  # noqa: E402
 from lipcal.flow_torch import TorchLipFlow, default_device, dense_flow  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def texture(rng, shape=(120, 160), sigma=2.5):
@@ -69,3 +73,10 @@ def test_torch_lipflow_follows_a_moving_mouth(rng):
     assert np.allclose(step.points, pts + [1.5 * 7, -0.5 * 7], atol=0.3)
     with pytest.raises(ParameterError, match="frame list"):
         tr.update(texture(rng, (120, 160)))
+
+
+def test_track_video_backend_switch(tmp_path):
+    from lipcal.track import track_video
+
+    with pytest.raises(ParameterError, match="backend"):
+        track_video(ROOT / "sample_videos" / "fast" / "video.mp4", backend="cuda")
