@@ -528,8 +528,20 @@ def _observation_from_steps(region, group, gestures, ident, xi_obs):
                        v_se=se_log_v * v, n=n, corr=se_log_s / se_log_v, xi=xi, xi_se=xi_se, label=group.label)
 
 
+def _robust_openings(gestures, min_amplitude_mm):
+    """Opening gestures with a positive step, outliers (beyond 5 robust sd above the median) dropped."""
+    gs = [g for g in gestures if g.kind == "opening" and g.s >= min_amplitude_mm and g.v > 0]
+    if len(gs) < 4:
+        return tuple(gs)
+    s = np.array([g.s for g in gs])
+    med = np.median(s)
+    mad = 1.4826 * np.median(np.abs(s - med))
+    return tuple(g for g in gs if mad == 0 or g.s <= med + 5.0 * mad)
+
+
 def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold_xi=True, scale=None,
-                     sources=(), extra_diagnostics=None, rate_source="given", progress=None, **infer_options):
+                     sources=(), extra_diagnostics=None, rate_source="given", progress=None,
+                     fallback_gestures=None, **infer_options):
     """Fit from lip trajectories grouped by rate (stages 4-6 on trajectories).
 
     For each rate group and region the trajectories are identified by pooled
@@ -556,6 +568,15 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
         Refit with the pooled ``xi`` held (default); else keep the free fits.
     scale, sources, extra_diagnostics, rate_source, progress, **infer_options
         As :func:`fit_observations`.
+    fallback_gestures : dict, optional
+        ``{(group label, region): [Gesture]}`` measured gesture by gesture
+        (:func:`lipcal.gestures.fit_lips`), used for a group whose pooled
+        identification is not possible: at fast rates with the lips touching for
+        much of each syllable, the unmasked frames can be fewer than the pooled
+        model's parameters (one target per switch), while the gesture fits, which
+        censor contact frames instead of dropping them, still resolve every
+        gesture. Their opening steps (outliers beyond 5 robust sd dropped) and
+        speeds then make that group's observation.
 
     Returns
     -------
@@ -567,6 +588,9 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
         Fewer than :data:`MIN_GESTURES` opening gestures per region at every rate.
     """
     from .identify import LipDynamicsIdentifier
+    from .infer import Observation
+
+    fallback_gestures = fallback_gestures or {}
 
     t0 = time.perf_counter()
     free = _identify(groups, trajectories)
@@ -591,11 +615,15 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
         progress("identify", 2, 2)
     t_ident = time.perf_counter() - t0
     kept, warnings, obs, counts = [], [], [], []
+    from_gestures = set()
     for g in groups:
         gests = {}
         for r in REGIONS:
             e = final.get((g.label, r))
             gests[r] = () if e is None else _gestures_from_ident(e, trajectories[(g.label, r)], r, min_amplitude_mm)
+            if len(gests[r]) < MIN_GESTURES and (g.label, r) in fallback_gestures:
+                gests[r] = _robust_openings(fallback_gestures[(g.label, r)], min_amplitude_mm)
+                from_gestures.add((g.label, r))
         n = min(len(v) for v in gests.values())
         counts.append(n)
         if n < MIN_GESTURES:
@@ -612,6 +640,12 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
             found=found, needed=MIN_GESTURES)
     for g in kept:
         for r in REGIONS:
+            if (g.label, r) in from_gestures:
+                gs = g.gestures[r]
+                xi, xi_se = _gesture_xi(gs)
+                obs.append(Observation.from_gestures(r, g.rate.mean, [x.s for x in gs], [x.v for x in gs],
+                                                     xi=xi, xi_se=xi_se, label=g.label))
+                continue
             e_free = free[(g.label, r)]
             xi_obs = ((float(np.clip(e_free.xi_, 0.02, 0.98)), float(max(e_free.xi_sd_, 1e-3)))
                       if np.isfinite(e_free.xi_sd_) else None)
@@ -624,7 +658,8 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
                            "xi_held": xi_pooled[r] if hold_xi else None, "wn": e.wn_, "wn_sd": e.wn_sd_,
                            "rmse_mm": e.rmse_, "trajectories": e.n_trajectories_, "samples": e.n_samples_}
             for (lab, r), e in final.items()},
-        "gestures": {"used": _gesture_diagnostics(kept)},
+        "gestures": {"used": _gesture_diagnostics(kept),
+                     "from_gesture_fits": sorted(f"{lab}.{r}" for lab, r in from_gestures)},
     }
     for k, v in (extra_diagnostics or {}).items():
         if k != "warnings":
@@ -761,6 +796,15 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
 
     fps = float(np.median([tr.fps for tr in tracks]))
     groups = utterance_groups(utterances, fps=fps)
+    fallback = {}
+    for g in groups:
+        for r in REGIONS:
+            sel = []
+            for vi in sorted({v for v, _ in g.utterances}):
+                utts = list(utterances[vi])
+                wanted = {utts.index(u) for v, u in g.utterances if v == vi}
+                sel += [x for x in G.assign_utterances(fits[vi][r].gestures, utts) if x.utterance in wanted]
+            fallback[(g.label, r)] = tuple(sel)
     trajectories = {}
     for g in groups:
         for r in REGIONS:
@@ -805,7 +849,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     }
     rate_source = rate_sources[0] if rate_sources[0] in ("audio", "transcript", "given") else "audio"
     res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
-                           rate_source=rate_source, progress=progress, **infer_options)
+                           rate_source=rate_source, progress=progress, fallback_gestures=fallback,
+                           **infer_options)
     timings["identify"] = res.timings["identify"] + t_sindy
     timings["posterior"] = res.timings["posterior"]
     return _replace(res, sindy=sindy, libraries=libraries, gesture_fits=tuple(fits), tracks=tuple(tracks),

@@ -172,3 +172,40 @@ def test_fit_videos_rejects_bad_arguments(tmp_path):
     f.write_bytes(b"not a video")
     with pytest.raises(ParameterError):
         fit_videos([f], text="八", transcript=tmp_path / "t.txt")
+
+
+def _gesture_set(rng, onset0, n, s_lower, s_upper, wn=40.0, xi=0.3):
+    out = []
+    for region, s0 in (("lower_lip", s_lower), ("upper_lip", s_upper)):
+        for i in range(n):
+            s = s0 * np.exp(rng.normal(0, 0.1))
+            # v = s / (T/4) = 2 s wd / pi (eq. 7)
+            v = 2 * s * wn * np.sqrt(1 - xi**2) / np.pi
+            out.append(Gesture(region, "opening", onset0 + 0.3 * i, onset0 + 0.3 * i + 0.05, onset0 + 0.3 * i + 0.1,
+                               s, v, wn, xi + rng.normal(0, 0.01), 0.05, 5, dynamics="local"))
+    return out
+
+
+def test_gesture_fits_stand_in_where_pooled_identification_is_impossible(rng):
+    # At fast rates the lips touch for much of each syllable: the pooled model can have more
+    # parameters than unmasked frames. The gesture-by-gesture fits then make the group's data.
+    utts = [(Utterance(0.0, 4.0, 8, 120.0, "given"),), (Utterance(0.0, 4.0, 18, 270.0, "given"),)]
+    groups = utterance_groups(utts)
+    assert len(groups) == 2
+    slow = _gesture_set(rng, 0.1, 12, 7.0, 3.0)
+    fast = _gesture_set(rng, 0.1, 12, 4.0, 1.7, wn=57.0)
+    fast.append(Gesture("lower_lip", "opening", 3.9, 3.95, 4.0, 40.0, 3000.0, 57.0, 0.3, 0.05, 5))  # a wild fit
+    fallback = {}
+    for g, gs in zip(groups, (slow, fast)):
+        for r in ("upper_lip", "lower_lip"):
+            fallback[(g.label, r)] = tuple(x for x in gs if x.region == r)
+    # no trajectory can be identified: without the gesture fits nothing is left to fit
+    with pytest.raises(NotEnoughDataError):
+        fit_trajectories({}, groups, seed=0)
+    res = fit_trajectories({}, groups, seed=0, fallback_gestures=fallback)
+    assert len(res.groups) == 2
+    used = res.profile.data["diagnostics"]["gestures"]["from_gesture_fits"]
+    assert len(used) == 4
+    fast_lower = [g for g in res.groups if g.label == groups[1].label][0].gestures["lower_lip"]
+    # the 40 mm outlier (10x the others) is beyond 5 robust sd and is not used
+    assert len(fast_lower) == 12 and max(x.s for x in fast_lower) < 10.0
