@@ -616,6 +616,8 @@ def _add_fit(sub):
     scale.add_argument("--mouth-width-mm", type=float, metavar="W",
                        help="the speaker's mouth width at rest (mm) to scale pixels (default: adult mean 52 mm)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sampler (same seed, same profile)")
+    p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
+                   help="tracker's dense-flow backend (torch needs the [torch] extra; see lipcal track --backend)")
 
 
 def _run_fit(args):
@@ -637,7 +639,8 @@ def _run_fit(args):
             bar.update(tasks[stage], completed=min(done, total), total=total)
 
         res = fit_videos(args.videos, text=args.text, transcript=args.transcript, mm_per_px=args.mm_per_px,
-                         mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress)
+                         mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress,
+                         backend=args.backend)
         if args.report:
             from .report import write_report
 

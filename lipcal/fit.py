@@ -702,7 +702,7 @@ def utterance_groups(utterances_by_video, *, fps=30.0):
 
 
 def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
-               progress=None, contact_mm=0.5, **infer_options):
+               progress=None, contact_mm=0.5, backend="opencv", **infer_options):
     """Run the whole ``lipcal fit`` pipeline on one or more videos.
 
     Parameters
@@ -722,6 +722,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         ``gestures``, ``identify``, ``posterior``.
     contact_mm : float
         Aperture (mm) below which the lips touch: those frames are not fitted.
+    backend : {"opencv", "torch"}
+        The tracker's dense-flow backend (:func:`lipcal.track.track_video`).
     **infer_options
         Passed to :func:`lipcal.infer.infer`.
 
@@ -763,7 +765,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     tracks, utterances, rate_sources = [], [], []
     for i, p in enumerate(paths):
         t0 = time.perf_counter()
-        tracks.append(track_video(p, progress=stage_cb("track", i)))
+        tracks.append(track_video(p, progress=stage_cb("track", i), backend=backend))
         timings["track"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         rep = measure_rate(p, text=text)

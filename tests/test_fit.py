@@ -209,3 +209,11 @@ def test_gesture_fits_stand_in_where_pooled_identification_is_impossible(rng):
     fast_lower = [g for g in res.groups if g.label == groups[1].label][0].gestures["lower_lip"]
     # the 40 mm outlier (10x the others) is beyond 5 robust sd and is not used
     assert len(fast_lower) == 12 and max(x.s for x in fast_lower) < 10.0
+
+
+def test_fit_videos_passes_the_backend_to_the_tracker():
+    from lipcal.fit import fit_videos
+
+    video = ROOT / "sample_videos" / "fast" / "video.mp4"
+    with pytest.raises(ParameterError, match="backend"):
+        fit_videos([video], backend="cuda")
