@@ -316,6 +316,14 @@ def _lip_roi(face, shape):
     return x0, y0, x1, y1
 
 
+MIN_HUE_CONTRAST = 0.01
+"""Least pseudo-hue excess of the lips over the skin around them.
+
+Measured: 0.034-0.10 on the sample videos' lips and 0.047-0.053 on carphone's (a real
+face), 0.0002 on a grey texture that the face cascade mistook for a face (whose Fisher
+ratio alone, being scale-free, passed). 0.01 lies well between.
+"""
+
 # Thresholds tried on the pseudo-hue (percentiles of the search region): the lips
 # cover roughly 5-35% of it, depending on the face box and how open the mouth is.
 _PERCENTILES = (65, 70, 75, 80, 85, 90, 93)
@@ -375,7 +383,7 @@ def _segment_lips(bgr, face, roi):
             if ring.sum() < 8:
                 continue
             a, b = hue[comp], hue[ring]
-            if a.mean() <= b.mean():
+            if a.mean() - b.mean() < MIN_HUE_CONTRAST:
                 continue
             fisher = (a.mean() - b.mean()) ** 2 / (a.var() + b.var() + 1e-12)
             score = float(1.0 - np.exp(-fisher)) * (1.0 - off)

@@ -553,6 +553,26 @@ def _helper_offsets(radius, step, side, narrow):
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+MIN_DENSE_CROP = 16
+"""Smallest side (px) of the crop handed to DIS (OpenCV refuses below 12)."""
+
+
+def _grow_span(lo, hi, size, limit):
+    """Widen ``[lo, hi)`` symmetrically to at least ``size`` inside ``[0, limit)``."""
+    if limit <= size:
+        return 0, int(limit)
+    if hi - lo >= size:
+        return int(lo), int(hi)
+    need = size - (hi - lo)
+    lo = lo - need // 2
+    hi = lo + size
+    if lo < 0:
+        lo, hi = 0, size
+    if hi > limit:
+        lo, hi = limit - size, limit
+    return int(lo), int(hi)
+
+
 class LipFlow:
     """Frame-by-frame tracker of the six lip points (the improved optical flow).
 
@@ -647,6 +667,10 @@ class LipFlow:
         x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
         y0 = int(max(0, helpers[:, 1].min() - my))
         y1 = int(min(h_img, helpers[:, 1].max() + my + 1))
+        # DIS needs a crop of at least 12 px on a side: grow a tiny crop (a collapsed mouth on
+        # a mistaken detection, a very small video) to MIN_DENSE_CROP within the image.
+        x0, x1 = _grow_span(x0, x1, MIN_DENSE_CROP, w_img)
+        y0, y1 = _grow_span(y0, y1, MIN_DENSE_CROP, h_img)
         fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,

@@ -50,3 +50,26 @@ def test_bad_points_files(tmp_path, content, match):
     path.write_text(content)
     with pytest.raises(ParameterError, match=match):
         load_points(path)
+
+
+def test_grey_texture_that_fools_the_cascade_has_no_lips(tmp_path):
+    # Regression: in this grey texture (tools/make_badinput.py's no-face video) the Haar
+    # cascade sees a "face", and the lip test, whose Fisher ratio of the pseudo-hue is
+    # scale-free, passed: grey pixels have R = G, so the pseudo-hue R/(R+G+1) only wobbles by
+    # ~1e-4 with brightness. Real lips exceed the skin around them by 0.03-0.1
+    # (MIN_HUE_CONTRAST's docstring): every frame of the grey video must be refused.
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    from make_badinput import make_no_face
+
+    from lipcal.video import iter_frames
+
+    video = make_no_face(tmp_path, seconds=1.0)
+    frames = 0
+    for fr in iter_frames(video):
+        frames += 1
+        with pytest.raises(NoFaceFoundError):
+            find_lips(fr.image)
+    assert frames == 30

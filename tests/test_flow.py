@@ -139,3 +139,20 @@ def test_grouped_median_flow_equals_the_per_point_one(rng):
             m1, c1 = robust_displacement(d[cuts[k]:cuts[k + 1]], ok[cuts[k]:cuts[k + 1]])
             np.testing.assert_array_equal(med[k], m1)
             assert conf[k] == c1
+
+
+@pytest.mark.parametrize("span,limit,expected", [
+    ((5, 8), 100, (0, 16)),      # grown around the centre, clipped at the left edge
+    ((95, 99), 100, (84, 100)),  # clipped at the right edge
+    ((40, 44), 100, (34, 50)),   # grown symmetrically
+    ((10, 60), 100, (10, 60)),   # already wide enough: unchanged
+    ((2, 5), 10, (0, 10)),       # image smaller than the minimum: all of it
+])
+def test_dense_crop_is_grown_to_what_dis_accepts(span, limit, expected):
+    # Regression: a collapsed mouth (a mistaken detection) gave DIS a crop under 12 px and
+    # OpenCV raised "The input image must have either width or height >= 12".
+    from lipcal.flow import MIN_DENSE_CROP, _grow_span
+
+    lo, hi = _grow_span(*span, MIN_DENSE_CROP, limit)
+    assert (lo, hi) == expected
+    assert 0 <= lo < hi <= limit and (hi - lo >= MIN_DENSE_CROP or (lo, hi) == (0, limit))

@@ -109,7 +109,9 @@ def make_no_face(out, *, seconds=2.0):
     """A textured wall (smooth random texture, slowly panning): no face, no lips."""
     path = Path(out) / "no_face.mp4"
     w, h = SIZE
-    _ffmpeg("-f", "lavfi", "-i", f"cellauto=s={w}x{h}:rate={FPS:g}:rule=110,format=gray,boxblur=2",
+    # seed=1: a fixed texture (unseeded, cellauto differs each run), one in which the Haar
+    # cascade does see a "face": the lip test must still refuse it.
+    _ffmpeg("-f", "lavfi", "-i", f"cellauto=s={w}x{h}:rate={FPS:g}:rule=110:seed=1,format=gray,boxblur=2",
             "-t", seconds, "-vf", "format=yuv420p", *_x264(), path)
     return path
 
