@@ -116,11 +116,19 @@ def _fig_step_fits(res):
             m = tr.used
             ax.plot(tr.t[m], tr.x[m], ".", color="k", ms=3, label="tracked")
             ax.plot(tr.t[~m], tr.x[~m], "x", color="0.6", ms=3, label="lips touching (not fitted)")
-            ax.plot(tr.t, p, color=_COLORS[r], lw=1.2, label="fitted response")
+            # Before the first fitted frame the response is unconstrained (the lips touch there):
+            # draw it from there on, and scale the axis to the data, not to that transient.
+            first = int(np.argmax(m)) if m.any() else 0
+            ax.plot(tr.t[first:], p[first:], color=_COLORS[r], lw=1.2, label="fitted response")
+            if m.any():
+                lo, hi = float(np.min(tr.x[m])), float(np.max(tr.x[m]))
+                pad = 0.15 * max(hi - lo, 1e-3)
+                ax.set_ylim(min(lo, 0.0) - pad, hi + pad)
             for s in ident.switches_[trajs.index(tr)]:
                 ax.axvline(s, color="0.8", lw=0.5)
             ax.set_title(f"{lab}, {r.replace('_', ' ')}: wn = {ident.wn_:.1f} +- {ident.wn_sd_:.1f} rad/s, "
-                         f"xi = {ident.xi_:.3f} +- {ident.xi_sd_:.3f}", fontsize=9)
+                         + (f"xi = {ident.xi_:.3f} (pooled over rates, held)" if ident.xi_sd_ == 0
+                            else f"xi = {ident.xi_:.3f} +- {ident.xi_sd_:.3f}"), fontsize=9)
             ax.set_ylabel("mm")
     axes[0, 0].legend(fontsize=7, loc="upper right")
     for ax in axes[-1]:
