@@ -32,8 +32,6 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -43,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
+from .atomic import atomic_write_bytes
 from .errors import LipcalError, ParameterError, ProfileError
 from .force import force_from_dict
 
@@ -522,30 +521,6 @@ def loads_profile(raw, *, source="profile"):
         hint = " (the file looks truncated)" if cut else ""
         raise ProfileError(f"{source} is not valid JSON{hint}: {exc}") from None
     return Profile.from_dict(data)
-
-
-def atomic_write_bytes(path, payload):
-    """Write ``payload`` to ``path`` atomically (temp file beside it, fsync, rename).
-
-    A crash or an exception at any point leaves ``path`` as it was.
-    """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise ParameterError(f"cannot write {path}: folder {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def save_profile(profile, path):

@@ -30,13 +30,13 @@ Examples
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_output
 from .errors import NoAudioError, ParameterError, VideoError
 
 __all__ = ["VideoInfo", "Frame", "probe", "iter_frames", "read_audio", "write_video"]
@@ -454,50 +454,38 @@ def write_video(path, frames, *, fps, crf=20):
     import av
 
     path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise ParameterError(f"cannot write {path}: folder {directory} does not exist")
     if not (np.isfinite(fps) and fps > 0):
         raise ParameterError(f"fps must be positive, got {fps!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix or ".mp4", dir=directory)
-    os.close(fd)
-    container = None
-    try:
+    with atomic_output(path, suffix=path.suffix or ".mp4") as tmp:
         container = av.open(tmp, "w", format="mp4")
-        stream = None
-        n = 0
-        for image in frames:
-            image = np.asarray(image)
-            if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-                raise ParameterError(f"frames must be (h, w, 3) uint8 BGR, got {image.shape} {image.dtype}")
+        try:
+            stream = None
+            n = 0
+            for image in frames:
+                image = np.asarray(image)
+                if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+                    raise ParameterError(f"frames must be (h, w, 3) uint8 BGR, got {image.shape} {image.dtype}")
+                if stream is None:
+                    h, w = image.shape[:2]
+                    stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+                    stream.width, stream.height = w + (w % 2), h + (h % 2)
+                    stream.pix_fmt = "yuv420p"
+                    stream.options = {"crf": str(int(crf)), "preset": "veryfast"}
+                if image.shape[:2] != (h, w):
+                    raise ParameterError(f"frame {n} is {image.shape[1]}x{image.shape[0]}, the first was {w}x{h}")
+                if w % 2 or h % 2:
+                    image = np.pad(image, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+                for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")):
+                    container.mux(packet)
+                n += 1
             if stream is None:
-                h, w = image.shape[:2]
-                stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
-                stream.width, stream.height = w + (w % 2), h + (h % 2)
-                stream.pix_fmt = "yuv420p"
-                stream.options = {"crf": str(int(crf)), "preset": "veryfast"}
-            if image.shape[:2] != (h, w):
-                raise ParameterError(f"frame {n} is {image.shape[1]}x{image.shape[0]}, the first was {w}x{h}")
-            if w % 2 or h % 2:
-                image = np.pad(image, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
-            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="bgr24")):
+                raise ParameterError("write_video got no frames")
+            for packet in stream.encode():
                 container.mux(packet)
-            n += 1
-        if stream is None:
-            raise ParameterError("write_video got no frames")
-        for packet in stream.encode():
-            container.mux(packet)
-        container.close()
-        container = None
-        os.replace(tmp, path)
-    except BaseException:
-        if container is not None:
+        except BaseException:
             try:
                 container.close()
             except Exception:  # the original error is the one worth seeing
                 pass
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+            raise
+        container.close()  # writes the trailer: a failure here must not be renamed into place

@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_output
 from ..errors import ParameterError, VideoError
 from .animation import Animation
 from .muscles import POINT_NAMES, FaceGeometry, MuscleModel
@@ -746,14 +747,9 @@ def write_gif(frames, path, *, fps=15.0, every=2, width=320):
     import cv2
 
     path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise ParameterError(f"cannot write {path}: folder {directory} does not exist")
     if not isinstance(every, int) or every < 1:
         raise ParameterError(f"every must be an integer >= 1, got {every!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".gif", dir=directory)
-    os.close(fd)
-    try:
+    with atomic_output(path, suffix=".gif") as tmp:
         with av.open(tmp, "w", format="gif") as container:
             st = None
             k = 0
@@ -774,14 +770,6 @@ def write_gif(frames, path, *, fps=15.0, every=2, width=320):
             if st is None:
                 raise ParameterError("no frames to write")
             container.mux(st.encode(None))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def write_png_frames(frames, folder, *, every=1, prefix="frame"):
