@@ -51,6 +51,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import LipcalError, ParameterError
+from .textfile import read_text
 
 __all__ = ["MANIFEST_COLUMNS", "SpeakerJob", "SpeakerOutcome", "CorpusResult", "read_manifest", "fit_speaker",
            "fit_corpus", "summary_rows", "SUMMARY_PARAMETERS"]
@@ -170,12 +171,7 @@ def read_manifest(path):
         or rows of one speaker that disagree on ``transcript`` or ``mm_per_px``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ParameterError(f"manifest {path} does not exist")
-    try:
-        text = path.read_text("utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"cannot read the manifest {path} as UTF-8 text: {exc}") from None
+    text = read_text(path, what="manifest", hint="give a CSV with columns speaker,video")
     reader = csv.reader(io.StringIO(text))
     try:
         header = next(reader)

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import LipcalError, ParameterError
+from ..textfile import read_text
 from .distance import item_weight, split_item
 from .items import DAM_FEATURES
 from .tree import default_tree
@@ -190,12 +191,7 @@ def read_responses(paths):
     out = []
     for path in paths:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except FileNotFoundError:
-            raise ParameterError(f"responses file {path} does not exist") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"cannot read responses file {path}: {exc}") from None
+        text = read_text(path, what="responses file", hint="give the CSV the study page saved")
         reader = csv.DictReader(io.StringIO(text))
         header = reader.fieldnames or []
         missing = [c for c in COLUMNS if c not in header]

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..textfile import read_text
 
 __all__ = ["TREE_FORMAT", "ConfusionTree", "default_tree", "tree_from_dict", "load_tree", "DEFAULT_TREE"]
 
@@ -219,12 +220,7 @@ def load_tree(path):
     if path is None:
         return default_tree()
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ParameterError(f"confusion tree {path} does not exist; give a tree JSON or omit --tree") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"cannot read confusion tree {path}: {exc}") from None
+    text = read_text(path, what="confusion tree", hint="give a tree JSON or omit --tree")
     try:
         data = json.loads(text)
     except ValueError as exc:
