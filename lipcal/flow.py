@@ -635,11 +635,16 @@ class LipFlow:
         step = max(1.0, radius / 2.0)
         self.offsets_ = [_helper_offsets(radius, step, side, narrow=k in (2, 3, 4, 5))
                          for k, side in enumerate(_SIDES)]
+        # All helpers in one array: helper j belongs to point owner_[j]; point k's are cuts_[k]:cuts_[k + 1].
+        self.offsets_all_ = np.vstack(self.offsets_)
+        self.owner_ = np.repeat(np.arange(6), [len(o) for o in self.offsets_])
+        self.cuts_ = np.cumsum([0] + [len(o) for o in self.offsets_])
         self.ref_ = gray
         self.ref_points_ = p.copy()
         self.prev_ = gray
         self.points_ = p.copy()
         self.helpers0_ = [p[k] + self.offsets_[k] for k in range(6)]
+        self.helpers0_all_ = p[self.owner_] + self.offsets_all_
         axis = p[1] - p[0]
         self.mid_frac_ = np.array([float((p[k] - p[0]) @ axis) / float(axis @ axis) for k in range(6)])
         # Rigid skin points: nose and upper cheeks, a band above the mouth.
@@ -740,62 +745,54 @@ class LipFlow:
         # Lips: predicted by the head motion, chained LK on helpers, then re-registered to the reference.
         rel = self.head_ @ np.vstack([invert_similarity(prev_head), [0, 0, 1]])
         pred = apply_similarity(rel, self.points_)
-        new = np.empty((6, 2))
-        conf = np.zeros(6)
-        corrected = np.zeros(6, bool)
-        all_prev = np.vstack([self.points_[k] + self.offsets_[k] for k in range(6)])
-        sizes = [len(o) for o in self.offsets_]
-        cuts = np.cumsum([0] + sizes)
+        owner, offs, cuts = self.owner_, self.offsets_all_, self.cuts_
+        all_prev = self.points_[owner] + offs
         dense_d = None
-        all_init = np.vstack([pred[k] + self.offsets_[k] for k in range(6)])
+        all_init = pred[owner] + offs
         if self.dense:
             # DIS on the mouth's crop predicts the motion (it follows tens of px per frame,
             # where LK's windows lose track, e.g. when teeth appear); LK refines it.
             dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
-            all_init = np.vstack([self.points_[k] + dense_d[k] + self.offsets_[k] for k in range(6)])
+            all_init = (self.points_ + dense_d)[owner] + offs
             ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
                              fb_max=self.fb_max)
         else:
             ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
-        chain_pos = np.empty((6, 2))
-        chain_conf = np.zeros(6)
         meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
-        for k in range(6):
-            d, c = meds[k], float(confs[k])
-            if dense_d is not None and (not np.all(np.isfinite(d)) or c < 0.5
-                                        or np.linalg.norm(d - dense_d[k]) > 1.0):
-                # LK disagrees or lost it: the dense flow, at half confidence.
-                d, c = dense_d[k], self.dense_conf
-            if np.all(np.isfinite(d)):
-                chain_pos[k], chain_conf[k] = self.points_[k] + d, c
-            else:
-                chain_pos[k], chain_conf[k] = pred[k], 0.0
-        new[:], conf[:] = chain_pos, chain_conf
+        finite = np.all(np.isfinite(meds), axis=1)
+        if dense_d is not None:
+            # LK disagrees or lost it: the dense flow, at half confidence.
+            with np.errstate(invalid="ignore"):
+                off = ~finite | (confs < 0.5) | (np.sqrt(((meds - dense_d) ** 2).sum(axis=1)) > 1.0)
+            meds = np.where(off[:, None], dense_d, meds)
+            confs = np.where(off, self.dense_conf, confs)
+            finite = np.all(np.isfinite(meds), axis=1)
+        chain_pos = np.where(finite[:, None], self.points_ + np.where(finite[:, None], meds, 0.0), pred)
+        chain_conf = np.where(finite, confs, 0.0)
+        new, conf = chain_pos.copy(), chain_conf.copy()
+        corrected = np.zeros(6, bool)
         if self.drift_correction:
-            ref_h = np.vstack(self.helpers0_)
-            init = np.vstack([chain_pos[k] + self.offsets_[k] for k in range(6)])
+            ref_h = self.helpers0_all_
+            init = chain_pos[owner] + offs
             rf = self._track(ref_img, gray, ref_h, init=init, win=self.win_, levels=min(2, self.levels),
                              fb_max=self.fb_max)
             meds, confs = _robust_groups(rf.points - ref_h, rf.ok, cuts)
-            for k in range(6):
-                d, c = meds[k], float(confs[k])
-                if not np.all(np.isfinite(d)):
-                    continue
-                pos = self.ref_points_[k] + d
-                # Accept the drift-free registration when it is at least half as
-                # confident as the chained one and lands within a few px of it.
-                if (c >= 0.5 * chain_conf[k] and c > 0.2
-                        and np.linalg.norm(pos - chain_pos[k]) < max(1.5, 0.25 * self.win_)):
-                    new[k], conf[k], corrected[k] = pos, max(c, chain_conf[k]), True
+            pos = self.ref_points_ + meds
+            # Accept the drift-free registration when it is at least half as
+            # confident as the chained one and lands within a few px of it.
+            with np.errstate(invalid="ignore"):
+                corrected = (np.all(np.isfinite(meds), axis=1) & (confs >= 0.5 * chain_conf) & (confs > 0.2)
+                             & (np.sqrt(((pos - chain_pos) ** 2).sum(axis=1)) < max(1.5, 0.25 * self.win_)))
+            new[corrected] = pos[corrected]
+            conf[corrected] = np.maximum(confs, chain_conf)[corrected]
         # The four middle points stay at their rest place along the corner-to-corner line
         # (LK has little horizontal texture to hold on the lips' middle, and drifts there).
         axis = new[1] - new[0]
         length = float(np.linalg.norm(axis))
         if length > 1e-6:
             u = axis / length
-            for k in range(2, 6):
-                along = float((new[k] - new[0]) @ u)
-                new[k] += (self.mid_frac_[k] * length - along) * u
+            along = (new[2:6] - new[0]) @ u
+            new[2:6] += ((self.mid_frac_[2:6] * length - along)[:, None]) * u
         if self.edge_refine:
             ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, self.edge_radius * self.mouth_width_),
                                             closed_gap=max(2.5, 0.04 * self.mouth_width_))

@@ -47,8 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
-from .face import POINT_NAMES, find_lips, load_points, validate_points
+from .errors import ExposureError, LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
+from .face import POINT_NAMES, check_exposure, find_lips, load_points, measure_exposure, mouth_roi, validate_points
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
@@ -186,27 +186,25 @@ def _lip_contrast(frame, p):
     m = max(4.0, 0.3 * width)
     bx0, by0 = int(np.floor(p[:, 0].min() - m)), int(np.floor(p[:, 1].min() - m))
     bx1, by1 = int(np.ceil(p[:, 0].max() + m)) + 1, int(np.ceil(p[:, 1].max() + m)) + 1
-    if hasattr(frame, "bgr_crop"):
-        H, W = frame.image.shape[:2]
-        bx0, by0 = max(0, bx0), max(0, by0)
-        img = frame.bgr_crop(bx0, by0, bx1, by1)
-    else:
-        H, W = frame.shape[:2]
-        bx0, by0 = max(0, bx0), max(0, by0)
-        img = np.asarray(frame)[by0:by1, bx0:bx1]
+    H, W = (frame.image if hasattr(frame, "bgr_crop") else np.asarray(frame)).shape[:2]
+    bx0, by0 = max(0, bx0), max(0, by0)
+    bx1, by1 = min(W, bx1), min(H, by1)
     p = np.asarray(p, np.float64) - [bx0, by0]
-    h, w = img.shape[:2]
+    h, w = max(0, by1 - by0), max(0, bx1 - bx0)
     xm = 0.5 * (p[2, 0] + p[5, 0])
     hw = max(1, int(round(0.08 * width)))
     d = max(2.0, 0.1 * width)
+    # Only the middle column strip is read (and converted to colour): the patches all lie in it.
+    x0, x1 = max(0, int(round(xm)) - hw), min(w, int(round(xm)) + hw + 1)
+    if x1 > x0 and h > 0:
+        img = (frame.bgr_crop(bx0 + x0, by0, bx0 + x1, by1) if hasattr(frame, "bgr_crop")
+               else np.asarray(frame)[by0:by1, bx0 + x0:bx0 + x1])
 
     def mean_hue(yc, half):
-        y0, y1 = int(round(yc - half)), int(round(yc + half)) + 1
-        x0, x1 = int(round(xm)) - hw, int(round(xm)) + hw + 1
-        y0, y1, x0, x1 = max(0, y0), min(h, y1), max(0, x0), min(w, x1)
+        y0, y1 = max(0, int(round(yc - half))), min(h, int(round(yc + half)) + 1)
         if y1 <= y0 or x1 <= x0:
             return np.nan
-        patch = img[y0:y1, x0:x1].astype(np.float64)
+        patch = img[y0:y1].astype(np.float64)
         return float(np.mean(patch[..., 2] / (patch[..., 2] + patch[..., 1] + 1.0)))
 
     upper = mean_hue(0.5 * (p[2, 1] + p[3, 1]), max(0.5, 0.25 * (p[3, 1] - p[2, 1])))
@@ -225,7 +223,7 @@ def _mean_finite(*values):
 
 def _find_start(frames, search_frames, path):
     """Find the lips in the first frames; returns (index, frame, points, buffered frames)."""
-    searched, last = [], None
+    searched, last, exposure = [], None, None
     buffered = []
     for fr in frames:
         buffered.append(fr)
@@ -233,12 +231,17 @@ def _find_start(frames, search_frames, path):
         try:
             det = find_lips(fr.bgr())
             return fr.index, det.points, buffered
+        except ExposureError as exc:  # lips seen, in a picture too dark/blown out to trust them
+            last = exposure = exc
         except NoFaceFoundError as exc:
             last = exc
         if len(searched) >= search_frames:
             break
     if not searched:
         raise VideoError(f"{path}: no frames to track")
+    if exposure is not None:
+        raise ExposureError(f"{path}: {exposure}", measure=exposure.measure, value=exposure.value,
+                            limit=exposure.limit, frames=tuple(searched))
     why = f" ({last})" if last is not None else ""
     why = why.split("; give")[0] + (")" if "; give" in why else "")
     raise NoFaceFoundError(f"{path}: no face with clear lips in frames {searched[0]}-{searched[-1]}{why}; "
@@ -300,6 +303,12 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         if first is None:
             raise VideoError(f"{path}: no frames to track")
         start_points = validate_points(init, shape=first.image.shape, name="init points")
+        try:  # given points need no colour, but clipped lips have no edges to follow
+            check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)),
+                           grey_span=False)
+        except ExposureError as exc:
+            raise ExposureError(f"{path}: {exc}", measure=exc.measure, value=exc.value, limit=exc.limit,
+                                frames=(first.index,)) from None
         start, buffered = 0, [first]
     else:
         start, start_points, buffered = _find_start(frames, search_frames, path)

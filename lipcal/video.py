@@ -129,12 +129,9 @@ class Frame:
 
         X0, Y0 = x0 - x0 % 2, y0 - y0 % 2
         X1, Y1 = min(w, x1 + x1 % 2), min(h, y1 + y1 % 2)
-        planes = frame.to_ndarray()          # (h * 3 / 2, w): Y, then U and V at half size
-        hh, ww = h // 2, w // 2
-        uv = planes[h:].reshape(-1)
-        U = uv[: hh * ww].reshape(hh, ww)
-        V = uv[hh * ww: 2 * hh * ww].reshape(hh, ww)
-        Y = planes[Y0:Y1, X0:X1]
+        # Straight from the decoder's planes (no copy of the whole frame): Y, then U and V at half size.
+        Y = _plane(frame, 0)[Y0:Y1, X0:X1]
+        U, V = _plane(frame, 1), _plane(frame, 2)
         Uc = np.repeat(np.repeat(U[Y0 // 2:(Y1 + 1) // 2, X0 // 2:(X1 + 1) // 2], 2, 0), 2, 1)[:Y1 - Y0, :X1 - X0]
         Vc = np.repeat(np.repeat(V[Y0 // 2:(Y1 + 1) // 2, X0 // 2:(X1 + 1) // 2], 2, 0), 2, 1)[:Y1 - Y0, :X1 - X0]
         ycc = np.dstack([Y, Vc, Uc]).astype(np.float32)
@@ -144,6 +141,12 @@ class Frame:
         ycc = np.clip(ycc + 0.5, 0, 255).astype(np.uint8)
         bgr = cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR)
         return bgr[y0 - Y0:y0 - Y0 + (y1 - y0), x0 - X0:x0 - X0 + (x1 - x0)]
+
+
+def _plane(frame, i):
+    """Plane ``i`` of a decoded PyAV frame as a 2-D uint8 view (rows trimmed to the plane's width)."""
+    pl = frame.planes[i]
+    return np.frombuffer(pl, np.uint8).reshape(-1, pl.line_size)[:pl.height, :pl.width]
 
 
 def _open(path):
