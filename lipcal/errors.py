@@ -29,6 +29,7 @@ __all__ = [
     "VideoError",
     "NoAudioError",
     "NoFaceFoundError",
+    "ExposureError",
     "TrackingLostError",
     "TextError",
     "NotEnoughDataError",
@@ -119,6 +120,30 @@ class NoFaceFoundError(LipcalError):
     def __init__(self, message: str, *, frames: tuple[int, ...] = ()):
         super().__init__(message)
         self.frames = tuple(frames)
+
+
+class ExposureError(NoFaceFoundError):
+    """A picture too dark or too blown out for the lips to be found in it.
+
+    A :class:`NoFaceFoundError` (no lips that can be trusted), carrying the measurement.
+
+    Parameters
+    ----------
+    message : str
+        What was measured, the bound, and what to do.
+    measure : str
+        ``"grey_span"`` (grey levels around the mouth) or ``"clipped"`` (fraction clipped to white).
+    value, limit : float
+        The measured value and the bound it crossed.
+    frames : tuple of int
+        The frame indices that were searched.
+    """
+
+    def __init__(self, message: str, *, measure: str, value: float, limit: float, frames: tuple[int, ...] = ()):
+        super().__init__(message, frames=frames)
+        self.measure = measure
+        self.value = value
+        self.limit = limit
 
 
 class TrackingLostError(LipcalError):

@@ -12,6 +12,13 @@ of the upper lip, the inner edges of the upper and lower lip (the top and
 bottom of the dark opening, or the dark seam between closed lips) and the outer
 edge of the lower lip.
 
+Before lips found by colour are trusted, the exposure of the region they were
+searched in is checked (:func:`measure_exposure`, :func:`check_exposure`): a
+picture so dark that the face spans only a few grey levels (the pseudo-hue is
+then quantisation noise, and H.264 codes the dim colour in blocks) or so blown
+out that most of the mouth region is clipped to white (the lips' edges are gone)
+is refused with an :class:`~lipcal.errors.ExposureError` that says by how much.
+
 Detection gives the points to a pixel or so; the tracker
 (:mod:`lipcal.flow`, :mod:`lipcal.track`) refines and follows them. Where
 detection fails -- a face in profile, a beard, unusual lighting -- the six
@@ -52,16 +59,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import NoFaceFoundError, ParameterError
+from .errors import ExposureError, NoFaceFoundError, ParameterError
 
 __all__ = [
     "POINT_NAMES",
+    "Exposure",
     "FaceBox",
     "LipDetection",
+    "check_exposure",
     "detect_faces",
     "find_lips",
     "lip_points_from_mask",
     "load_points",
+    "measure_exposure",
+    "mouth_roi",
     "save_points",
     "validate_points",
 ]
@@ -316,6 +327,159 @@ def _lip_roi(face, shape):
     return x0, y0, x1, y1
 
 
+def mouth_roi(points, shape):
+    """``(x0, y0, x1, y1)`` around six lip points, as :func:`find_lips` would search for that mouth.
+
+    The search region of a face box of width ``w`` is 0.70 w wide and 0.42 w high, and a
+    frontal mouth at rest is about 0.39 w wide (66 px in a 168 px box on the synthetic
+    face): so 1.8 and 1.08 mouth widths, centred on the mouth.
+    """
+    p = np.asarray(points, np.float64)
+    h, w = shape[:2]
+    width = max(4.0, float(np.linalg.norm(p[1] - p[0])))
+    cx, cy = p[:, 0].mean(), 0.5 * (p[2, 1] + p[5, 1])
+    x0, x1 = int(max(0, np.floor(cx - 0.9 * width))), int(min(w, np.ceil(cx + 0.9 * width)))
+    y0, y1 = int(max(0, np.floor(cy - 0.54 * width))), int(min(h, np.ceil(cy + 0.54 * width)))
+    return x0, y0, x1, y1
+
+
+MIN_GREY_SPAN = 24.0
+"""Fewest grey levels (2nd to 98th percentile of luma) the mouth's search region must span.
+
+Argument: the lips are found by their pseudo-hue R/(R+G), which exceeds the skin's by
+0.034-0.10 on real lips (:data:`MIN_HUE_CONTRAST`). With the skin at channel level c (the
+mouth opening being near black, the region's span is about the skin's level), one grey
+level of R moves the pseudo-hue by about 1/(4c); a threshold between lips and skin needs
+the weakest contrast to cover about three such steps, so c >= 3 / (4 * 0.034) ~ 22.
+Measured on the bad-input face dimmed by ffmpeg: x0.16 (span 21-22) still tracks within
+2.3 px, x0.12 (span 15-17) is off by 5.7 px and x0.08 (span 10-11) by ~21 px; the clean
+sample videos span 134-137 levels, carphone_pristine 104-114 and carphone_distorted 70-93.
+24 (the argued 22, rounded up) refuses every frame of x0.12 (15-19 levels; 20 let some of
+its frames through) and, conservatively, x0.16, which is near the 3 px bound anyway.
+"""
+
+CLIP_LEVEL = 250
+"""Luma at or above which a pixel counts as clipped to white (255 less H.264's ripple)."""
+
+MAX_CLIPPED = 0.8
+"""Largest fraction of the mouth's search region that may be clipped to white.
+
+Argument: the lips and their opening cover 6.5-15% of the search region on clean frames
+(measured: synthetic face median 15%, carphone 9%), and the segmentation compares them
+with a ring of skin around them (a 2 px ring, ~40% of a 66x17 px mouth's area): about
+1.4 x 15% ~ 20% of the region must keep its grey levels, so at most 80% may be clipped.
+Measured: gain x2 (59-67% clipped) still tracks within 0.6 px; gain x3, clipped (the
+bad-input ``blown_out``, 84-93% clipped) puts confident points 13 px off; clean videos
+clip 0-0.5%.
+"""
+
+
+@dataclass(frozen=True)
+class Exposure:
+    """How well exposed a region of a picture is.
+
+    Attributes
+    ----------
+    grey_span : float
+        Grey levels spanned by the region's luma (98th minus 2nd percentile).
+    clipped : float
+        Fraction of the region's pixels at or above :data:`CLIP_LEVEL`.
+    roi : tuple of int
+        ``(x0, y0, x1, y1)`` of the region.
+    """
+
+    grey_span: float
+    clipped: float
+    roi: tuple
+
+
+def measure_exposure(image, roi):
+    """Grey-level span and clipped fraction of a region of an image.
+
+    Parameters
+    ----------
+    image : ndarray, (h, w, 3) uint8 BGR or (h, w) uint8 gray
+    roi : tuple of int
+        ``(x0, y0, x1, y1)``, e.g. :func:`mouth_roi`.
+
+    Returns
+    -------
+    Exposure
+
+    Raises
+    ------
+    ParameterError
+        Not a uint8 image, or an empty region.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.zeros((20, 20), np.uint8)
+    >>> img[:, 10:] = 255                       # half black, half white
+    >>> e = measure_exposure(img, (0, 0, 20, 20))
+    >>> e.grey_span, round(e.clipped, 2)
+    (255.0, 0.5)
+    """
+    import cv2
+
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3):
+        raise ParameterError(f"measure_exposure needs a uint8 gray or BGR image, got {img.shape} {img.dtype}")
+    x0, y0, x1, y1 = (int(v) for v in roi)
+    patch = img[max(0, y0):max(0, y1), max(0, x0):max(0, x1)]
+    if patch.size == 0:
+        raise ParameterError(f"measure_exposure: the region {roi} holds no pixels of the {img.shape[1]}x"
+                             f"{img.shape[0]} image")
+    gray = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
+    lo, hi = np.percentile(gray, [2, 98])
+    return Exposure(grey_span=float(hi - lo), clipped=float(np.mean(gray >= CLIP_LEVEL)),
+                    roi=(x0, y0, x1, y1))
+
+
+def check_exposure(exposure, *, grey_span=True):
+    """Refuse a region too dark (too few grey levels) or too blown out to find the lips in.
+
+    Parameters
+    ----------
+    exposure : Exposure
+    grey_span : bool, optional
+        Check the grey-level span (default True). Tracking from given points needs no
+        colour, only the lips' edges, which survive a dark picture but not clipping: with
+        ``init`` points only clipping is checked.
+
+    Returns
+    -------
+    Exposure
+        The same, when it passes.
+
+    Raises
+    ------
+    ExposureError
+        Span below :data:`MIN_GREY_SPAN`, or clipped fraction above :data:`MAX_CLIPPED`.
+
+    Examples
+    --------
+    >>> check_exposure(Exposure(grey_span=11.0, clipped=0.0, roi=(0, 0, 10, 10)))
+    Traceback (most recent call last):
+    ...
+    lipcal.errors.ExposureError: the picture is too dark ...
+    """
+    if exposure.clipped > MAX_CLIPPED:
+        raise ExposureError(
+            f"the picture is blown out: {exposure.clipped:.0%} of the mouth's region is clipped to white "
+            f"(at most {MAX_CLIPPED:.0%} may be, or the lips' edges are lost); record again with less light on "
+            "the face or a lower exposure (clipped pixels cannot be recovered)",
+            measure="clipped", value=exposure.clipped, limit=MAX_CLIPPED)
+    if grey_span and exposure.grey_span < MIN_GREY_SPAN:
+        raise ExposureError(
+            f"the picture is too dark to find the lips by colour: the mouth's region spans only "
+            f"{exposure.grey_span:.0f} grey levels (at least {MIN_GREY_SPAN:g} are needed); light the face "
+            "and record again, or give the six lip points of frame 0 with --init points.json "
+            "(tracking from them needs no colour)",
+            measure="grey_span", value=exposure.grey_span, limit=MIN_GREY_SPAN)
+    return exposure
+
+
 MIN_HUE_CONTRAST = 0.01
 """Least pseudo-hue excess of the lips over the skin around them.
 
@@ -400,7 +564,7 @@ def _segment_lips(bgr, face, roi):
     return filled, opening, gray, score
 
 
-def find_lips(image, *, face=None, min_score=0.3):
+def find_lips(image, *, face=None, min_score=0.3, exposure=True):
     """Find the six lip points in one frame.
 
     Parameters
@@ -410,6 +574,9 @@ def find_lips(image, *, face=None, min_score=0.3):
         Where the face is; found with :func:`detect_faces` when omitted.
     min_score : float, optional
         Smallest :attr:`LipDetection.score` accepted.
+    exposure : bool, optional
+        Check the exposure of the region the lips were found in (:func:`check_exposure`;
+        default True).
 
     Returns
     -------
@@ -419,6 +586,8 @@ def find_lips(image, *, face=None, min_score=0.3):
     ------
     NoFaceFoundError
         No face, or no lips inside it that stand out from the skin.
+    ExposureError
+        Lips found, in a region too dark or too blown out for them to be trusted.
     ParameterError
         Not a colour image.
     """
@@ -442,6 +611,10 @@ def find_lips(image, *, face=None, min_score=0.3):
         raise NoFaceFoundError(f"a face but no clear lips in the frame{got}; give the six lip points "
                                "with --init points.json")
     score, box, roi, filled, opening, gray = best
+    if exposure:
+        # Only once lips were found: a grey texture the cascade took for a face may span few
+        # grey levels too, and is refused above as having no lips.
+        check_exposure(measure_exposure(img, roi))
     pts = lip_points_from_mask(filled, opening, gray=gray)
     pts = pts + np.array([roi[0], roi[1]], dtype=np.float64)
     return LipDetection(points=pts, face=box, score=float(score), mask=filled, roi=tuple(int(v) for v in roi))
