@@ -68,6 +68,7 @@ __all__ = [
     "LipDetection",
     "check_exposure",
     "detect_faces",
+    "exposure_ok",
     "find_lips",
     "lip_points_from_mask",
     "load_points",
@@ -352,7 +353,7 @@ mouth opening being near black, the region's span is about the skin's level), on
 level of R moves the pseudo-hue by about 1/(4c); a threshold between lips and skin needs
 the weakest contrast to cover about three such steps, so c >= 3 / (4 * 0.034) ~ 22.
 Measured on the bad-input face dimmed by ffmpeg: x0.16 (span 21-22) still tracks within
-2.3 px, x0.12 (span 15-17) is off by 5.7 px and x0.08 (span 10-11) by ~21 px; the clean
+2.3 px, x0.12 (span 15-19) is off by 5.7 px and x0.08 (span 10-15) by ~21 px; the clean
 sample videos span 134-137 levels, carphone_pristine 104-114 and carphone_distorted 70-93.
 24 (the argued 22, rounded up) refuses every frame of x0.12 (15-19 levels; 20 let some of
 its frames through) and, conservatively, x0.16, which is near the 3 px bound anyway.
@@ -361,15 +362,18 @@ its frames through) and, conservatively, x0.16, which is near the 3 px bound any
 CLIP_LEVEL = 250
 """Luma at or above which a pixel counts as clipped to white (255 less H.264's ripple)."""
 
-MAX_CLIPPED = 0.8
+MAX_CLIPPED = 0.7
 """Largest fraction of the mouth's search region that may be clipped to white.
 
 Argument: the lips and their opening cover 6.5-15% of the search region on clean frames
-(measured: synthetic face median 15%, carphone 9%), and the segmentation compares them
-with a ring of skin around them (a 2 px ring, ~40% of a 66x17 px mouth's area): about
-1.4 x 15% ~ 20% of the region must keep its grey levels, so at most 80% may be clipped.
-Measured: gain x2 (59-67% clipped) still tracks within 0.6 px; gain x3, clipped (the
-bad-input ``blown_out``, 84-93% clipped) puts confident points 13 px off; clean videos
+(measured: synthetic face median 15%, carphone 9%, so ~12%). A lip's outer edge is found
+(by the segmentation) and followed (by the flow's windows) against the skin beside it: a
+band of skin about one lip thickness (~11 px on a 66 px wide mouth) around the mouth,
+which with the lips makes an ellipse of (66 + 22) x (25 + 22) px, ~2.5 times the lips'
+area. So about 2.5 x 12% = 30% of the region must keep its grey levels: at most 70% may be
+clipped. Measured on the bad-input face brightened by ffmpeg (gain, then clipped): x2
+(59-67% clipped) still tracks within 0.6 px; x2.5 (76%) puts confident points 11 px off,
+x3 (the bad-input ``blown_out``, 83-94%) 13 px off; clean videos
 clip 0-0.5%.
 """
 
@@ -478,6 +482,28 @@ def check_exposure(exposure, *, grey_span=True):
             "(tracking from them needs no colour)",
             measure="grey_span", value=exposure.grey_span, limit=MIN_GREY_SPAN)
     return exposure
+
+
+def exposure_ok(image, points, *, grey_span=True):
+    """Whether the region around six lip points is exposed well enough to trust them.
+
+    The per-frame form of :func:`check_exposure` (a region outside the picture is not
+    judged: True), for a tracker to flag frames where the light changed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> pts = [[40, 30], [60, 30], [50, 26], [50, 29], [50, 31], [50, 34]]
+    >>> img = np.random.default_rng(0).integers(0, 200, (60, 100)).astype(np.uint8)
+    >>> exposure_ok(img, pts), exposure_ok(img // 20, pts), exposure_ok(img // 20, pts, grey_span=False)
+    (True, False, True)
+    """
+    img = np.asarray(image)
+    x0, y0, x1, y1 = mouth_roi(points, img.shape)
+    if x1 <= x0 or y1 <= y0:
+        return True
+    e = measure_exposure(img, (x0, y0, x1, y1))
+    return e.clipped <= MAX_CLIPPED and (not grey_span or e.grey_span >= MIN_GREY_SPAN)
 
 
 MIN_HUE_CONTRAST = 0.01

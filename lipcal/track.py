@@ -48,7 +48,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ExposureError, LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
-from .face import POINT_NAMES, check_exposure, find_lips, load_points, measure_exposure, mouth_roi, validate_points
+from .face import (POINT_NAMES, check_exposure, exposure_ok, find_lips, load_points, measure_exposure, mouth_roi,
+                   validate_points)
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
@@ -366,6 +367,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             tracker.start(fr.image, start_points)
             started = True
             ref_contrast = _lip_contrast(fr, start_points)
+            span_ok = exposure_ok(fr.image, start_points)  # False: dark from the start (given points)
             raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
         else:
             step = tracker.update(fr.image)
@@ -378,6 +380,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 # them. A hand or a microphone in front of the mouth fails this check.
                 ratio = _lip_contrast(fr, step.points) / ref_contrast
                 c = c * float(np.clip(ratio / 0.5, 0.0, 1.0))
+            if not exposure_ok(fr.image, step.points, grey_span=span_ok):
+                c[:] = np.minimum(c, 0.05)  # the light changed: too dark or blown out to trust
             low_run = low_run + 1 if float(np.median(c)) < MIN_CONF else 0
             if low_run >= lost_frames:
                 lost = True
