@@ -13,6 +13,8 @@ flagged confident in a degraded video whose lip displacement is off by more than
 bound on confident frames.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -81,23 +83,46 @@ def test_frozen_stretch_holds_still(track, base_tracks):
     assert _disp_error(tr, base_tracks, moving) < TOL_PX
 
 
-@pytest.mark.parametrize("case", [
-    pytest.param("dark", marks=pytest.mark.xfail(strict=True, reason=(
-        "lipcal/face.py+track.py (owner T): at 8% brightness the outer lip points are detected 12-16 px "
-        "off and 98% of frames are flagged confident (displacement off by ~21 px): silent nonsense"))),
-    pytest.param("blown_out", marks=pytest.mark.xfail(strict=True, reason=(
-        "lipcal/face.py+track.py (owner T): blown out (x3, clipped), frames flagged confident have the "
-        "upper-lip displacement off by up to 13 px"))),
-])
-def test_extreme_lighting_refused_or_accurate(track, base_tracks, case):
+@pytest.mark.parametrize("case, word", [("dark", "too dark"), ("blown_out", "blown out")])
+def test_extreme_lighting_refused_or_accurate(track, base_tracks, case, word):
     # Either say the picture is too dark/bright (exit 2), or flag what cannot be seen:
     # a confident frame must be as right as on the clean video.
     run, tr, _ = track(case)
     if run.rc == 2:
-        assert_user_error(run, case)
+        # The refusal names the problem, the measured number against its bound (lipcal.face's
+        # MIN_GREY_SPAN / MAX_CLIPPED) and what to do.
+        line = assert_user_error(run, word, "at least" if case == "dark" else "at most", "record again")
+        assert re.search(r"only \d+ grey levels|\d+% of the mouth", line), line
         return
     assert_clean_success(run)
     assert _disp_error(tr, base_tracks, tr.valid) < TOL_PX
+
+
+@pytest.fixture(scope="session")
+def clean_init(base_tracks, tmp_path_factory):
+    """The clean video's frame-0 points as an --init file (the lights do not move the lips)."""
+    from lipcal.face import save_points
+
+    path = tmp_path_factory.mktemp("init") / "init.json"
+    save_points(base_tracks.points[0], path)
+    return path
+
+
+def test_dark_with_init_points_is_accurate(track, base_tracks, clean_init):
+    # The dark refusal's advice: tracking from given points needs only the lips' edges, which
+    # 0.08 x brightness keeps (the flow is on luma, scale-free up to noise): every confident
+    # frame within the 3 px bound.
+    run, tr, _ = track("dark", "--init", clean_init)
+    assert_clean_success(run)
+    assert tr.valid.mean() >= 0.9
+    assert _disp_error(tr, base_tracks, tr.valid) < TOL_PX
+
+
+def test_blown_out_is_refused_even_with_init_points(track, clean_init):
+    # Clipped lips have no edges to follow (from given points the upper lip went 10 px off).
+    run, _, out = track("blown_out", "--init", clean_init)
+    assert_user_error(run, "blown out", "record again")
+    assert not out.exists()
 
 
 @pytest.mark.skipif(make_badinput.carphone_distorted() is None,
