@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from lipcal.errors import NoFaceFoundError, ParameterError
-from lipcal.face import POINT_NAMES, find_lips, load_points, save_points
+from lipcal.errors import ExposureError, NoFaceFoundError, ParameterError
+from lipcal.face import (MAX_CLIPPED, MIN_GREY_SPAN, POINT_NAMES, Exposure, check_exposure, exposure_ok, find_lips,
+                         load_points, measure_exposure, save_points)
 from synthface import SynthFace
 
 
@@ -73,3 +74,66 @@ def test_grey_texture_that_fools_the_cascade_has_no_lips(tmp_path):
         with pytest.raises(NoFaceFoundError):
             find_lips(fr.image)
     assert frames == 30
+
+
+# ---------------------------------------------------------------- exposure
+def test_measure_exposure_on_a_ramp():
+    # One column per grey level 0..100: the 2nd and 98th percentiles of a uniform ramp lie at
+    # 2% and 98% of its length (linear interpolation), so the span is 0.96 x 100 = 96 levels.
+    img = np.tile(np.arange(101, dtype=np.uint8), (10, 1))
+    e = measure_exposure(img, (0, 0, 101, 10))
+    assert e.grey_span == pytest.approx(96.0) and e.clipped == 0.0
+    # 0..255: the levels 250-255 (6 of 256 columns) count as clipped.
+    img = np.tile(np.arange(256, dtype=np.uint8), (4, 1))
+    assert measure_exposure(img, (0, 0, 256, 4)).clipped == pytest.approx(6 / 256)
+    with pytest.raises(ParameterError, match="no pixels"):
+        measure_exposure(img, (300, 0, 310, 4))
+
+
+def test_check_exposure_at_its_bounds():
+    roi = (0, 0, 10, 10)
+    assert check_exposure(Exposure(MIN_GREY_SPAN, MAX_CLIPPED, roi)).grey_span == MIN_GREY_SPAN  # bounds pass
+    with pytest.raises(ExposureError, match=r"too dark.*only 23 grey levels \(at least 24.*--init") as err:
+        check_exposure(Exposure(MIN_GREY_SPAN - 1, 0.0, roi))
+    assert (err.value.measure, err.value.value, err.value.limit) == ("grey_span", MIN_GREY_SPAN - 1, MIN_GREY_SPAN)
+    assert isinstance(err.value, NoFaceFoundError)    # "no lips to trust": a tracker keeps searching
+    with pytest.raises(ExposureError, match=r"blown out: 71% .*at most 70%.*record again"):
+        check_exposure(Exposure(100.0, MAX_CLIPPED + 0.01, roi))
+    # With given points only clipping counts (tracking needs the lips' edges, not their colour).
+    check_exposure(Exposure(MIN_GREY_SPAN - 1, 0.0, roi), grey_span=False)
+
+
+def _gain(img, g):
+    return np.clip(np.round(img.astype(np.float64) * g), 0, 255).astype(np.uint8)
+
+
+def test_dim_face_is_refused_below_the_grey_span_bound():
+    # The clean synthetic face's mouth region spans S0 levels; light scales grey levels
+    # linearly, so a gain g gives g * S0 (to within a level of rounding). Gains putting that
+    # clearly below / above MIN_GREY_SPAN are refused / accepted, the accepted points as good
+    # as on the clean frame (1.5 px, test_find_lips_on_a_synthetic_face's edge tolerance).
+    img = SynthFace(size=(320, 240), seed=1).frame(0.0, 0.0, 0.0)
+    clean = find_lips(img)
+    s0 = measure_exposure(img, clean.roi).grey_span
+    low, high = 0.75 * MIN_GREY_SPAN / s0, 1.5 * MIN_GREY_SPAN / s0
+    with pytest.raises(ExposureError, match="too dark") as err:
+        find_lips(_gain(img, low))
+    assert err.value.value == pytest.approx(low * s0, abs=1.5)
+    det = find_lips(_gain(img, high))
+    assert np.abs(det.points[2:, 1] - clean.points[2:, 1]).max() < 1.5
+
+
+def test_blown_out_face_is_refused_and_given_points_are_judged_too():
+    # Gain x3, clipped: every pixel above 250 / 3 = 83 grey levels saturates, i.e. 94% of the
+    # skin around the mouth (median 158 levels on the synthetic face) and much of the lips
+    # (median 111): far above MAX_CLIPPED (0.7) of the region.
+    face = SynthFace(size=(320, 240), seed=1)
+    img = face.frame(0.0, 0.0, 0.0)
+    with pytest.raises(ExposureError, match="blown out") as err:
+        find_lips(_gain(img, 3.0))
+    assert err.value.value > MAX_CLIPPED
+    pts = face.truth(0.0, 0.0, 0.0)
+    assert exposure_ok(img, pts)
+    assert not exposure_ok(_gain(img, 3.0), pts)
+    assert exposure_ok(_gain(img, 0.1), pts, grey_span=False) and not exposure_ok(_gain(img, 0.1), pts)
+    assert exposure_ok(img, pts + 1000.0)       # lips outside the picture: nothing to judge
