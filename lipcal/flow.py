@@ -616,6 +616,9 @@ class LipFlow:
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
+        # A re-registration to the reference this confident replaces the chained estimate even
+        # when it lands far from it (the chain had drifted); measured on the sample videos.
+        self.reregister_conf = 0.8
         self.head_compensation = bool(head_compensation)
 
     # -- set up
@@ -779,10 +782,12 @@ class LipFlow:
             meds, confs = _robust_groups(rf.points - ref_h, rf.ok, cuts)
             pos = self.ref_points_ + meds
             # Accept the drift-free registration when it is at least half as
-            # confident as the chained one and lands within a few px of it.
+            # confident as the chained one and lands within a few px of it, or when it is
+            # confident on its own (``reregister_conf``: the chained estimate had drifted).
             with np.errstate(invalid="ignore"):
                 corrected = (np.all(np.isfinite(meds), axis=1) & (confs >= 0.5 * chain_conf) & (confs > 0.2)
-                             & (np.sqrt(((pos - chain_pos) ** 2).sum(axis=1)) < max(1.5, 0.25 * self.win_)))
+                             & ((np.sqrt(((pos - chain_pos) ** 2).sum(axis=1)) < max(1.5, 0.25 * self.win_))
+                                | (confs >= self.reregister_conf)))
             new[corrected] = pos[corrected]
             conf[corrected] = np.maximum(confs, chain_conf)[corrected]
         # The four middle points stay at their rest place along the corner-to-corner line

@@ -156,3 +156,23 @@ def test_dense_crop_is_grown_to_what_dis_accepts(span, limit, expected):
     lo, hi = _grow_span(*span, MIN_DENSE_CROP, limit)
     assert (lo, hi) == expected
     assert 0 <= lo < hi <= limit and (hi - lo >= MIN_DENSE_CROP or (lo, hi) == (0, limit))
+
+
+def test_confident_reregistration_undoes_a_drifted_chain(clip):
+    # A chain that has drifted (here: every point moved 5 px to the right, beyond the
+    # few-px gate of re-registration) is pulled back by a confident registration to the
+    # reference appearance. The frame is the reference itself, so the right answer is the
+    # reference points; corners (textured skin and lip, not an edge the snapping moves)
+    # come back to LK precision (~0.1 px; 0.5 px allows the noise-free texture's bias).
+    _, grays, truth, _ = clip
+    for conf, back in ((0.8, True), (2.0, False)):   # 2.0: never confident enough (the old rule)
+        lf = LipFlow(edge_refine=False).start(grays[0], truth[0])
+        lf.reregister_conf = conf
+        lf.points_ = truth[0] + [5.0, 0.0]
+        step = lf.update(grays[0])
+        err = np.linalg.norm(step.points[:2] - truth[0][:2], axis=1)
+        if back:
+            assert np.all(err < 0.5), err
+            assert step.drift_corrected[:2].all()
+        else:
+            assert np.all(err > 2.0), err
