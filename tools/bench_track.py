@@ -56,11 +56,12 @@ def decode(path, limit):
 
 
 def decode_only(path, limit, gray=True):
+    """Frames per second of decoding alone: (wall clock, CPU time of this process)."""
     from lipcal.video import iter_frames
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = sum(1 for _ in iter_frames(path, gray=gray, stop=limit))
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), n / max(time.process_time() - c0, 1e-9)
 
 
 def rms(est, truth):
@@ -147,9 +148,9 @@ def run_track_video(path, p0, limit):
         tmp = Path(tempfile.mkdtemp()) / "cut.mp4"
         write_video(tmp, (f.image for f in iter_frames(path, stop=limit)), fps=30.0, crf=10)
         src = tmp
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tr = track_video(src, init=p0)
-    return tr, time.perf_counter() - t0, src
+    return tr, time.perf_counter() - t0, time.process_time() - c0, src
 
 
 def synthetic_video(n, folder):
@@ -192,8 +193,8 @@ def main(argv=None):
     results = []
     for name, path, truth in cases:
         limit = args.frames
-        fps_dec = decode_only(path, limit)
-        fps_dec_bgr = decode_only(path, limit, gray=False)
+        fps_dec, cpu_fps_dec = decode_only(path, limit)
+        fps_dec_bgr, _ = decode_only(path, limit, gray=False)
         frames, _ = decode(path, limit)
         n = len(frames)
         truth = truth[:n]
@@ -212,8 +213,9 @@ def main(argv=None):
         rows[f"RLOF dense (first {m} frames)"] = (rms(est, truth[:m]), (m - 1) / dt)
         est, dt = run_lipflow(frames, p0)
         rows["lipcal flow (predecoded, raw)"] = (rms(est, truth), (n - 1) / dt)
-        tr, dt, _ = run_track_video(path, p0, limit)
+        tr, dt, cpu_dt, _ = run_track_video(path, p0, limit)
         rows["lipcal track_video (decode+track+smooth)"] = (rms(tr.points, truth), tr.n_frames / dt)
+        cpu_fps_track = tr.n_frames / max(cpu_dt, 1e-9)
         fps_video = 30.0
         res = {"video": name, "frames": n, "size": list(frames[0].shape[::-1]), "decode_fps_gray": fps_dec,
                "decode_fps_bgr": fps_dec_bgr,
@@ -221,6 +223,10 @@ def main(argv=None):
                    np.sqrt(np.mean(v[0] ** 2))), 3), "fps": round(float(v[1]), 1)} for k, v in rows.items()}}
         lip_fps = rows["lipcal track_video (decode+track+smooth)"][1]
         res["lipcal_speed_over_decode"] = round(lip_fps / fps_dec, 3)
+        # CPU time of this process (robust to other jobs on a shared machine), same run.
+        res["decode_cpu_fps_gray"] = round(cpu_fps_dec, 1)
+        res["lipcal_cpu_fps"] = round(cpu_fps_track, 1)
+        res["lipcal_cpu_speed_over_decode"] = round(cpu_fps_track / cpu_fps_dec, 3)
         res["lipcal_realtime_factor"] = round(lip_fps / fps_video, 2)
         results.append(res)
         print(f"\n== {name}: {n} frames {frames[0].shape[1]}x{frames[0].shape[0]}, "
@@ -230,7 +236,9 @@ def main(argv=None):
             print(f"{k:42s} {v[1]:8.1f}          " + " ".join(f"{x:11.3f}" for x in v[0])
                   + f" {np.sqrt(np.mean(v[0] ** 2)):6.3f}")
         print(f"lipcal end to end: {res['lipcal_speed_over_decode']:.2f} x decoding speed, "
-              f"{res['lipcal_realtime_factor']:.1f} x real time (30 fps)")
+              f"{res['lipcal_realtime_factor']:.1f} x real time (30 fps); CPU time: {cpu_fps_track:.1f} fps, "
+              f"{res['lipcal_cpu_speed_over_decode']:.3f} x decoding ({cpu_fps_dec:.0f} fps), "
+              f"{cpu_fps_track / fps_video:.1f} x real time")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
