@@ -55,7 +55,7 @@ from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
@@ -63,6 +63,28 @@ MIN_GESTURES = 5
 
 RATE_JUMP = 1.12
 """A rate more than 12% above the previous utterance's starts a new rate group."""
+
+TRACKING_GAIN_SD = 0.05
+"""Sd of the tracker's amplitude gain (log), a systematic error of every displacement.
+
+The optical flow follows the outer lip's texture, not the lip's midpoint: on the
+synthetic samples the tracked displacement of the open upper lip is 0.95-1.02 times
+the true one (the lower lip's 1.00-1.01; regression of the tracking error on the
+true displacement), and the gesture steps, which are read relative to the closed
+lips, inherit it. How the gain varies between faces, lighting and tracker versions
+is not known better; 5% is the stated prior (:func:`lipcal.infer.infer`, gain_sd)."""
+
+SCALE_SD_MOUTH_WIDTH = 0.07
+"""Relative sd of a pixel scale from an assumed mouth width (3-4 mm over 52 mm; :mod:`lipcal.gestures`)."""
+
+EDGE_SD_SYLLABLES = 0.15
+"""Sd (in mean syllable durations) of where an utterance's acoustic edge lies against its syllables.
+
+The audio sees a syllable from its first sound: a stop initial's closure is
+silent (a Mandarin initial takes a quarter to a third of a syllable), so the
+acoustic start can be late by 0 to about 0.3 syllables (rms 0.17 if uniform), and a
+final's fading end early by less. Every utterance of the same text shares the error,
+so it does not average out over utterances."""
 
 _LABELS = {1: ("single",), 2: ("slow", "fast"), 3: ("slow", "habitual", "fast")}
 
@@ -149,7 +171,10 @@ def _group_rate(utts, fps=30.0):
     # spread between utterances, or (one utterance) a frame of timing error at each end
     timing = rate * math.sqrt(2.0) / (fps * dur)
     sd = max(float(rates.std(ddof=1) / math.sqrt(rates.size)) if rates.size > 1 else 0.0, timing)
-    return Estimate.normal(rate, sd)
+    # where the acoustic edges lie against the syllables (EDGE_SD_SYLLABLES at each end of each
+    # utterance, the same for every utterance): a systematic error added to the random ones
+    edge = rate * math.sqrt(2.0) * EDGE_SD_SYLLABLES * len(utts) / syl
+    return Estimate.normal(rate, math.hypot(sd, edge))
 
 
 def group_utterances(utterances, *, jump=RATE_JUMP, fps=30.0):
@@ -262,6 +287,8 @@ def _posterior_diagnostics(post):
         "converged": "chain >= 50 tau and tau stable to 5%",
         "seed": post.seed,
         "tau_xi": {r: post.estimates[f"{r}.tau_xi"].mean for r in post.regions},
+        "gain_sd": post.gain_sd,
+        "gain": {r: post.estimates[f"{r}.gain"].to_dict() for r in post.regions if f"{r}.gain" in post.estimates},
     }
 
 
@@ -500,10 +527,17 @@ def _gestures_from_ident(ident, trajs, region, min_amplitude_mm):
     out = []
     for tr, sw, steps in zip(trajs, ident.switches_, ident.steps_):
         ends = list(sw[1:]) + [float(tr.t[-1])]
-        for onset, end, step in zip(sw, ends, steps):
+        before2 = [float(tr.t[0])] * 2 + list(sw[:-2])
+        for k, (onset, end, step) in enumerate(zip(sw, ends, steps)):
             if step < min_amplitude_mm:
                 continue
             n = int(np.sum((tr.t >= onset) & (tr.t < end) & tr.used))
+            # the step is the new target minus the old one, and the old one (a closure, hidden
+            # by lip contact) is only measured if the lips were seen moving towards it: frames
+            # in the two windows before the switch; from a closed rest they never were
+            seen_before = int(np.sum((tr.t >= before2[k]) & (tr.t < onset) & tr.used))
+            if n < 3 or seen_before < 3:
+                continue
             peak = min(onset + math.pi / wd, end)
             out.append(Gesture(region=region, kind="opening", onset=float(onset), peak=float(peak),
                                offset=float(end), s=float(step), v=float(step * 2.0 * wd / math.pi),
@@ -526,6 +560,39 @@ def _observation_from_steps(region, group, gestures, ident, xi_obs):
     xi, xi_se = xi_obs if xi_obs is not None else (None, None)
     return Observation(region=region, rate=group.rate.mean, s=mean, v=v, s_se=se_log_s * mean,
                        v_se=se_log_v * v, n=n, corr=se_log_s / se_log_v, xi=xi, xi_se=xi_se, label=group.label)
+
+
+def _observation_from_gesture_fits(region, group, gestures, xi, xi_se):
+    """Observation from gestures of :func:`lipcal.gestures.fit_lips`, their shared dynamics counted once.
+
+    Gestures of one run share that run's ``(wn, xi)`` ("shared" dynamics), so their
+    ``v / s = 2 wd / pi`` is one measurement, not one per gesture: treating them as
+    independent makes ``wn`` look many times better known than it is. The steps
+    ``s`` vary independently from gesture to gesture; the log speed/step ratio's
+    standard error is taken over clusters (a run's shared gestures form one, a
+    "local" gesture its own), cluster-robust with the factor ``G / (G - 1)``, and
+    never below the per-gesture one.
+    """
+    from .infer import Observation
+
+    s = np.array([g.s for g in gestures], dtype=float)
+    v = np.array([g.v for g in gestures], dtype=float)
+    base = Observation.from_gestures(region, group.rate.mean, s, v, xi=xi, xi_se=xi_se, label=group.label)
+    q = np.log(v / s)
+    keys = [("shared", round(g.wn, 9), round(g.xi, 9)) if g.dynamics == "shared" else ("local", i)
+            for i, g in enumerate(gestures)]
+    _, idx = np.unique(np.array([str(k) for k in keys]), return_inverse=True)
+    n_c = int(idx.max()) + 1
+    if n_c < 2:
+        return base
+    dev = np.bincount(idx, weights=q - q.mean(), minlength=n_c)
+    se_q = max(math.sqrt(n_c / (n_c - 1.0) * float(np.sum(dev**2))) / q.size,
+               float(q.std(ddof=1)) / math.sqrt(q.size), 1e-3)
+    se_log_s = base.s_se / base.s
+    se_log_v = math.hypot(se_log_s, se_q)
+    return Observation(region=region, rate=group.rate.mean, s=base.s, v=base.v, s_se=base.s_se,
+                       v_se=se_log_v * base.v, n=base.n, corr=se_log_s / se_log_v, xi=xi, xi_se=xi_se,
+                       label=group.label)
 
 
 def _robust_openings(gestures, min_amplitude_mm):
@@ -643,8 +710,7 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
             if (g.label, r) in from_gestures:
                 gs = g.gestures[r]
                 xi, xi_se = _gesture_xi(gs)
-                obs.append(Observation.from_gestures(r, g.rate.mean, [x.s for x in gs], [x.v for x in gs],
-                                                     xi=xi, xi_se=xi_se, label=g.label))
+                obs.append(_observation_from_gesture_fits(r, g, gs, xi, xi_se))
                 continue
             e_free = free[(g.label, r)]
             xi_obs = ((float(np.clip(e_free.xi_, 0.02, 0.98)), float(max(e_free.xi_sd_, 1e-3)))
@@ -725,7 +791,9 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     backend : {"opencv", "torch"}
         The tracker's dense-flow backend (:func:`lipcal.track.track_video`).
     **infer_options
-        Passed to :func:`lipcal.infer.infer`.
+        Passed to :func:`lipcal.infer.infer`. ``gain_sd`` defaults to the
+        displacements' systematic error: :data:`TRACKING_GAIN_SD` combined with
+        :data:`SCALE_SD_MOUTH_WIDTH` unless ``mm_per_px`` is given.
 
     Returns
     -------
@@ -756,6 +824,9 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     if mm_per_px is not None and mouth_width_mm is not None:
         raise ParameterError("give --mm-per-px or --mouth-width-mm, not both")
     timings = {k: 0.0 for k in ("track", "rate", "gestures", "identify", "posterior")}
+    # the displacements' systematic gain error: the tracker's, and the scale's when assumed
+    infer_options.setdefault("gain_sd", math.hypot(TRACKING_GAIN_SD,
+                                                   0.0 if mm_per_px is not None else SCALE_SD_MOUTH_WIDTH))
 
     def stage_cb(stage, i):
         if progress is None:

@@ -267,13 +267,58 @@ def _unit_step(tau, sigma, wd):
 def _design(traj, sigma, wd, switches):
     tau = traj.t - traj.t[0]
     e = np.exp(-sigma * tau)
-    cols = [np.ones_like(tau), e * np.cos(wd * tau), e * np.sin(wd * tau)]
-    cols += [_unit_step(traj.t - s, sigma, wd) for s in switches]
-    return np.column_stack(cols)
+    free = np.column_stack([np.ones_like(tau), e * np.cos(wd * tau), e * np.sin(wd * tau)])
+    sw = np.asarray(switches, dtype=float)
+    if sw.size == 0:
+        return free
+    return np.hstack([free, _unit_step(traj.t[:, None] - sw[None, :], sigma, wd)])
+
+
+def _design_derivatives(t, t0, sw, sigma, wd):
+    """The design matrix and its derivatives by sigma, by wd and (switch columns) by the switch times.
+
+    Columns ``1, e cos, e sin, g(t - s_k)`` with ``e = exp(-sigma (t - t0))`` and ``g`` the
+    unit step response; ``d g(t - s) / d s = -(wn^2 / wd) exp(-sigma u) sin(wd u)`` (u = t - s > 0).
+    """
+    tau = t - t0
+    e = np.exp(-sigma * tau)
+    c, s = np.cos(wd * tau), np.sin(wd * tau)
+    n, k = t.size, sw.size
+    A = np.empty((n, 3 + k))
+    dA_s = np.zeros((n, 3 + k))
+    dA_w = np.zeros((n, 3 + k))
+    A[:, 0], A[:, 1], A[:, 2] = 1.0, e * c, e * s
+    dA_s[:, 1], dA_s[:, 2] = -tau * e * c, -tau * e * s
+    dA_w[:, 1], dA_w[:, 2] = -tau * e * s, tau * e * c
+    d_shift = np.zeros((n, k))
+    if k:
+        u = t[:, None] - sw[None, :]
+        on = u > 0
+        uu = np.where(on, u, 0.0)
+        eu = np.exp(-sigma * uu)
+        cu, su = np.cos(wd * uu), np.sin(wd * uu)
+        r = sigma / wd
+        A[:, 3:] = np.where(on, 1.0 - eu * (cu + r * su), 0.0)
+        dA_s[:, 3:] = np.where(on, uu * eu * (cu + r * su) - eu * su / wd, 0.0)
+        dA_w[:, 3:] = np.where(on, eu * (uu * su - r * uu * cu + r / wd * su), 0.0)
+        d_shift = np.where(on, -(sigma**2 + wd**2) / wd * eu * su, 0.0)
+    return A, dA_s, dA_w, d_shift
 
 
 @dataclass
 class _StepProblem:
+    """Variable projection: residuals of the pooled trajectories and their exact Jacobian.
+
+    Given the nonlinear parameters ``p`` (``log sigma, log wd`` or, with ``xi``
+    held, ``log wn``; then one shift per switch if refined) the linear
+    coefficients of each trajectory are the least-squares solution (pseudo-inverse
+    by SVD, like ``numpy.linalg.lstsq``). The Jacobian of the residuals
+    ``r = A c - x`` is Golub and Pereyra's, ``dr/dp = P (dA/dp) c - (A^+)' (dA/dp)' r``
+    (``P`` the projector off the columns of ``A``), from the analytic derivatives
+    of the design (:func:`_design_derivatives`): one pass per evaluation instead
+    of one residual evaluation per parameter.
+    """
+
     trajs: list
     max_shift: float
     refine: bool
@@ -282,6 +327,9 @@ class _StepProblem:
     def __post_init__(self):
         self.n_shift = sum(len(tr.switches) for tr in self.trajs) if self.refine else 0
         self.n_dyn = 1 if self.xi_fixed is not None else 2
+        self._data = [(tr.t[tr.used], tr.x[tr.used], float(tr.t[0]), np.asarray(tr.switches, dtype=float))
+                      for tr in self.trajs]
+        self._key = None
 
     def split(self, p):
         if self.xi_fixed is not None:
@@ -300,30 +348,145 @@ class _StepProblem:
                 out.append(np.asarray(tr.switches))
         return sigma, wd, out
 
-    def solve_linear(self, p):
+    def _evaluate(self, p):
+        key = np.asarray(p, dtype=float).tobytes()
+        if self._key == key:
+            return self._cache
         sigma, wd, switches = self.split(p)
-        coefs, resid = [], []
-        for tr, sw in zip(self.trajs, switches):
-            A = _design(tr, sigma, wd, sw)
-            m = tr.used
-            c, *_ = np.linalg.lstsq(A[m], tr.x[m], rcond=None)
+        coefs, resid, jac_dyn, jac_shift, pred_dyn, pred_shift = [], [], [], [], [], []
+        for (t, x, t0, _), sw in zip(self._data, switches):
+            A, dA_s, dA_w, d_shift = _design_derivatives(t, t0, sw, sigma, wd)
+            U, S, Vt = np.linalg.svd(A, full_matrices=False)
+            keep = S > np.finfo(float).eps * max(A.shape) * S[0]
+            U, S, Vt = U[:, keep], S[keep], Vt[keep]
+            c = Vt.T @ ((U.T @ x) / S)
+            r = A @ c - x
             coefs.append(c)
-            resid.append((A @ c - tr.x)[m])
+            resid.append(r)
+
+            def proj(z):
+                return z - U @ (U.T @ z)
+
+            def pinv_t(y):
+                return U @ ((Vt @ y) / S[:, None] if y.ndim == 2 else (Vt @ y) / S)
+
+            # dynamics: chain rule to log sigma, log wd (or log wn with xi held)
+            if self.xi_fixed is not None:
+                dA = [sigma * dA_s + wd * dA_w]
+            else:
+                dA = [sigma * dA_s, wd * dA_w]
+            cols, pcols = [], []
+            for D in dA:
+                Dc = D @ c
+                pcols.append(Dc)
+                cols.append(proj(Dc) - pinv_t(D.T @ r))
+            jac_dyn.append(np.column_stack(cols))
+            pred_dyn.append(np.column_stack(pcols))
+            k = sw.size
+            if self.refine and k:
+                Dc = d_shift * c[3:][None, :]
+                E = np.zeros((3 + k, k))
+                E[3 + np.arange(k), np.arange(k)] = d_shift.T @ r
+                jac_shift.append(proj(Dc) - pinv_t(E))
+                pred_shift.append(Dc)
+            else:
+                jac_shift.append(np.zeros((t.size, 0)))
+                pred_shift.append(np.zeros((t.size, 0)))
+        # the residual is r = A c - x: d r / d p = P (dA/dp) c - (A^+)' (dA/dp)' r
+        self._key = key
+        self._cache = (coefs, resid, jac_dyn, jac_shift, pred_dyn, pred_shift)
+        return self._cache
+
+    def solve_linear(self, p):
+        coefs, resid, *_ = self._evaluate(p)
         return coefs, np.concatenate(resid)
 
     def residuals(self, p):
         return self.solve_linear(p)[1]
 
-    def full_prediction(self, q, n_lin):
-        """Prediction of every used sample from nonlinear params q and all linear coefs."""
-        p, lin = q[: self.n_dyn + self.n_shift], q[self.n_dyn + self.n_shift:]
+    def jacobian(self, p):
+        _, resid, jac_dyn, jac_shift, _, _ = self._evaluate(p)
+        n = sum(r.size for r in resid)
+        J = np.zeros((n, self.n_dyn + self.n_shift))
+        row, col = 0, self.n_dyn
+        for r, jd, js in zip(resid, jac_dyn, jac_shift):
+            J[row:row + r.size, :self.n_dyn] = jd
+            if self.refine:
+                J[row:row + r.size, col:col + js.shape[1]] = js
+                col += js.shape[1]
+            row += r.size
+        return J
+
+    def prediction_jacobian(self, p):
+        """Jacobian of the used samples' prediction by (nonlinear, every linear) parameter, exact."""
+        coefs, resid, _, _, pred_dyn, pred_shift = self._evaluate(p)
         sigma, wd, switches = self.split(p)
-        out, i = [], 0
-        for tr, sw, k in zip(self.trajs, switches, n_lin):
-            A = _design(tr, sigma, wd, sw)
-            out.append((A @ lin[i:i + k])[tr.used])
-            i += k
+        n = sum(r.size for r in resid)
+        n_lin = sum(c.size for c in coefs)
+        J = np.zeros((n, self.n_dyn + self.n_shift + n_lin))
+        row, col_s, col_l = 0, self.n_dyn, self.n_dyn + self.n_shift
+        for (t, _, t0, _), sw, r, pd, ps in zip(self._data, switches, resid, pred_dyn, pred_shift):
+            A = _design_derivatives(t, t0, sw, sigma, wd)[0]
+            J[row:row + r.size, :self.n_dyn] = pd
+            if self.refine:
+                J[row:row + r.size, col_s:col_s + ps.shape[1]] = ps
+                col_s += ps.shape[1]
+            J[row:row + r.size, col_l:col_l + A.shape[1]] = A
+            col_l += A.shape[1]
+            row += r.size
+        return J
+
+    def clusters(self, p):
+        """Cluster label of each used sample: its trajectory and the target window it lies in."""
+        _, _, switches = self.split(p)
+        out, base = [], 0
+        for (t, _, _, _), sw in zip(self._data, switches):
+            w = np.searchsorted(sw, t, side="right")
+            out.append(base + w)
+            base += sw.size + 1
         return np.concatenate(out)
+
+
+def _cluster_robust(cov, J, resid, clusters, n_dyn, s2):
+    """The dynamics block of ``cov`` replaced by a cluster-robust (sandwich) estimate if larger.
+
+    The Gauss-Newton covariance assumes independent frames with one error
+    variance. Tracking errors are neither: they are correlated over neighbouring
+    frames and differ from gesture to gesture (the flow follows one gesture's
+    texture better than another's). Taking each target window (one gesture's
+    frames) as a cluster, the score of the dynamics parameters after the local
+    ones (steps, levels, switch shifts) are projected out is summed per cluster;
+    ``cov_dyn = B^-1 (G/(G-1) sum_c g_c g_c') B^-1`` with ``B`` the dynamics
+    block of the projected information (Liang and Zeger 1986; Cameron and Miller
+    2015). The larger of it and the model-based variance is kept per parameter
+    (the sandwich estimate is itself noisy and should not make a fit look better
+    than white noise would). Returns the covariance with its dynamics block
+    replaced.
+    """
+    G = int(np.unique(clusters).size)
+    if G < 3:
+        return cov
+    Jd, Jl = J[:, :n_dyn], J[:, n_dyn:]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        coef, *_ = np.linalg.lstsq(Jl, Jd, rcond=None)
+    Je = Jd - Jl @ coef
+    B = Je.T @ Je
+    try:
+        Binv = np.linalg.inv(B)
+    except np.linalg.LinAlgError:
+        return cov
+    scores = np.zeros((G, n_dyn))
+    _, idx = np.unique(clusters, return_inverse=True)
+    np.add.at(scores, idx, Je * resid[:, None])
+    meat = G / (G - 1.0) * scores.T @ scores
+    robust = Binv @ meat @ Binv
+    model = cov[:n_dyn, :n_dyn]
+    sd_m, sd_r = np.sqrt(np.maximum(np.diag(model), 0)), np.sqrt(np.maximum(np.diag(robust), 0))
+    scale = np.where(sd_r > sd_m, sd_r / np.where(sd_m > 0, sd_m, 1.0), 1.0)
+    out = cov.copy()
+    out[:n_dyn, :n_dyn] = model * np.outer(scale, scale)
+    return out
 
 
 def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
@@ -360,20 +523,20 @@ def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
         lb = np.r_[np.log(lo_wn), -max_shift * np.ones(prob.n_shift)]
         ub = np.r_[np.log(min(hi_wn, hi_wd / np.sqrt(1 - xi_fixed**2))), max_shift * np.ones(prob.n_shift)]
     p0 = np.clip(p0, lb + 1e-9, ub - 1e-9)
-    sol = optimize.least_squares(prob.residuals, p0, bounds=(lb, ub), x_scale="jac", method="trf",
-                                 xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+    sol = optimize.least_squares(prob.residuals, p0, jac=prob.jacobian, bounds=(lb, ub), x_scale="jac",
+                                 method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
     p = sol.x
     coefs, resid = prob.solve_linear(p)
     sigma, wd, switches = prob.split(p)
-    # covariance of all parameters (nonlinear + linear) by Gauss-Newton
-    q = np.r_[p, np.concatenate(coefs)]
-    n_q = q.size
+    # covariance of all parameters (nonlinear + linear) by Gauss-Newton, the Jacobian exact
+    n_q = p.size + sum(c.size for c in coefs)
     dof = max(n_used - n_q, 1)
     s2 = float(np.sum(resid**2)) / dof
-    J = optimize.approx_fprime(q, lambda qq: prob.full_prediction(qq, n_lin), 1e-7 * np.maximum(np.abs(q), 1.0))
+    J = prob.prediction_jacobian(p)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cov = s2 * np.linalg.pinv(J.T @ J)
+    cov = _cluster_robust(cov, J, resid, prob.clusters(p), prob.n_dyn, s2)
     # (log sigma, log wd) -> (wn, xi)
     wn = float(np.hypot(sigma, wd))
     xi = float(sigma / wn)
@@ -384,13 +547,17 @@ def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
     else:
         xi = float(xi_fixed)
         cov_wx = np.array([[wn**2 * cov[0, 0], 0.0], [0.0, 0.0]])
-    steps, initial = [], []
+    steps, steps_sd, initial = [], [], []
+    var = np.diag(cov)
+    i = p.size
     for c in coefs:
         steps.append(np.asarray(c[3:], dtype=float))
+        steps_sd.append(np.sqrt(np.maximum(var[i + 3:i + c.size], 0.0)))
         initial.append(float(c[0]))
+        i += c.size
     return dict(wn=wn, xi=xi, wn_sd=float(np.sqrt(max(cov_wx[0, 0], 0.0))),
                 xi_sd=float(np.sqrt(max(cov_wx[1, 1], 0.0))), cov=cov_wx,
-                steps=steps, initial_targets=initial, switches=[tuple(map(float, s)) for s in switches],
+                steps=steps, steps_sd=steps_sd, initial_targets=initial, switches=[tuple(map(float, s)) for s in switches],
                 rmse=float(np.sqrt(np.mean(resid**2))), coefs=coefs, n_used=n_used, converged=bool(sol.success))
 
 
@@ -652,6 +819,7 @@ class LipDynamicsIdentifier:
             self.wn_sd_, self.xi_sd_ = r["wn_sd"], r["xi_sd"]
             self.cov_ = r["cov"]
             self.steps_ = r["steps"]
+            self.steps_sd_ = r["steps_sd"]
             self.initial_targets_ = r["initial_targets"]
             self.switches_ = r["switches"]
             self.rmse_ = r["rmse"]
@@ -665,6 +833,7 @@ class LipDynamicsIdentifier:
             self.wn_sd_ = self.xi_sd_ = nan
             self.cov_ = np.full((2, 2), nan)
             self.steps_, self.initial_targets_, self.switches_ = [], [], []
+            self.steps_sd_ = []
             self.rmse_ = nan
             self.converged_ = bool(np.isfinite(r["wn"]) and np.isfinite(r["xi"]))
             self.model_ = r["model"]

@@ -59,6 +59,17 @@ gestures, with Hotelling's T^2 for its degrees of freedom): log-normal errors on
 ``s`` and ``v`` per rate, correlated as they are. The damping ratio identified at
 rate ``k`` is normal around ``xi`` with variance ``se_k^2 + tau_xi^2``.
 
+Measurement gain (``gain_sd > 0``): a displacement in millimetres is the
+tracked pixels times a scale, and both carry a multiplicative error that is the
+same for every gesture of a region at every rate (an assumed mouth width is
+about 7% off for a given person, :mod:`lipcal.gestures`; an optical-flow
+tracker follows the lip's texture with a gain slightly off 1). Gesture-to-gesture
+scatter cannot reveal it and more gestures do not shrink it. Each region's
+measured ``s`` and ``v`` are therefore the model's times ``exp(gamma)``, with
+``gamma = <region>.log_gain`` sampled under a normal prior of sd ``gain_sd``:
+the intervals of ``s`` and ``v`` (and ``F/m``) include it; ``wn``, ``xi`` and the
+rate elasticities (the strategy), which depend on ratios, do not.
+
 Convergence (emcee's advice)
 ----------------------------
 The chain runs in blocks until it is at least 50 integrated autocorrelation
@@ -213,7 +224,8 @@ class Observation:
                    v_se=float(sd_v * mv), n=int(s.size), corr=corr, xi=xi, xi_se=xi_se, label=label)
 
 
-def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=0.05, xi_se=0.01, rng=None):
+def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=0.05, xi_se=0.01, gain_sd=0.0,
+                              rng=None):
     """Observations of every region of ``profile`` at ``rates``, from its kinematics.
 
     Without ``rng`` the means are exact (the profile's kinematics) with the
@@ -223,7 +235,10 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     from syllable to syllable), speeds ``v_i = v s_i / s`` (same ``wn`` at one
     rate) times a log-normal measurement error ``speed_noise``, and the damping
     ratio identified with error ``xi_se``; they are summarised by
-    :meth:`Observation.from_gestures`. A fit to them is a calibration test.
+    :meth:`Observation.from_gestures`. With ``gain_sd > 0`` every ``s_i`` and
+    ``v_i`` of a region is also multiplied by one log-normal measurement gain
+    ``exp(N(0, gain_sd))`` drawn per region (the error :func:`infer`'s
+    ``gain_sd`` allows for). A fit to them is a calibration test.
 
     Parameters
     ----------
@@ -235,6 +250,8 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
         Relative spread of the steps and relative error of the speeds.
     xi_se : float
         Standard error of the identified damping ratio.
+    gain_sd : float
+        Sd of the log measurement gain per region (drawn only with ``rng``).
     rng : numpy.random.Generator, optional
 
     Examples
@@ -247,6 +264,7 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     out = []
     for name in profile.region_names:
         xi = profile.region(name).xi.mean
+        gain = float(np.exp(rng.normal(0.0, gain_sd))) if (rng is not None and gain_sd > 0) else 1.0
         for rate in rates:
             k = profile.kinematics(name, rate, extrapolate=True)
             if rng is None:
@@ -257,8 +275,8 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
                                        s_se=se * k.s, v_se=se_v * k.v, n=n, corr=rho, xi=xi, xi_se=xi_se))
                 continue
             ratio = np.exp(rng.normal(-0.5 * spread**2, spread, n))
-            s_i = k.s * ratio
-            v_i = k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
+            s_i = gain * k.s * ratio
+            v_i = gain * k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
             x = float(np.clip(xi + rng.normal(0, xi_se), 0.01, 0.99))
             out.append(Observation.from_gestures(name, float(rate), s_i, v_i, xi=x, xi_se=xi_se))
     return tuple(out)
@@ -551,6 +569,7 @@ class Posterior:
     alpha: float = ve.DEFAULT_ALPHA
     nonlinear_unit_mm: float = ve.DEFAULT_NONLINEAR_UNIT_MM
     single_rate: bool = False
+    gain_sd: float = 0.0
 
     def column(self, name):
         """The samples of one parameter."""
@@ -562,14 +581,15 @@ class Posterior:
     def predict(self, region, rates):
         """Posterior samples of ``(s, v, wn, force_per_mass)`` at ``rates``, each ``(n_samples, len(rates))``."""
         model = _Model(self.observations, self.reference_rate, self.valid_range, self.alpha,
-                       self.nonlinear_unit_mm)
+                       self.nonlinear_unit_mm, self.gain_sd)
         return model.predict(self.samples, region, np.atleast_1d(np.asarray(rates, dtype=float)))
 
 
 # ---------------------------------------------------------------- model
 class _Model:
-    def __init__(self, observations, reference_rate, valid_range, alpha, unit):
+    def __init__(self, observations, reference_rate, valid_range, alpha, unit, gain_sd=0.0):
         self.obs = tuple(observations)
+        self.gain_sd = float(gain_sd)
         self.ref = float(reference_rate)
         self.lo, self.hi = (float(x) for x in valid_range)
         self.alpha, self.unit = float(alpha), float(unit)
@@ -580,6 +600,8 @@ class _Model:
         self.idx = {} if self.single else {"lambda": 0}
         for r in self.regions:
             base = [f"{r}.xi", f"{r}.log_s_ref", f"{r}.log_v_ref"]
+            if self.gain_sd > 0:
+                base.append(f"{r}.log_gain")
             if self.single:
                 force = []
             elif r == "upper_lip":
@@ -679,6 +701,8 @@ class _Model:
             ls, lv = self.get(theta, f"{r}.log_s_ref"), self.get(theta, f"{r}.log_v_ref")
             bad |= (ls < _LOG_S_BOUNDS[0]) | (ls > _LOG_S_BOUNDS[1])
             bad |= (lv < _LOG_V_BOUNDS[0]) | (lv > _LOG_V_BOUNDS[1])
+            if self.gain_sd > 0:
+                lp += -0.5 * (self.get(theta, f"{r}.log_gain") / self.gain_sd) ** 2
             kind = self.force_kind(r)
             if kind == "linear":
                 b = self.get(theta, f"{r}.b")
@@ -714,6 +738,9 @@ class _Model:
             a_edges = a_min[:, None]
             with np.errstate(invalid="ignore", divide="ignore"):
                 res = d["y"][None] - np.stack([np.log(s), np.log(v)], axis=-1)
+            if self.gain_sd > 0:
+                # the measured displacements are the true ones times the measurement gain
+                res = res - self.get(th, f"{r}.log_gain")[:, None, None]
             m = np.einsum("wki,kij,wkj->wk", res, d["icov"], res)
             nu = d["nu"][None]
             ll += np.sum(-0.5 * (nu + 2.0) * np.log1p(m / nu), axis=1)
@@ -812,6 +839,8 @@ def _scales(model):
             sc[i] = 0.0005
         elif name.endswith("d_low") or name.endswith("d_high"):
             sc[i] = 0.02
+        elif name.endswith("log_gain"):
+            sc[i] = 0.01
         else:
             sc[i] = 0.01
     return sc
@@ -852,6 +881,8 @@ def _summaries(model, samples):
         est[f"{r}.wn"] = Estimate.from_samples(wn_ref)
         est[f"{r}.force_per_mass_ref"] = Estimate.from_samples(a_ref)
         est[f"{r}.tau_xi"] = Estimate.exact(model.data[r]["tau_xi"])
+        if model.gain_sd > 0:
+            est[f"{r}.gain"] = Estimate.from_samples(np.exp(model.get(samples, f"{r}.log_gain")))
         kind = model.force_kind(r)
         if kind == "constant":
             est[f"{r}.value"] = est[f"{r}.force_per_mass_ref"]
@@ -946,7 +977,7 @@ def _validate(observations, reference_rate, valid_range, rope):
 
 def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walkers=None, max_steps=40000,
           block=250, pilot_steps=600, rope=ROPE, alpha=ve.DEFAULT_ALPHA, nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM,
-          progress=None):
+          gain_sd=0.0, progress=None):
     """Sample the posterior of the lip parameters with emcee.
 
     Parameters
@@ -972,6 +1003,12 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         Region of practical equivalence of the rate elasticities (strategy).
     alpha, nonlinear_unit_mm : float
         Eq. 10's exponent and length unit.
+    gain_sd : float
+        Standard deviation of the log measurement gain of each region's
+        displacements (scale and tracker amplitude error, common to every gesture
+        and rate of the region); 0 (default) takes the displacements as
+        calibrated. With ``gain_sd > 0`` a parameter ``<region>.log_gain`` with a
+        normal prior of that sd is sampled (see Noise model).
     progress : callable, optional
         Called as ``progress(steps_done, steps_needed_estimate)``.
 
@@ -989,17 +1026,19 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
     from .identify import _one_blas_thread
 
     obs, ref, vr = _validate(observations, reference_rate, valid_range, rope)
+    if not (np.isfinite(gain_sd) and 0 <= gain_sd < 1):
+        raise ParameterError(f"gain_sd must be in [0, 1) (a log-gain sd), got {gain_sd!r}")
     with _one_blas_thread():
         return _infer(obs, ref, vr, seed=seed, n_walkers=n_walkers, max_steps=max_steps, block=block,
                       pilot_steps=pilot_steps, rope=rope, alpha=alpha, nonlinear_unit_mm=nonlinear_unit_mm,
-                      progress=progress)
+                      gain_sd=float(gain_sd), progress=progress)
 
 
 def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope, alpha, nonlinear_unit_mm,
-           progress):
+           progress, gain_sd=0.0):
     import emcee
 
-    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm)
+    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm, gain_sd)
     rng = np.random.default_rng(seed)
     nw = int(n_walkers) if n_walkers is not None else max(24, 2 * model.ndim + 2)
     nw += nw % 2
@@ -1075,4 +1114,4 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
                      thin=thin, converged=True, reference_rate=ref, valid_range=vr, rates=model.rates,
                      regions=model.regions, estimates=est, at_rates=at_rates, strategy=decision,
                      observations=obs, seed=int(seed), alpha=float(alpha),
-                     nonlinear_unit_mm=float(nonlinear_unit_mm), single_rate=model.single)
+                     nonlinear_unit_mm=float(nonlinear_unit_mm), single_rate=model.single, gain_sd=float(gain_sd))
