@@ -3,12 +3,14 @@
 For each speaker (``lipcal.infer.sample_prior_profile``), gestures are drawn at the
 gesture level at three rates (``lipcal.infer.observations_from_profile``: step sizes
 varying 15% from syllable to syllable, speeds with 5% measurement error, xi identified
-with error 0.01), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
+with error 0.01, and each region's s and v times one measurement gain drawn from the
+prior that ``lipcal fit`` states for video, sd ``lipcal.fit.TRACKING_GAIN_SD``), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
 video: ``lipcal.infer.infer``), and every true parameter is checked against its 95%
 interval. A calibrated fit contains the truth about 95% of the time.
 
 Run from the repository root: ``python tools/coverage_fit.py --speakers 20 --gestures 15``.
-Prints one table; nothing is asserted.
+Prints one table (coverage per parameter with its binomial standard error
+``sqrt(p (1 - p) / n)`` and the range 95% coverage would give by chance); nothing is asserted.
 """
 
 from __future__ import annotations
@@ -34,16 +36,19 @@ def truth_values(profile):
     return out
 
 
-def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), verbose=True):
+def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), gain_sd=None, verbose=True):
+    from lipcal.fit import TRACKING_GAIN_SD
     from lipcal.infer import infer, observations_from_profile, sample_prior_profile
+
+    gain_sd = TRACKING_GAIN_SD if gain_sd is None else float(gain_sd)
 
     rng = np.random.default_rng(seed)
     hits, labels = {}, []
     t0 = time.perf_counter()
     for i in range(n_speakers):
         prof = sample_prior_profile(rng, rates=rates)
-        obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng)
-        post = infer(obs, seed=i)
+        obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng, gain_sd=gain_sd)
+        post = infer(obs, seed=i, gain_sd=gain_sd)
         for name, value in truth_values(prof).items():
             hits.setdefault(name, []).append(post.estimates[name].contains(value))
         for j, rate in enumerate(post.rates):
@@ -59,11 +64,16 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
     wall = time.perf_counter() - t0
     all_hits = np.concatenate([np.asarray(v) for v in hits.values()])
     if verbose:
-        print(f"\n{n_speakers} speakers x {n_gestures} gestures per region and rate, {wall:.0f} s")
-        print(f"{'parameter':<28}{'coverage of 95% interval':>26}")
+        print(f"\n{n_speakers} speakers x {n_gestures} gestures per region and rate, gain sd {gain_sd}, {wall:.0f} s")
+        lo, hi = _binomial_range(n_speakers)
+        print(f"{'parameter':<28}{'coverage of 95% interval':>26}{'binomial se':>13}   "
+              f"(95% coverage gives {lo:.2f}-{hi:.2f} by chance with {n_speakers} speakers)")
         for name, h in hits.items():
-            print(f"{name:<28}{np.mean(h):>26.2f}")
-        print(f"{'all':<28}{all_hits.mean():>26.3f}   ({all_hits.size} intervals)")
+            p = float(np.mean(h))
+            print(f"{name:<28}{p:>26.2f}{np.sqrt(p * (1 - p) / len(h)):>13.3f}")
+        p = float(all_hits.mean())
+        print(f"{'all':<28}{p:>26.3f}{np.sqrt(0.95 * 0.05 / all_hits.size):>13.3f}   ({all_hits.size} intervals, "
+              "not independent: one speaker's intervals share its data)")
         agree = np.mean([a == b for a, b, _ in labels])
         decisive = [(a == b) for a, b, p in labels if p >= 0.9]
         print(f"strategy label right: {agree:.2f}; among decisive (P >= 0.9) labels: "
@@ -71,13 +81,22 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
     return float(all_hits.mean()), hits, labels
 
 
+def _binomial_range(n, p=0.95, mass=0.95):
+    """Central range of the coverage fraction of n intervals with true coverage p (binomial)."""
+    from scipy.stats import binom
+
+    return binom.ppf((1 - mass) / 2, n, p) / n, binom.ppf(1 - (1 - mass) / 2, n, p) / n
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speakers", type=int, default=20)
     parser.add_argument("--gestures", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--gain-sd", type=float, default=None,
+                        help="sd of the log measurement gain (default lipcal.fit.TRACKING_GAIN_SD; 0: none)")
     args = parser.parse_args(argv)
-    coverage(args.speakers, args.gestures, args.seed)
+    coverage(args.speakers, args.gestures, args.seed, gain_sd=args.gain_sd)
 
 
 if __name__ == "__main__":
