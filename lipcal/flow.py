@@ -26,6 +26,11 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   confidence and bridging rejected frames;
 * **large motion**: DIS dense flow on the mouth's crop predicts each frame's lip
   motion (the lips of fast speech move tens of px per frame) and LK refines it;
+* **corners**: a mouth corner is where the lip contours meet, not a point of
+  tissue (when the lips spread or part, the tissue the flow follows slides away
+  from it), so each frame the corners are re-located by matching the reference
+  frame's intensity profiles along and across the corner line (normalised
+  cross-correlation, a few px of search per frame);
 * **shape**: the inner points are snapped to the inner lip edges on the middle
   column where that moves them by little (:func:`refine_inner_edges`), the four
   middle points keep their rest place along the corner-to-corner line, and the
@@ -553,6 +558,42 @@ def _helper_offsets(radius, step, side, narrow):
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+def _line_profile(gray, c, u, s, *, half=1.0, nperp=3):
+    """Mean intensity at ``c + s * u`` (bilinear), averaged over ``nperp`` parallel lines ``half`` px either side."""
+    import cv2
+
+    n = np.array([-u[1], u[0]])
+    offs = np.linspace(-half, half, nperp)
+    xs = c[0] + s[:, None] * u[0] + offs[None, :] * n[0]
+    ys = c[1] + s[:, None] * u[1] + offs[None, :] * n[1]
+    v = cv2.remap(gray, xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE)
+    return v.astype(np.float64).mean(axis=1)
+
+
+def _profile_shift(profile, template, step, min_ncc):
+    """Shift (px) of ``template`` inside the longer ``profile`` by normalised cross-correlation.
+
+    ``profile`` has ``m`` extra samples of ``step`` px on each side; the shift is in
+    ``(-m, m) * step``, refined to sub-sample by a parabola. Returns ``(shift, ok)``:
+    not ok where the best correlation is below ``min_ncc`` or the best shift is at the
+    end of the range (the match may lie beyond it).
+    """
+    L = template.size
+    m = (profile.size - L) // 2
+    a = (template - template.mean()) / (template.std() * L + 1e-9)
+    win = np.lib.stride_tricks.sliding_window_view(profile, L)
+    sc = ((win - win.mean(axis=1, keepdims=True)) @ a) / (win.std(axis=1) + 1e-9)
+    j = int(np.argmax(sc))
+    if sc[j] < min_ncc or j == 0 or j == sc.size - 1:
+        return 0.0, False
+    d = (j - m) * step
+    den = sc[j - 1] - 2 * sc[j] + sc[j + 1]
+    if den < -1e-12:
+        d += step * 0.5 * (sc[j - 1] - sc[j + 1]) / den
+    return float(d), True
+
+
 MIN_DENSE_CROP = 16
 """Smallest side (px) of the crop handed to DIS (OpenCV refuses below 12)."""
 
@@ -592,6 +633,11 @@ class LipFlow:
         Predict each frame's lip motion with DIS dense flow on the mouth's crop and
         refine it with LK (default True); False: LK alone (pyramidal), faster but it
         loses the lips when they move tens of px per frame.
+    corner_refine : bool, optional
+        Re-locate each corner every frame by matching the reference frame's intensity
+        profiles along and across the corner line (default True). A mouth corner is
+        where the lip contours meet, not a point of tissue: when the lips spread or
+        part, the tissue the flow follows slides away from it.
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges on the mouth's middle
         column (default True); see :func:`refine_inner_edges`.
@@ -603,11 +649,19 @@ class LipFlow:
     """
 
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
-                 edge_refine=True, dense=True):
+                 edge_refine=True, dense=True, corner_refine=True):
         self.win = win
         self.dense = bool(dense)
         self.dis_ = None
         self.edge_refine = bool(edge_refine)
+        self.corner_refine = bool(corner_refine)
+        # Corner profiles: half-length, largest move along and across the corner line per
+        # frame (mouth widths), sampling step (px), least correlation accepted.
+        self.corner_radius = 0.08
+        self.corner_gate = 0.05
+        self.corner_perp_gate = 0.02
+        self.corner_step = 0.25
+        self.corner_min_ncc = 0.8
         self.edge_radius = 0.04
         self.edge_gate = 0.011
         self.dense_margin = 0.3
@@ -658,7 +712,31 @@ class LipFlow:
         self.head_ = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         self.crop_ = None
         self.n_ = 1
+        u = (p[1] - p[0]) / width
+        n = np.array([-u[1], u[0]])
+        R = max(4.0, self.corner_radius * width)
+        self.corner_s_ = np.arange(-R, R + 1e-9, self.corner_step)
+        # Reference profiles: left corner outward (-u) and across (n), right corner outward (+u) and across.
+        self.corner_prof_ = [(_line_profile(gray, p[0], -u, self.corner_s_), _line_profile(gray, p[0], n, self.corner_s_)),
+                             (_line_profile(gray, p[1], u, self.corner_s_), _line_profile(gray, p[1], n, self.corner_s_))]
         return self
+
+    def _refine_corners(self, gray, p):
+        """Move the corners of ``p`` (in place) to where the reference corner profiles match best."""
+        length = float(np.linalg.norm(p[1] - p[0]))
+        if length <= 1e-6:
+            return
+        u = (p[1] - p[0]) / length
+        n = np.array([-u[1], u[0]])
+        w, st = self.mouth_width_, self.corner_step
+        for gate, dirs, which in ((self.corner_gate, (-u, u), 0), (self.corner_perp_gate, (n, n), 1)):
+            m = int(round(max(1.0, gate * w) / st))
+            s = np.arange(self.corner_s_[0] - m * st, self.corner_s_[-1] + m * st + 1e-9, st)
+            for k in (0, 1):
+                d, ok = _profile_shift(_line_profile(gray, p[k], dirs[k], s), self.corner_prof_[k][which], st,
+                                       self.corner_min_ncc)
+                if ok:
+                    p[k] = p[k] + d * dirs[k]
 
     def _dense_displacements(self, a, b, helpers, cuts):
         """Median DIS displacement of each point's helpers, on a crop around the mouth."""
@@ -816,6 +894,8 @@ class LipFlow:
             new[3, 1] = new[4, 1] = 0.5 * (new[3, 1] + new[4, 1])
         new[2, 1] = min(new[2, 1], new[3, 1])
         new[5, 1] = max(new[5, 1], new[4, 1])
+        if self.corner_refine:
+            self._refine_corners(gray, new)
         self.points_ = new
         self.prev_ = gray
         self.n_ += 1

@@ -176,3 +176,21 @@ def test_confident_reregistration_undoes_a_drifted_chain(clip):
             assert step.drift_corrected[:2].all()
         else:
             assert np.all(err > 2.0), err
+
+
+def test_corner_refinement_brings_a_slid_corner_back(clip):
+    # A corner the flow let slide 3 px along the corner line and 1 px across it (what the
+    # lip tissue does when the lips spread) is put back where the reference frame's
+    # profiles along and across the corner line match: on the reference frame itself
+    # that is the true corner, to the profile matching's sub-sample precision (0.25 px
+    # steps refined by a parabola: ~0.1 px; 0.3 px allows the sensor noise).
+    _, grays, truth, _ = clip
+    for refine in (True, False):
+        lf = LipFlow(corner_refine=refine, drift_correction=False, edge_refine=False).start(grays[0], truth[0])
+        lf.points_ = truth[0] + np.array([[-3.0, 1.0], [3.0, 1.0], [0, 0], [0, 0], [0, 0], [0, 0]])
+        step = lf.update(grays[0])
+        err = np.linalg.norm(step.points[:2] - truth[0][:2], axis=1)
+        if refine:
+            assert np.all(err < 0.3), err
+        else:
+            assert np.all(err > 2.0), err
