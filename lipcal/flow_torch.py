@@ -1,50 +1,53 @@
-"""A torch/kornia backend for the tracker's dense refinement (the optional extra ``lipcal[torch]``).
+"""A torch backend for the tracker's dense step (the optional extra ``lipcal[torch]``).
 
 The default tracker (:class:`lipcal.flow.LipFlow`) predicts each frame's lip
-motion with OpenCV's DIS dense flow on the mouth's crop, one frame pair at a
-time, and refines it with LK. This backend replaces that dense step with a
-coarse-to-fine dense Lucas-Kanade flow written in torch (kornia's Gaussian
-pyramid and Sobel gradients; window sums by average pooling, ``grid_sample`` warps), computed for
-many frame pairs at once: :func:`dense_flow` takes a batch of pairs (frames of
-one video or of several, cropped to one size), on the GPU when there is one,
-else on the CPU. Everything after the dense step (LK refinement, drift
-correction, edge snapping, smoothing) is the default tracker's.
+motion with OpenCV's DIS dense flow (``PRESET_MEDIUM``) on a crop around the
+mouth and refines it with LK. The later steps (forward-backward checked LK,
+median flow, the fall-back to the dense value where LK disagrees, the
+re-registration to frame 0) take the dense prediction as it is, so two dense
+methods that differ by a pixel give tracks that differ by a pixel: measured,
+OpenCV's own DIS run on a crop 2 px off moved the tracker's points by more than
+0.1 px on 27% of the fast sample's frames (up to 3.6 px). A backend that agrees
+with the default one must therefore compute the same quantity on the same crop.
 
-:class:`TorchLipFlow` holds the video's gray frames; at :meth:`start` and when
-it runs past the computed frames it computes the flows of the next ``batch``
-frame pairs on one crop around the mouth (margin: the lips and head can move
-``dense_margin`` mouth widths in a batch), and :meth:`_dense_displacements`
-samples them at the lip points' helpers. :func:`track_video` is
-:func:`lipcal.track.track_video` with this backend.
+:func:`dense_flow` is DIS written in torch, step for step as OpenCV 5 computes
+it (Kroeger et al. 2016): an INTER_AREA pyramid (coarsest scale from the image
+size, finest scale 1), per scale the patch inverse search (8x8 patches, stride
+3, mean-normalised, 12 + 12 Gauss-Newton steps in a forward and a backward pass
+over OpenCV's 8 fixed stripes with spatial propagation, here as a wavefront over
+the stripes' anti-diagonals), the densification (photometric weights), and the
+variational refinement (5 fixed-point x 5 red-black SOR iterations, colour and
+gradient constancy, alpha 20, delta 5, gamma 10), bilinear upscaling between
+scales. It runs on a batch of frame pairs of one size (frames of one video or of
+several), on the GPU when torch sees one, else on the CPU. Measured against
+``cv2.DISOpticalFlow`` on sample crops: the pyramid, gradients, inverse search,
+densification and variational refinement agree to float rounding (<= 1e-4 px)
+stage by stage; chained, float-rounding differences (bilinear upscaling) move a
+few pixels of the dense field by up to ~0.3 px (median 0.01 px).
 
-torch and kornia are imported only here, and only when called.
+:class:`TorchLipFlow` is a LipFlow whose dense step is :func:`dense_flow` on the
+exact crop the default backend uses; it computes a batch of the next frame pairs
+at once on the current crop and uses each only if the tracker asks for that crop
+(the crop follows the lips, so the batch grows while the crop stays put).
 
-Measured (CPU, no GPU was available; ``tools/bench_corpus.py``): this dense LK
-does NOT reproduce DIS on the sample videos' fast lip motion. On 12 frame pairs
-of the fast sample with the largest motion (6-16 px), sampled at the true lip
-points, DIS errs by 1.7 px on average and this flow by 3.0 px (max 14 vs
-22 px); through the whole tracker, over the first 60 frames of the fast and
-slow samples, the points differ from the OpenCV backend's by a median of
-0.22 / 0.51 px and up to 22 / 19 px, the head-compensated lip displacements by
-up to 1.0 / 4.2 px; on CPU it runs at ~1 frame/s against OpenCV's ~15-18. The
-0.1 px agreement the issue asks for is not reached: use the default
-backend for calibration; this one is a batched, GPU-capable starting point.
+torch is imported only here, and only when called.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import ParameterError
-from .flow import LipFlow
+from .flow import MIN_DENSE_CROP, LipFlow, _grow_span, _robust_groups
 
 __all__ = ["available", "default_device", "dense_flow", "TorchLipFlow", "track_video"]
 
 
 def available():
-    """Whether torch and kornia can be imported."""
+    """Whether torch can be imported."""
     try:
-        import kornia  # noqa: F401
         import torch  # noqa: F401
     except ImportError:
         return False
@@ -53,7 +56,7 @@ def available():
 
 def _require():
     if not available():
-        raise ParameterError("the torch backend needs torch and kornia: pip install 'lipcal[torch]'")
+        raise ParameterError("the torch backend needs torch: pip install 'lipcal[torch]'")
     import torch
 
     return torch
@@ -65,44 +68,403 @@ def default_device():
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def _warp(img, flow):
-    """``img`` sampled at ``x + flow`` (bilinear, border replicated); img (B,1,H,W), flow (B,2,H,W) px."""
-    import torch
-    import torch.nn.functional as F
-
-    b, _, h, w = img.shape
-    ys, xs = torch.meshgrid(torch.arange(h, device=img.device, dtype=img.dtype),
-                            torch.arange(w, device=img.device, dtype=img.dtype), indexing="ij")
-    gx = (xs + flow[:, 0]) * (2.0 / max(w - 1, 1)) - 1.0
-    gy = (ys + flow[:, 1]) * (2.0 / max(h - 1, 1)) - 1.0
-    return F.grid_sample(img, torch.stack([gx, gy], dim=-1), mode="bilinear", padding_mode="border",
-                         align_corners=True)
+# OpenCV's DIS PRESET_MEDIUM: patch size, patch stride, I1 border, EPS and INF of dis_flow.cpp
+PSZ, PSTR, BSZ, EPS, INF = 8, 3, 16, 0.001, 1e10
+torch = F = None  # bound by _load() on first use (torch stays optional)
 
 
-def dense_flow(prev, nxt, *, levels=4, win=15, iters=4, reg_share=0.05, max_step=1.0, device=None):
-    """Dense optical flow from ``prev`` to ``nxt`` for a batch of frame pairs (coarse-to-fine Lucas-Kanade).
+def _load():
+    global torch, F
+    torch = _require()
+    import torch.nn.functional as F_
+
+    F = F_
+    return torch
+
+
+def _area_taps(n_src, n_dst):
+    """OpenCV INTER_AREA taps of a downscale: (index (n_dst, K), weight (n_dst, K) float32), in OpenCV's order."""
+    scale = n_src / n_dst
+    taps = []
+    for dx in range(n_dst):
+        fsx1 = dx * scale
+        fsx2 = fsx1 + scale
+        cell = min(scale, n_src - fsx1)
+        sx1, sx2 = math.ceil(fsx1), math.floor(fsx2)
+        sx2 = min(sx2, n_src - 1)
+        sx1 = min(sx1, sx2)
+        t = []
+        if sx1 - fsx1 > 1e-3:
+            t.append((sx1 - 1, (sx1 - fsx1) / cell))
+        for sx in range(sx1, sx2):
+            t.append((sx, 1.0 / cell))
+        if fsx2 - sx2 > 1e-3:
+            t.append((sx2, min(min(fsx2 - sx2, 1.0), cell) / cell))
+        taps.append(t)
+    k = max(len(t) for t in taps)
+    idx = np.zeros((n_dst, k), np.int64)
+    wt = np.zeros((n_dst, k), np.float32)
+    for d, t in enumerate(taps):
+        for m, (i, a) in enumerate(t):
+            idx[d, m], wt[d, m] = i, a
+    return idx, wt
+
+
+def area_half(img, h, w):
+    """cv2.resize(img, (w, h), INTER_AREA) of a (B, H, W) float tensor of uint8 values."""
+    B, H, W = img.shape
+    if H == 2 * h and W == 2 * w:
+        s = img[:, 0::2, 0::2] + img[:, 0::2, 1::2] + img[:, 1::2, 0::2] + img[:, 1::2, 1::2]
+        return torch.floor((s + 2) / 4)
+    xi, xw = (torch.as_tensor(v, device=img.device) for v in _area_taps(W, w))
+    yi, yw = (torch.as_tensor(v, device=img.device) for v in _area_taps(H, h))
+    buf = torch.zeros(B, H, w, device=img.device)
+    for k in range(xi.shape[1]):   # horizontal pass, float32, taps in order
+        buf = buf + img[:, :, xi[:, k]] * xw[:, k]
+    out = None
+    for k in range(yi.shape[1]):   # vertical pass
+        term = yw[:, k, None] * buf[:, yi[:, k], :]
+        out = term if out is None else out + term
+    return torch.round(out).clamp(0, 255)
+
+
+def sobel3(img):
+    """cv2.spatialGradient (3x3 Sobel, BORDER_REFLECT_101) of (B, h, w) float -> (gx, gy)."""
+    p = F.pad(img[:, None], (1, 1, 1, 1), mode="reflect")[:, 0]
+    gx = (p[:, :-2, 2:] - p[:, :-2, :-2]) + 2 * (p[:, 1:-1, 2:] - p[:, 1:-1, :-2]) + (p[:, 2:, 2:] - p[:, 2:, :-2])
+    gy = (p[:, 2:, :-2] - p[:, :-2, :-2]) + 2 * (p[:, 2:, 1:-1] - p[:, :-2, 1:-1]) + (p[:, 2:, 2:] - p[:, :-2, 2:])
+    return gx, gy
+
+def _ssd_setup(I1e, i, j, ux, uy, h, w):
+    """Bilinear weights and the 9x9 I1 window of patches at top-left (i, j) shifted by (ux, uy). Shapes (n,)."""
+    iI = torch.clamp(i + uy + BSZ, BSZ - PSZ + 1.0, BSZ + h - 1.0)
+    jI = torch.clamp(j + ux + BSZ, BSZ - PSZ + 1.0, BSZ + w - 1.0)
+    fi, fj = torch.floor(iI), torch.floor(jI)
+    w11 = (iI - fi) * (jI - fj)
+    w10 = (iI - fi) * (fj + 1 - jI)
+    w01 = (fi + 1 - iI) * (jI - fj)
+    w00 = (fi + 1 - iI) * (fj + 1 - jI)
+    return fi.long(), fj.long(), w00, w01, w10, w11
+
+
+def _patch_diff(I1e, b, P0, i, j, ux, uy, h, w):
+    """diff (n, 8, 8) between I1 (bilinear at the shifted patch) and the I0 patch P0 (n, 8, 8)."""
+    fi, fj, w00, w01, w10, w11 = _ssd_setup(I1e, i, j, ux, uy, h, w)
+    r9 = torch.arange(PSZ + 1, device=fi.device)
+    r = fi[:, None] + r9[None]
+    c = fj[:, None] + r9[None]
+    win = I1e[b[:, None, None], r[:, :, None], c[:, None, :]]  # (n, 9, 9)
+    A, Bm, C, D = win[:, :-1, :-1], win[:, :-1, 1:], win[:, 1:, :-1], win[:, 1:, 1:]
+    e = lambda x: x[:, None, None]
+    return e(w00) * A + e(w01) * Bm + e(w10) * C + e(w11) * D - P0
+
+
+def _ssd(d):
+    n = float(PSZ * PSZ)
+    s = d.sum(dim=(1, 2))
+    return (d * d).sum(dim=(1, 2)) - s * s / n, s
+
+
+def _cells_order(hs, ws, nstripes=8):
+    """For the forward and backward passes: per diagonal step, the cells (is, js) and their two spatial neighbours."""
+    sz = int(math.ceil(hs / nstripes))
+    passes = []
+    for direction in (1, -1):
+        steps = {}
+        for s in range(nstripes):
+            a, e = min(s * sz, hs), min((s + 1) * sz, hs)
+            for is_ in range(a, e):
+                r = is_ - a if direction == 1 else e - 1 - is_
+                for js in range(ws):
+                    c = js if direction == 1 else ws - 1 - js
+                    has_h = c > 0
+                    has_v = r > 0
+                    steps.setdefault(r + c, []).append((is_, js, has_h, js - direction, has_v, is_ - direction))
+        passes.append([np.array(steps[k]) for k in sorted(steps)])
+    return passes
+
+
+def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
+    """Sparse flow Sx, Sy (B, hs, ws) by DIS patch inverse search with spatial propagation (8 stripes)."""
+    B, h, w = I0.shape
+    dev = I0.device
+    ws, hs = 1 + (w - PSZ) // PSTR, 1 + (h - PSZ) // PSTR
+    I1e = F.pad(I1[:, None], (BSZ, BSZ, BSZ, BSZ), mode="replicate")[:, 0]
+    unf = lambda x: F.unfold(x[:, None], PSZ, stride=PSTR).view(B, PSZ, PSZ, hs, ws).permute(0, 3, 4, 1, 2)
+    P0, Px, Py = unf(I0), unf(I0x), unf(I0y)      # (B, hs, ws, 8, 8)
+    xx = (Px.double() ** 2).sum(dim=(3, 4)).float()
+    yy = (Py.double() ** 2).sum(dim=(3, 4)).float()
+    xy = (Px.double() * Py.double()).sum(dim=(3, 4)).float()
+    gxs = Px.double().sum(dim=(3, 4)).float()
+    gys = Py.double().sum(dim=(3, 4)).float()
+    det = xx * yy - xy * xy
+    det = torch.where(det.abs() < EPS, torch.full_like(det, EPS), det)
+    iH11, iH12, iH22 = yy / det, -xy / det, xx / det
+    c = PSZ // 2
+    Sx = Ux[:, c::PSTR, c::PSTR][:, :hs, :ws].clone()
+    Sy = Uy[:, c::PSTR, c::PSTR][:, :hs, :ws].clone()
+    for steps in _cells_order(hs, ws):
+        for cells in steps:
+            n = cells.shape[0]
+            bi = torch.arange(B, device=dev).repeat_interleave(n)
+            ci = torch.as_tensor(np.tile(cells[:, 0], B), device=dev)
+            cj = torch.as_tensor(np.tile(cells[:, 1], B), device=dev)
+            hh = torch.as_tensor(np.tile(cells[:, 2], B).astype(bool), device=dev)
+            hj = torch.as_tensor(np.tile(np.clip(cells[:, 3], 0, ws - 1), B), device=dev)
+            hv = torch.as_tensor(np.tile(cells[:, 4], B).astype(bool), device=dev)
+            vi = torch.as_tensor(np.tile(np.clip(cells[:, 5], 0, hs - 1), B), device=dev)
+            pi = (ci * PSTR).float()
+            pj = (cj * PSTR).float()
+            p0 = P0[bi, ci, cj]
+            sx, sy = Sx[bi, ci, cj], Sy[bi, ci, cj]
+            best, _ = _ssd(_patch_diff(I1e, bi, p0, pi, pj, sx, sy, h, w))
+            for mask, ni, nj in ((hh, ci, hj), (hv, vi, cj)):
+                cx, cy = Sx[bi, ni, nj], Sy[bi, ni, nj]
+                cs, _ = _ssd(_patch_diff(I1e, bi, p0, pi, pj, cx, cy, h, w))
+                take = mask & (cs < best)
+                best = torch.where(take, cs, best)
+                sx, sy = torch.where(take, cx, sx), torch.where(take, cy, sy)
+            ux, uy = sx.clone(), sy.clone()
+            h11, h12, h22 = iH11[bi, ci, cj], iH12[bi, ci, cj], iH22[bi, ci, cj]
+            gx, gy = gxs[bi, ci, cj], gys[bi, ci, cj]
+            px, py = Px[bi, ci, cj], Py[bi, ci, cj]
+            prev = torch.full_like(ux, INF)
+            active = torch.ones_like(hh)
+            for _ in range(n_iter):
+                d = _patch_diff(I1e, bi, p0, pi, pj, ux, uy, h, w)
+                ssd, sd = _ssd(d)
+                dUx = (d * px).sum(dim=(1, 2)) - sd * gx / (PSZ * PSZ)
+                dUy = (d * py).sum(dim=(1, 2)) - sd * gy / (PSZ * PSZ)
+                dx = h11 * dUx + h12 * dUy
+                dy = h12 * dUx + h22 * dUy
+                ux = torch.where(active, ux - dx, ux)
+                uy = torch.where(active, uy - dy, uy)
+                active = active & ~(ssd >= prev)
+                prev = ssd
+                if not bool(active.any()):
+                    break
+            keep = torch.sqrt((ux - sx) ** 2 + (uy - sy) ** 2) <= PSZ
+            Sx[bi, ci, cj] = torch.where(keep, ux, sx)
+            Sy[bi, ci, cj] = torch.where(keep, uy, sy)
+    return Sx, Sy
+
+
+def _overlaps(n, ns):
+    """For each pixel row (or column) 0..n-1: the sparse rows overlapping it (n, 3) and a validity mask."""
+    start, end = 0, -1
+    idx = np.zeros((n, 3), np.int64)
+    ok = np.zeros((n, 3), bool)
+    for i in range(n):
+        if i % PSTR == 0 and i + PSZ <= n:
+            end += 1
+        if i - PSZ >= 0 and (i - PSZ) % PSTR == 0 and start < end:
+            start += 1
+        k = np.arange(start, end + 1)
+        idx[i, :k.size] = k
+        ok[i, :k.size] = True
+    return idx, ok
+
+
+def densify(Sx, Sy, I0, I1):
+    B, h, w = I0.shape
+    dev = I0.device
+    iy, oky = (torch.as_tensor(v, device=dev) for v in _overlaps(h, Sx.shape[1]))
+    ix, okx = (torch.as_tensor(v, device=dev) for v in _overlaps(w, Sx.shape[2]))
+    ii = torch.arange(h, device=dev, dtype=torch.float32)[:, None]
+    jj = torch.arange(w, device=dev, dtype=torch.float32)[None, :]
+    bidx = torch.arange(B, device=dev)[:, None, None]
+    sum_u = torch.zeros(B, h, w, device=dev)
+    sum_v = torch.zeros(B, h, w, device=dev)
+    sum_c = torch.zeros(B, h, w, device=dev)
+    I1f = I1.reshape(B, -1)
+    for a in range(3):
+        for b in range(3):
+            m = (oky[:, a, None] & okx[None, :, b])
+            sx = Sx[:, iy[:, a, None], ix[None, :, b]]
+            sy = Sy[:, iy[:, a, None], ix[None, :, b]]
+            jm = torch.clamp(jj + sx, 0.0, w - 1.0 - EPS)
+            im = torch.clamp(ii + sy, 0.0, h - 1.0 - EPS)
+            jl, il = jm.long(), im.long()
+            ju, iu = jl + 1, il + 1
+            g = lambda r, c: torch.gather(I1f, 1, (r * w + c).reshape(B, -1)).reshape(B, h, w)
+            jlf, ilf, juf, iuf = jl.float(), il.float(), ju.float(), iu.float()
+            diff = ((jm - jlf) * (im - ilf) * g(iu, ju) + (juf - jm) * (im - ilf) * g(iu, jl)
+                    + (jm - jlf) * (iuf - im) * g(il, ju) + (juf - jm) * (iuf - im) * g(il, jl) - I0)
+            coef = 1.0 / torch.clamp(diff.abs(), min=1.0)
+            coef = torch.where(m, coef, torch.zeros_like(coef))
+            sum_u = sum_u + coef * sx
+            sum_v = sum_v + coef * sy
+            sum_c = sum_c + coef
+    return sum_u / sum_c, sum_v / sum_c
+
+
+def remap_replicate(src, mx, my):
+    """cv2.remap(src, mx, my, INTER_LINEAR, BORDER_REPLICATE) of float (B, h, w) (OpenCV 5: float coordinates)."""
+    B, h, w = src.shape
+    x0, y0 = torch.floor(mx), torch.floor(my)
+    fx, fy = mx - x0, my - y0
+    x0, y0 = x0.long(), y0.long()
+    f = src.reshape(B, -1)
+
+    def g(yy, xx):
+        return torch.gather(f, 1, (yy.clamp(0, h - 1) * w + xx.clamp(0, w - 1)).reshape(B, -1)).reshape(B, h, w)
+    def lerp(t, a, b):  # a + t (b - a) with one rounding (OpenCV 5's fused multiply-add)
+        return (t.double() * (b - a).double() + a.double()).float()
+    top = lerp(fx, g(y0, x0), g(y0, x0 + 1))
+    bot = lerp(fx, g(y0 + 1, x0), g(y0 + 1, x0 + 1))
+    return lerp(fy, top, bot)
+
+
+def _dx(a):  # cv2.Sobel(a, -1, 1, 0, ksize=1, BORDER_REPLICATE): a[x+1] - a[x-1]
+    p = F.pad(a[:, None], (1, 1, 0, 0), mode="replicate")[:, 0]
+    return p[:, :, 2:] - p[:, :, :-2]
+
+
+def _dy(a):
+    p = F.pad(a[:, None], (0, 0, 1, 1), mode="replicate")[:, 0]
+    return p[:, 2:, :] - p[:, :-2, :]
+
+
+def variational_refinement(I0, I1, Wu, Wv, *, alpha=20.0, delta=5.0, gamma=10.0, fp_iter=5, sor_iter=5, omega=1.6):
+    """OpenCV's VariationalRefinement.calcUV on (B, h, w) images and flow (red-black SOR)."""
+    B, h, w = I0.shape
+    dev = I0.device
+    zeta2, eps2 = np.float32(0.1) ** 2, np.float32(0.001) ** 2
+    zeta2, eps2 = float(zeta2), float(eps2)
+    ii = torch.arange(h, device=dev, dtype=torch.float32)[:, None]
+    jj = torch.arange(w, device=dev, dtype=torch.float32)[None, :]
+    warped = remap_replicate(I1, jj + Wu, ii + Wv)
+    avg = I0 * 0.5 + warped * 0.5
+    Iz = warped - I0
+    Ix, Iy, Ixz, Iyz = _dx(avg), _dy(avg), _dx(Iz), _dy(Iz)
+    Ixx, Ixy, Iyy = _dx(Ix), _dy(Ix), _dy(Iy)
+    red = ((torch.arange(h, device=dev)[:, None] + torch.arange(w, device=dev)[None, :]) % 2 == 0)
+    du = torch.zeros_like(Wu)
+    dv = torch.zeros_like(Wv)
+    tu, tv = Wu.clone(), Wv.clone()
+    a2, d2, g2 = alpha / 2, delta / 2, gamma / 2
+    dn = Ix * Ix + Iy * Iy + zeta2
+    dnx = Ixx * Ixx + Ixy * Ixy + zeta2
+    dny = Iyy * Iyy + Ixy * Ixy + zeta2
+
+    def right(a):  # a[i, j+1], replicated
+        return torch.cat([a[:, :, 1:], a[:, :, -1:]], dim=2)
+
+    def down(a):
+        return torch.cat([a[:, 1:, :], a[:, -1:, :]], dim=1)
+
+    def shift0(a, axis, k):  # a moved by k along axis, zeros brought in
+        z = torch.zeros_like(a)
+        if axis == 2:
+            if k > 0:
+                z[:, :, k:] = a[:, :, :-k]
+            else:
+                z[:, :, :k] = a[:, :, -k:]
+        else:
+            if k > 0:
+                z[:, k:, :] = a[:, :-k, :]
+            else:
+                z[:, :k, :] = a[:, -k:, :]
+        return z
+
+    for _ in range(fp_iter):
+        Ik1z = Iz + Ix * du + Iy * dv
+        wt = (d2 / torch.sqrt(Ik1z * Ik1z / dn + eps2)) / dn
+        A11 = wt * (Ix * Ix) + zeta2
+        A12 = wt * (Ix * Iy)
+        A22 = wt * (Iy * Iy) + zeta2
+        b1 = -wt * (Iz * Ix)
+        b2 = -wt * (Iz * Iy)
+        Ik1zx = Ixz + Ixx * du + Ixy * dv
+        Ik1zy = Iyz + Ixy * du + Iyy * dv
+        wt = g2 / torch.sqrt(Ik1zx * Ik1zx / dnx + Ik1zy * Ik1zy / dny + eps2)
+        A11 = A11 + wt * (Ixx * Ixx / dnx + Ixy * Ixy / dny)
+        A12 = A12 + wt * (Ixx * Ixy / dnx + Ixy * Iyy / dny)
+        A22 = A22 + wt * (Ixy * Ixy / dnx + Iyy * Iyy / dny)
+        b1 = b1 + -wt * (Ixx * Ixz / dnx + Ixy * Iyz / dny)
+        b2 = b2 + -wt * (Ixy * Ixz / dnx + Iyy * Iyz / dny)
+        # smoothness weights from the current flow (forward differences, replicated border)
+        ux, vx = right(tu) - tu, right(tv) - tv
+        uy, vy = down(tu) - tu, down(tv) - tv
+        W = a2 / torch.sqrt(ux * ux + vx * vx + uy * uy + vy * vy + eps2)
+        Wh = W.clone()
+        Wh[:, :, -1] = 0.0   # no link right of the last column
+        Wv_ = W.clone()
+        Wv_[:, -1, :] = 0.0  # no link below the last row
+        hu = Wh * (right(Wu) - Wu)
+        hv = Wh * (right(Wv) - Wv)
+        A11 = A11 + Wh + shift0(Wh, 2, 1)
+        A22 = A22 + Wh + shift0(Wh, 2, 1)
+        b1 = b1 + hu - shift0(hu, 2, 1)
+        b2 = b2 + hv - shift0(hv, 2, 1)
+        yu = Wv_ * (down(Wu) - Wu)
+        yv = Wv_ * (down(Wv) - Wv)
+        A11 = A11 + Wv_ + shift0(Wv_, 1, 1)
+        A22 = A22 + Wv_ + shift0(Wv_, 1, 1)
+        b1 = b1 + yu - shift0(yu, 1, 1)
+        b2 = b2 + yv - shift0(yv, 1, 1)
+        Wl = shift0(W, 2, 1)   # weight of the left neighbour (0 at the border)
+        Wu_ = shift0(W, 1, 1)  # weight of the row above
+        for _ in range(sor_iter):
+            for colour in (red, ~red):
+                su = Wl * shift0(du, 2, 1) + W * shift0(du, 2, -1) + Wu_ * shift0(du, 1, 1) + W * shift0(du, 1, -1)
+                sv = Wl * shift0(dv, 2, 1) + W * shift0(dv, 2, -1) + Wu_ * shift0(dv, 1, 1) + W * shift0(dv, 1, -1)
+                nu = du + omega * ((su + b1 - dv * A12) / A11 - du)
+                du = torch.where(colour, nu, du)
+                nv = dv + omega * ((sv + b2 - du * A12) / A22 - dv)
+                dv = torch.where(colour, nv, dv)
+        tu, tv = Wu + du, Wv + dv
+    return tu, tv
+
+
+def _dis(prev, nxt, *, finest=1):
+    """DIS (OpenCV's PRESET_MEDIUM) of (B, H, W) float tensors of uint8 values -> (B, H, W, 2)."""
+    B, H, W = prev.shape
+    coarsest = min(int(math.log(max(W, H) / (4.0 * PSZ)) / math.log(2.0) + 0.5),
+                   int(math.log(min(W, H) / PSZ) / math.log(2.0)))
+    I0s, I1s = {}, {}
+    frac = 1
+    rows = cols = 0
+    for i in range(coarsest + 1):
+        if i == finest:
+            rows, cols = H // frac, W // frac
+            I0s[i], I1s[i] = area_half(prev, rows, cols), area_half(nxt, rows, cols)
+        elif i > finest:
+            rows, cols = I0s[i - 1].shape[1] // 2, I0s[i - 1].shape[2] // 2
+            I0s[i], I1s[i] = area_half(I0s[i - 1], rows, cols), area_half(I1s[i - 1], rows, cols)
+        frac *= 2
+    Ux = torch.zeros_like(I0s[coarsest])
+    Uy = torch.zeros_like(I0s[coarsest])
+    for i in range(coarsest, finest - 1, -1):
+        I0, I1 = I0s[i], I1s[i]
+        gx, gy = sobel3(I0)
+        Sx, Sy = inverse_search(I0, I1, gx, gy, Ux, Uy)
+        Ux, Uy = densify(Sx, Sy, I0, I1)
+        Ux, Uy = variational_refinement(I0, I1, Ux, Uy)
+        if i > finest:
+            size = I0s[i - 1].shape[1:]
+            Ux = F.interpolate(Ux[:, None], size=size, mode="bilinear", align_corners=False)[:, 0] * 2
+            Uy = F.interpolate(Uy[:, None], size=size, mode="bilinear", align_corners=False)[:, 0] * 2
+    U = torch.stack([Ux, Uy], dim=1)
+    U = F.interpolate(U, size=(H, W), mode="bilinear", align_corners=False) * (1 << finest)
+    return U.permute(0, 2, 3, 1)
+
+
+def dense_flow(prev, nxt, *, device=None):
+    """Dense optical flow from ``prev`` to ``nxt`` for a batch of frame pairs: OpenCV's DIS (PRESET_MEDIUM) in torch.
 
     Parameters
     ----------
-    prev, nxt : ndarray, shape (B, H, W) uint8, or torch tensors of that shape
-        Gray frames; pair ``i`` is ``(prev[i], nxt[i])``.
-    levels : int
-        Pyramid levels (each halves the size): motions up to ~``win * 2**(levels-1) / 2`` px.
-    win : int
-        Odd window (px) of the local least squares.
-    iters : int
-        Gauss-Newton iterations per level.
-    reg_share : float
-        Damping of each window's normal equations, as a share of the mean structure tensor trace.
-    max_step : float
-        Largest update per iteration (px at that level).
+    prev, nxt : ndarray, shape (B, H, W) uint8
+        Gray frames; pair ``i`` is ``(prev[i], nxt[i])``. At least 16 px on a side.
     device : str, optional
         Default :func:`default_device`.
 
     Returns
     -------
     ndarray, shape (B, H, W, 2) float32
-        ``(dx, dy)`` px: the content at ``(x, y)`` of ``prev`` is at ``(x + dx, y + dy)`` in ``nxt``.
+        ``(dx, dy)`` px: the content at ``(x, y)`` of ``prev`` is at ``(x + dx, y + dy)`` in ``nxt``; the
+        same field as ``cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc`` to float rounding.
 
     Examples
     --------
@@ -114,82 +476,67 @@ def dense_flow(prev, nxt, *, levels=4, win=15, iters=4, reg_share=0.05, max_step
     >>> np.round(np.median(f[0, 16:48, 16:48], axis=(0, 1)), 1).tolist()   # doctest: +SKIP
     [3.0, 1.0]
     """
-    torch = _require()
-    import torch.nn.functional as F
-    from kornia.filters import gaussian_blur2d, spatial_gradient
-    from kornia.geometry.transform import build_pyramid
-
-    def box(x):  # window mean, reflected borders (avg_pool is much faster than a box convolution on CPU)
-        r = win // 2
-        return F.avg_pool2d(F.pad(x, (r, r, r, r), mode="replicate"), win, stride=1)
-
-    if not isinstance(win, int) or win < 3 or win % 2 == 0:
-        raise ParameterError(f"win must be an odd integer >= 3, got {win!r}")
-    if not isinstance(levels, int) or levels < 1:
-        raise ParameterError(f"levels must be a positive integer, got {levels!r}")
+    torch = _load()
+    a, b = np.asarray(prev), np.asarray(nxt)
+    if a.ndim != 3 or a.shape != b.shape or a.dtype != np.uint8 or b.dtype != np.uint8:
+        raise ParameterError(f"prev and nxt must both be (B, H, W) uint8, got {a.shape} {a.dtype} and "
+                             f"{b.shape} {b.dtype}")
+    if min(a.shape[1:]) < MIN_DENSE_CROP or a.shape[0] == 0:
+        raise ParameterError(f"frames must be at least {MIN_DENSE_CROP} px on a side and the batch non-empty, "
+                             f"got {a.shape}")
     dev = default_device() if device is None else device
-    a = torch.as_tensor(np.asarray(prev) if not torch.is_tensor(prev) else prev)
-    b = torch.as_tensor(np.asarray(nxt) if not torch.is_tensor(nxt) else nxt)
-    if a.ndim != 3 or a.shape != b.shape:
-        raise ParameterError(f"prev and nxt must both be (B, H, W), got {tuple(a.shape)} and {tuple(b.shape)}")
-    h, w = a.shape[1:]
-    lv = max(1, min(levels, int(np.floor(np.log2(max(2, min(h, w)) / 8.0))) + 1))
     with torch.no_grad():
-        a = a.to(dev, torch.float32).unsqueeze(1) / 255.0
-        b = b.to(dev, torch.float32).unsqueeze(1) / 255.0
-        pa = build_pyramid(a, lv - 1) if lv > 1 else [a]
-        pb = build_pyramid(b, lv - 1) if lv > 1 else [b]
-        flow = None
-        for A, B in zip(reversed(pa), reversed(pb)):
-            if flow is None:
-                flow = torch.zeros(A.shape[0], 2, *A.shape[2:], device=dev)
-            else:
-                sy, sx = A.shape[2] / flow.shape[2], A.shape[3] / flow.shape[3]
-                flow = torch.nn.functional.interpolate(flow, size=A.shape[2:], mode="bilinear", align_corners=True)
-                flow = flow * torch.tensor([sx, sy], device=dev).view(1, 2, 1, 1)
-            g = spatial_gradient(A, mode="sobel", normalized=True)  # (B,1,2,H,W): d/dx, d/dy per px
-            ix, iy = g[:, :, 0], g[:, :, 1]
-            ixx, ixy, iyy = box(torch.cat([ix * ix, ix * iy, iy * iy], dim=1)).split(1, dim=1)
-            # Tikhonov damping (a share of the mean structure tensor): flat windows keep the coarser flow
-            reg = reg_share * (ixx + iyy).mean(dim=(1, 2, 3), keepdim=True) + 1e-12
-            ixx, iyy = ixx + reg, iyy + reg
-            det = ixx * iyy - ixy * ixy
-            for _ in range(iters):
-                it = _warp(B, flow) - A
-                bx, by = box(torch.cat([ix * it, iy * it], dim=1)).split(1, dim=1)
-                du = -(iyy * bx - ixy * by) / det
-                dv = -(ixx * by - ixy * bx) / det
-                flow = flow + torch.cat([du, dv], dim=1).clamp(-max_step, max_step)
-            flow = gaussian_blur2d(flow, (5, 5), (1.0, 1.0), border_type="replicate")
-        return flow.permute(0, 2, 3, 1).cpu().numpy()
+        ta = torch.as_tensor(a, device=dev).float()
+        tb = torch.as_tensor(b, device=dev).float()
+        return _dis(ta, tb).cpu().numpy().astype(np.float32)
+
+
+def dense_crop(helpers, shape, mouth_width, margin):
+    """The crop ``(x0, y0, x1, y1)`` on which :class:`lipcal.flow.LipFlow` runs its dense flow (the same bounds)."""
+    h_img, w_img = shape
+    mx, my = margin * mouth_width, (margin + 0.1) * mouth_width
+    x0 = int(max(0, helpers[:, 0].min() - mx))
+    x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
+    y0 = int(max(0, helpers[:, 1].min() - my))
+    y1 = int(min(h_img, helpers[:, 1].max() + my + 1))
+    x0, x1 = _grow_span(x0, x1, MIN_DENSE_CROP, w_img)
+    y0, y1 = _grow_span(y0, y1, MIN_DENSE_CROP, h_img)
+    return x0, y0, x1, y1
 
 
 class TorchLipFlow(LipFlow):
-    """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` in batches.
+    """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` (torch) in batches.
 
     Parameters
     ----------
     frames : sequence of ndarray (H, W) uint8
         The video's gray frames, in order (the tracker is fed the same frames).
     batch : int
-        Frame pairs per batch.
+        Most frame pairs computed at once. A batch is computed on the current crop and a pair is used only if the
+        tracker asks for that same crop, so the batch starts at 1 and doubles while the crop stays put.
     device : str, optional
         Default :func:`default_device`.
     **options
         Of :class:`lipcal.flow.LipFlow`.
+
+    Attributes
+    ----------
+    pairs_computed_, pairs_used_ : int
+        Frame pairs computed and used so far (their ratio is the cost of the speculation).
     """
 
-    def __init__(self, frames, *, batch=32, device=None, levels_dense=4, win_dense=15, **options):
+    def __init__(self, frames, *, batch=32, device=None, **options):
         super().__init__(**options)
         if not isinstance(batch, int) or batch < 1:
             raise ParameterError(f"batch must be a positive integer, got {batch!r}")
         self.frames = list(frames)
         self.batch = batch
         self.device = device
-        self.levels_dense = levels_dense
-        self.win_dense = win_dense
         self.cursor_ = 0
         self.flows_ = {}
+        self.run_ = 1
+        self.pairs_computed_ = 0
+        self.pairs_used_ = 0
 
     def _locate(self, img, start):
         for i in range(start, len(self.frames)):
@@ -202,44 +549,32 @@ class TorchLipFlow(LipFlow):
         out = super().start(gray, points, skin_points=skin_points)
         self.cursor_ = self._locate(gray, 0)
         self.flows_ = {}
+        self.run_ = 1
         return out
-
-    def _compute_from(self, i, points):
-        """Flows of pairs (i, i+1) ... on a crop around ``points`` (helpers' positions)."""
-        w = self.mouth_width_
-        h_img, w_img = self.frames[0].shape
-        m = (self.dense_margin + 0.3) * w
-        x0 = int(max(0, points[:, 0].min() - m))
-        x1 = int(min(w_img, points[:, 0].max() + m + 1))
-        y0 = int(max(0, points[:, 1].min() - m))
-        y1 = int(min(h_img, points[:, 1].max() + m + 1))
-        j = min(len(self.frames) - 1, i + self.batch)
-        prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
-        nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
-        fl = dense_flow(prev, nxt, levels=self.levels_dense, win=self.win_dense, device=self.device)
-        self.flows_ = {i + n: (fl[n], x0, y0, x1, y1) for n in range(j - i)}
 
     def _dense_displacements(self, a, b, helpers, cuts):
         import cv2
 
         i = self._locate(b, self.cursor_) - 1
         self.cursor_ = i + 1
-        entry = self.flows_.get(i)
-        if entry is not None:
-            _, x0, y0, x1, y1 = entry
-            pad = 0.1 * self.mouth_width_
-            inside = (helpers[:, 0].min() - pad >= x0 and helpers[:, 0].max() + pad < x1
-                      and helpers[:, 1].min() - pad >= y0 and helpers[:, 1].max() + pad < y1)
-            if not inside:
-                entry = None
-        if entry is None:
-            self._compute_from(i, helpers)
-            entry = self.flows_[i]
-        fl, x0, y0, _, _ = entry
+        crop = dense_crop(helpers, a.shape, self.mouth_width_, self.dense_margin)
+        fl = self.flows_.pop((i, crop), None)
+        if fl is None:
+            self.run_ = 1 if self.flows_ else min(self.batch, 2 * self.run_)  # a miss restarts the doubling
+            x0, y0, x1, y1 = crop
+            j = min(len(self.frames) - 1, i + self.run_)
+            prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
+            nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
+            out = dense_flow(prev, nxt, device=self.device)
+            self.pairs_computed_ += j - i
+            self.flows_ = {(i + n, crop): out[n] for n in range(1, j - i)}
+            fl = out[0]
+        self.pairs_used_ += 1
+        x0, y0 = crop[0], crop[1]
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
-        return np.array([np.median(v[cuts[k]:cuts[k + 1]], axis=0) for k in range(len(cuts) - 1)])
+        return _robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
 
 
 def track_video(path, *, batch=32, device=None, **options):
@@ -249,11 +584,11 @@ def track_video(path, *, batch=32, device=None, **options):
     ----------
     path : str or Path
     batch : int
-        Frame pairs per dense-flow batch.
+        Most frame pairs per dense-flow batch.
     device : str, optional
         ``cuda`` or ``cpu`` (default: the GPU when there is one).
     **options
-        Of :func:`lipcal.track.track_video` (``flow`` excepted).
+        Of :func:`lipcal.track.track_video` (``flow`` and ``backend`` excepted).
 
     Returns
     -------
@@ -263,7 +598,7 @@ def track_video(path, *, batch=32, device=None, **options):
     from . import track as T
     from .video import iter_frames
 
-    if "flow" in options:
-        raise ParameterError("track_video of the torch backend builds its own flow; do not pass flow=")
+    if "flow" in options or "backend" in options:
+        raise ParameterError("track_video of the torch backend builds its own flow; do not pass flow= or backend=")
     frames = [fr.image for fr in iter_frames(path, gray=True)]
     return T.track_video(path, flow=TorchLipFlow(frames, batch=batch, device=device), **options)

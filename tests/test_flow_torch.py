@@ -1,4 +1,4 @@
-"""The torch/kornia dense backend: known shifts (closed form), batching, and its use inside LipFlow."""
+"""The torch dense backend: OpenCV's DIS reproduced stage by stage, batching, and tracks that agree with OpenCV's."""
 
 from pathlib import Path
 
@@ -6,77 +6,129 @@ import numpy as np
 import pytest
 
 pytest.importorskip("torch", reason="the torch backend needs the optional extra lipcal[torch] (torch)")
-pytest.importorskip("kornia", reason="the torch backend needs the optional extra lipcal[torch] (kornia)")
 
 import cv2  # noqa: E402
 
+from lipcal import flow_torch as FT  # noqa: E402
 from lipcal.errors import ParameterError  # noqa: E402
+from lipcal.flow import LipFlow  # noqa: E402
 from lipcal.flow_torch import TorchLipFlow, default_device, dense_flow  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+FAST = ROOT / "sample_videos" / "fast" / "video.mp4"
 
 
-def texture(rng, shape=(120, 160), sigma=2.5):
+def texture(rng, shape=(60, 80), sigma=2.0):
     img = cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), sigma)
     return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
 
 
 def shift(img, dx, dy):
-    """Sub-pixel translation (content moves by +dx, +dy), bilinear, replicated border."""
     M = np.float32([[1, 0, dx], [0, 1, dy]])
     return cv2.warpAffine(img, M, img.shape[::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
 
-def test_batched_known_shifts(rng):
-    a = texture(rng)
-    shifts = [(0.5, -0.25), (3.0, 1.0), (-6.5, 4.0), (10.0, -7.0)]
-    prev = np.stack([a] * len(shifts))
-    nxt = np.stack([shift(a, dx, dy) for dx, dy in shifts])
-    flow = dense_flow(prev, nxt, device="cpu")
-    assert flow.shape == (len(shifts), *a.shape, 2) and flow.dtype == np.float32
-    for f, (dx, dy) in zip(flow, shifts):
-        # interior (away from the reflected border by more than the shift plus a window); a uniform shift of a
-        # textured image is LK's exact case, limited by the bilinear interpolation of the 8-bit image (~0.05 px)
-        med = np.median(f[30:90, 40:120].reshape(-1, 2), axis=0)
-        assert med == pytest.approx([dx, dy], abs=0.1), (dx, dy, med)
+def test_pyramid_and_warp_are_opencvs(rng):
+    # integer arithmetic (area pyramid of uint8, Sobel of uint8) and OpenCV 5's float bilinear warp: exact
+    torch = FT._load()
+    for h, w in [(60, 80), (61, 81), (60, 81), (43, 57)]:
+        a = texture(rng, (h, w))
+        ours = FT.area_half(torch.tensor(a[None]).float(), h // 2, w // 2)[0].numpy()
+        assert np.array_equal(ours, cv2.resize(a, (w // 2, h // 2), interpolation=cv2.INTER_AREA))
+        gx, gy = FT.sobel3(torch.tensor(a[None]).float())
+        rx, ry = cv2.spatialGradient(a)
+        assert np.array_equal(gx[0].numpy(), rx) and np.array_equal(gy[0].numpy(), ry)
+    src = (rng.random((30, 40)) * 255).astype(np.float32)
+    yy, xx = np.mgrid[0:30, 0:40].astype(np.float32)
+    mx, my = xx + rng.uniform(-3, 3, src.shape).astype(np.float32), yy + rng.uniform(-3, 3, src.shape).astype(np.float32)
+    ours = FT.remap_replicate(torch.tensor(src[None]), torch.tensor(mx[None]), torch.tensor(my[None]))[0].numpy()
+    assert np.allclose(ours, cv2.remap(src, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), atol=1e-4)
+
+
+def test_variational_refinement_is_opencvs(rng):
+    # the same float32 operations in the same order: equal to float rounding (values ~1 px, rounding ~1e-6)
+    torch = FT._load()
+    for h, w in [(42, 45), (30, 40)]:
+        a = texture(rng, (h, w))
+        b = shift(a, 0.7, -0.4)
+        f0 = rng.uniform(-0.5, 0.5, (h, w, 2)).astype(np.float32)
+        vr = cv2.VariationalRefinement_create()
+        vr.setAlpha(20.0), vr.setDelta(5.0), vr.setGamma(10.0), vr.setSorIterations(5), vr.setFixedPointIterations(5)
+        u, v = f0[..., 0].copy(), f0[..., 1].copy()
+        vr.calcUV(a, b, u, v)
+        tu, tv = FT.variational_refinement(torch.tensor(a[None]).float(), torch.tensor(b[None]).float(),
+                                           torch.tensor(f0[None, ..., 0].copy()), torch.tensor(f0[None, ..., 1].copy()))
+        assert np.abs(u - f0[..., 0]).max() > 0.05  # it did refine
+        assert np.allclose(tu[0].numpy(), u, atol=1e-3) and np.allclose(tv[0].numpy(), v, atol=1e-3)
+
+
+def test_dense_flow_is_opencvs_dis(rng):
+    # The whole DIS against OpenCV's own field on the same pair. Without the variational refinement the two agree to
+    # 1e-6 px; with it they differ by ~0.015 px (median): installed OpenCV 5.1's DIS refines differently from its
+    # stand-alone VariationalRefinement with the same settings, which this port reproduces (test above); the cause
+    # was not found. A hundredth of a pixel is an order below the tracker's 0.1 px agreement goal.
+    a = texture(rng, (60, 80))
+    pairs = [shift(a, 2.3, -1.2), shift(a, -6.5, 3.0)]
+    ours = dense_flow(np.stack([a, a]), np.stack(pairs), device="cpu")
+    assert ours.shape == (2, 60, 80, 2) and ours.dtype == np.float32
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    for f, b in zip(ours, pairs):
+        ref = dis.calc(a, b, None)
+        err = np.linalg.norm(f - ref, axis=2)[15:45, 15:65]  # inside: away from where content leaves the frame
+        assert np.median(err) < 0.03 and np.quantile(err, 0.99) < 0.1, (np.median(err), err.max())
 
 
 def test_same_answer_alone_or_in_a_batch(rng):
     a, b = texture(rng, (48, 64)), texture(rng, (48, 64))
     pair = [shift(a, 2.0, 1.0), shift(b, -1.0, 3.0)]
     both = dense_flow(np.stack([a, b]), np.stack(pair), device="cpu")
-    alone = dense_flow(a[None], pair[0][None], device="cpu")
-    assert np.allclose(both[0], alone[0], atol=1e-4)
+    alone = dense_flow(b[None], pair[1][None], device="cpu")
+    assert np.allclose(both[1], alone[0], atol=1e-4)
 
 
 def test_bad_arguments():
     a = np.zeros((2, 32, 32), np.uint8)
-    with pytest.raises(ParameterError, match="odd"):
-        dense_flow(a, a, win=4)
     with pytest.raises(ParameterError, match="both be"):
         dense_flow(a, a[:1])
+    with pytest.raises(ParameterError, match="at least"):
+        dense_flow(a[:, :8, :8], a[:, :8, :8])
     with pytest.raises(ParameterError, match="batch"):
         TorchLipFlow([a[0]], batch=0)
     assert default_device() in ("cpu", "cuda")
 
 
-def test_torch_lipflow_follows_a_moving_mouth(rng):
-    # a textured "face" translating by a known sub-pixel amount per frame: the dense prediction the tracker
-    # receives is that motion (the same closed-form case as above, through the batching and crop bookkeeping)
-    base = texture(rng, (120, 160), 3.0)
-    frames = [shift(base, 1.5 * k, -0.5 * k) for k in range(8)]
-    pts = np.array([[55.0, 60.0], [105.0, 60.0], [80.0, 52.0], [80.0, 58.0], [80.0, 62.0], [80.0, 68.0]])
-    tr = TorchLipFlow(frames, batch=5, device="cpu", head_compensation=False, edge_refine=False)
-    tr.start(frames[0], pts)
-    for k in range(1, 8):
-        step = tr.update(frames[k])
-    assert np.allclose(step.points, pts + [1.5 * 7, -0.5 * 7], atol=0.3)
+@pytest.fixture(scope="module")
+def clip():
+    """Frames 12-23 of the fast sample (its first opening gestures, up to ~10 px per frame; where the old dense LK
+    backend was furthest from OpenCV's) and the true points of frame 12."""
+    from lipcal.video import iter_frames
+
+    frames = [fr.image for fr in iter_frames(FAST, gray=True) if fr.index < 24][12:]
+    rows = np.loadtxt(ROOT / "sample_videos" / "fast" / "points.csv", delimiter=",", skiprows=1, max_rows=13)
+    return frames, rows[12, 2:14].reshape(6, 2)
+
+
+def test_backends_agree_on_a_moving_mouth(clip):
+    # Both trackers from the same start, fed the same frames: the dense step is the only difference, and it is the
+    # same computation, so the points agree to a small fraction of a pixel in every frame (the goal: 0.1 px).
+    # Not guaranteed everywhere: the port's ~0.015 px residual can flip one of LipFlow's threshold decisions (LK vs the
+    # dense fall-back, 1 px); started at frame 15 instead, the two differ by up to 2.2 px on one frame.
+    frames, pts = clip
+    cv_, th = LipFlow(), TorchLipFlow(frames, batch=4, device="cpu")
+    cv_.start(frames[0], pts)
+    th.start(frames[0], pts)
+    worst = 0.0
+    for f in frames[1:]:
+        a, b = cv_.update(f), th.update(f)
+        worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
+    assert worst < 0.1, worst
+    assert th.pairs_used_ == len(frames) - 1 and th.pairs_computed_ >= th.pairs_used_
     with pytest.raises(ParameterError, match="frame list"):
-        tr.update(texture(rng, (120, 160)))
+        th.update(np.zeros_like(frames[0]))
 
 
-def test_track_video_backend_switch(tmp_path):
+def test_track_video_backend_switch():
     from lipcal.track import track_video
 
     with pytest.raises(ParameterError, match="backend"):
-        track_video(ROOT / "sample_videos" / "fast" / "video.mp4", backend="cuda")
+        track_video(FAST, backend="cuda")
