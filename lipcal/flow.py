@@ -31,8 +31,10 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   from it), so each frame the corners are re-located by matching the reference
   frame's intensity profiles along and across the corner line (normalised
   cross-correlation, a few px of search per frame);
-* **shape**: the inner points are snapped to the inner lip edges on the middle
-  column where that moves them by little (:func:`refine_inner_edges`), the four
+* **shape**: the inner points are snapped to the inner lip edges (or the seam of
+  closed lips) on the middle column where that moves them by little
+  (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
+  biases the opening outward by 0.1-0.5 px, see ``edge_refine``), the four
   middle points keep their rest place along the corner-to-corner line, and the
   vertical order (outer above inner, inner points never crossed) is enforced.
 
@@ -639,8 +641,12 @@ class LipFlow:
         where the lip contours meet, not a point of tissue: when the lips spread or
         part, the tissue the flow follows slides away from it.
     edge_refine : bool, optional
-        Snap the two inner points to the inner lip edges on the mouth's middle
-        column (default True); see :func:`refine_inner_edges`.
+        Snap the two inner points to the inner lip edges (or the seam of closed lips)
+        on the mouth's middle column (default True); see :func:`refine_inner_edges`.
+        The attribute ``edge_refine_open = False`` snaps only the seam: on the sample
+        videos the inner points are then 0.1-0.25 px RMS better (the open edges'
+        gradient centroids lie outside the true inner contour), but on the real
+        carphone clip fewer frames stay valid (62% instead of over 70%).
 
     Notes
     -----
@@ -664,6 +670,7 @@ class LipFlow:
         self.corner_min_ncc = 0.8
         self.edge_radius = 0.04
         self.edge_gate = 0.011
+        self.edge_refine_open = True
         self.dense_margin = 0.3
         self.dense_finest_scale = None
         self.dense_conf = 0.5
@@ -882,6 +889,11 @@ class LipFlow:
             # Taken only where it moves a point by little: the flow is right to a pixel or
             # so, and a bigger jump means the search found another edge (teeth, tongue).
             gate = max(1.5, self.edge_gate * self.mouth_width_)
+            # Open lips: the edges' gradient centroids sit outside the true inner contour
+            # on the sample videos (opening too large by 0.1-0.5 px a side), but on the
+            # real test video (carphone) the snapped points are what keeps frames valid:
+            # ``edge_refine_open = False`` snaps only the seam of closed lips.
+            ok = ok and (self.edge_refine_open or ui == li)
             if ok and abs(ui - new[3, 1]) <= gate:
                 new[3, 1] = ui
                 conf[3] = max(conf[3], 0.8)
