@@ -485,10 +485,18 @@ def dense_flow(prev, nxt, *, device=None):
         raise ParameterError(f"frames must be at least {MIN_DENSE_CROP} px on a side and the batch non-empty, "
                              f"got {a.shape}")
     dev = default_device() if device is None else device
-    with torch.no_grad():
-        ta = torch.as_tensor(a, device=dev).float()
-        tb = torch.as_tensor(b, device=dev).float()
-        return _dis(ta, tb).cpu().numpy().astype(np.float32)
+    # On the CPU the work is thousands of small operations: torch's intra-op threads only contend (measured on 2
+    # cores: 0.6 s per pair with 1 thread, 2.5 s with 2), so it runs on one thread and batches instead.
+    threads = torch.get_num_threads()
+    try:
+        if str(dev).startswith("cpu"):
+            torch.set_num_threads(1)
+        with torch.no_grad():
+            ta = torch.as_tensor(a, device=dev).float()
+            tb = torch.as_tensor(b, device=dev).float()
+            return _dis(ta, tb).cpu().numpy().astype(np.float32)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def dense_crop(helpers, shape, mouth_width, margin):

@@ -6,9 +6,10 @@ Usage::
 
 The corpus is the test suite's gesture-level synthetic corpus (tests/test_corpus.py: known speakers, three
 rates each, fitted by lipcal.fit.fit_from_gestures; reports off so that the fit dominates). The backends track
-the first ``--frames`` frames of each video (re-encoded at crf 18) with lipcal.track.track_video (OpenCV DIS)
-and lipcal.flow_torch.track_video (torch; GPU if torch sees one), and report frames/s and how far the
-points of the two backends are apart (px). All numbers come from this one run.
+the first ``--frames`` frames of each video (re-encoded at crf 18; ``--frames 0``: the whole videos) with
+lipcal.track.track_video: the default OpenCV DIS backend and lipcal.flow_torch.TorchLipFlow (DIS in torch; GPU if
+torch sees one), and report frames/s and how far the points of the two backends are apart (px, per point per frame,
+on frames both call confident). All numbers come from this one run.
 """
 
 from __future__ import annotations
@@ -66,35 +67,43 @@ def bench_corpus(n_speakers, tmp):
     print(f"scaling 2 workers / 1 worker: {out[2] / out[1]:.2f}x (cold), {warm[2] / warm[1]:.2f}x (running cluster)")
 
 
-def bench_backends(videos, frames, tmp):
-    from lipcal.flow_torch import default_device
-    from lipcal.flow_torch import track_video as track_torch
-    from lipcal.track import track_video
+def bench_backends(videos, frames, tmp, batch=32):
+    """Both tracking backends on the same clips: frames/s and how far apart the tracks are (px)."""
+    from lipcal.flow_torch import TorchLipFlow, default_device
+    from lipcal.track import MIN_CONF, track_video
+    from lipcal.video import iter_frames
 
     print(f"torch device: {default_device()}")
     for v in videos:
-        clip = tmp / (Path(v).parent.name + ".mp4")
-        subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-i", str(v), "-frames:v", str(frames), "-an",
-                        "-c:v", "libx264", "-crf", "18", str(clip)], check=True)
+        if frames > 0:
+            clip = tmp / (Path(v).parent.name + ".mp4")
+            subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-i", str(v), "-frames:v", str(frames), "-an",
+                            "-c:v", "libx264", "-crf", "18", str(clip)], check=True)
+        else:
+            clip = Path(v)
         t0 = time.perf_counter()
         a = track_video(clip)
         ta = time.perf_counter() - t0
         t0 = time.perf_counter()
-        b = track_torch(clip)
+        flow = TorchLipFlow([fr.image for fr in iter_frames(clip, gray=True)], batch=batch)
+        b = track_video(clip, flow=flow)
         tb = time.perf_counter() - t0
-        d = np.linalg.norm(a.points - b.points, axis=2)
         n = a.points.shape[0]
+        ok = (a.conf >= MIN_CONF) & (b.conf >= MIN_CONF)       # confident in both
+        d = np.linalg.norm(a.points - b.points, axis=2)[ok]
         disp = max(np.abs(a.upper_lip_px - b.upper_lip_px).max(), np.abs(a.lower_lip_px - b.lower_lip_px).max())
-        print(f"{Path(v).parent.name}: {n} frames; OpenCV {n / ta:.1f} frames/s, torch {n / tb:.1f} frames/s "
-              f"(ratio {ta / tb:.2f}); points apart: median {np.median(d):.3f} px, 95% {np.quantile(d, 0.95):.3f} px, "
-              f"max {d.max():.2f} px; share within 0.1 px {np.mean(d <= 0.1):.2f}; lip displacements apart max "
-              f"{disp:.2f} px", flush=True)
+        print(f"{Path(v).parent.name}: {n} frames; OpenCV {n / ta:.1f} frames/s, torch {n / tb:.2f} frames/s "
+              f"(torch/OpenCV speed {ta / tb:.3f}; {flow.pairs_computed_} pairs computed for {flow.pairs_used_} "
+              f"used); points apart on the {ok.mean():.0%} confident point-frames: max {d.max():.3f} px, "
+              f"p99 {np.quantile(d, 0.99):.3f} px, median {np.median(d):.4f} px, share within 0.1 px "
+              f"{np.mean(d <= 0.1):.3f}; lip displacements apart max {disp:.3f} px", flush=True)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speakers", type=int, default=6)
-    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--frames", type=int, default=60, help="frames per backend clip (0: whole videos)")
+    ap.add_argument("--batch", type=int, default=32, help="most frame pairs per torch batch")
     ap.add_argument("--video", action="append", help="video(s) for the backends (default: the sample videos)")
     ap.add_argument("--skip-corpus", action="store_true")
     ap.add_argument("--skip-backends", action="store_true")
@@ -105,7 +114,7 @@ def main(argv=None):
         if not args.skip_corpus:
             bench_corpus(args.speakers, tmp)
         if not args.skip_backends:
-            bench_backends(videos, args.frames, tmp)
+            bench_backends(videos, args.frames, tmp, batch=args.batch)
     return 0
 
 
