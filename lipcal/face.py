@@ -69,10 +69,12 @@ __all__ = [
     "check_exposure",
     "detect_faces",
     "exposure_ok",
+    "match_level",
     "find_lips",
     "lip_points_from_mask",
     "load_points",
     "measure_exposure",
+    "mouth_exposure",
     "mouth_roi",
     "save_points",
     "validate_points",
@@ -390,11 +392,14 @@ class Exposure:
         Fraction of the region's pixels at or above :data:`CLIP_LEVEL`.
     roi : tuple of int
         ``(x0, y0, x1, y1)`` of the region.
+    level : float
+        The region's median grey level.
     """
 
     grey_span: float
     clipped: float
     roi: tuple
+    level: float = float("nan")
 
 
 def measure_exposure(image, roi):
@@ -435,9 +440,9 @@ def measure_exposure(image, roi):
         raise ParameterError(f"measure_exposure: the region {roi} holds no pixels of the {img.shape[1]}x"
                              f"{img.shape[0]} image")
     gray = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
-    lo, hi = np.percentile(gray, [2, 98])
+    lo, mid, hi = np.percentile(gray, [2, 50, 98])
     return Exposure(grey_span=float(hi - lo), clipped=float(np.mean(gray >= CLIP_LEVEL)),
-                    roi=(x0, y0, x1, y1))
+                    roi=(x0, y0, x1, y1), level=float(mid))
 
 
 def check_exposure(exposure, *, grey_span=True):
@@ -484,26 +489,86 @@ def check_exposure(exposure, *, grey_span=True):
     return exposure
 
 
-def exposure_ok(image, points, *, grey_span=True):
-    """Whether the region around six lip points is exposed well enough to trust them.
+def mouth_exposure(image, points):
+    """:func:`measure_exposure` of the region around six lip points (:func:`mouth_roi`).
 
-    The per-frame form of :func:`check_exposure` (a region outside the picture is not
-    judged: True), for a tracker to flag frames where the light changed.
+    Returns None where that region lies outside the picture (nothing to judge).
+    """
+    img = np.asarray(image)
+    x0, y0, x1, y1 = mouth_roi(points, img.shape)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return measure_exposure(img, (x0, y0, x1, y1))
+
+
+def exposure_ok(exposure, *, grey_span=True):
+    """Whether a region is exposed well enough to trust lip points in it (None: True).
+
+    The per-frame form of :func:`check_exposure`, for a tracker to flag frames where the
+    light changed.
 
     Examples
     --------
     >>> import numpy as np
     >>> pts = [[40, 30], [60, 30], [50, 26], [50, 29], [50, 31], [50, 34]]
     >>> img = np.random.default_rng(0).integers(0, 200, (60, 100)).astype(np.uint8)
-    >>> exposure_ok(img, pts), exposure_ok(img // 20, pts), exposure_ok(img // 20, pts, grey_span=False)
+    >>> dim = mouth_exposure(img // 20, pts)
+    >>> exposure_ok(mouth_exposure(img, pts)), exposure_ok(dim), exposure_ok(dim, grey_span=False)
     (True, False, True)
     """
-    img = np.asarray(image)
-    x0, y0, x1, y1 = mouth_roi(points, img.shape)
-    if x1 <= x0 or y1 <= y0:
+    if exposure is None:
         return True
-    e = measure_exposure(img, (x0, y0, x1, y1))
-    return e.clipped <= MAX_CLIPPED and (not grey_span or e.grey_span >= MIN_GREY_SPAN)
+    return exposure.clipped <= MAX_CLIPPED and (not grey_span or exposure.grey_span >= MIN_GREY_SPAN)
+
+
+LEVEL_TOLERANCE = 0.1
+"""Relative change of the mouth region's median grey level beyond which :func:`match_level` rescales.
+
+With constant light the median moves by up to 5% on the synthetic videos (the dark mouth
+opening grows and shrinks: measured 0.949-1.011 of frame 0's level); a larger change is
+the light (auto-exposure, a lamp; carphone's level wanders by up to 13% on its confident
+frames). Smaller changes are left alone: rescaling would only add rounding to a clean video.
+"""
+
+
+def match_level(image, exposure, reference, *, tolerance=LEVEL_TOLERANCE):
+    """Rescale a gray frame's grey levels so its mouth region's median matches a reference's.
+
+    Optical flow assumes that a point keeps its brightness; a change of the light breaks
+    that for every point at once, and the flow of the frames where it happens jumps. A gain
+    (the light's own effect on a linear sensor, to within gamma) undoes it.
+
+    Parameters
+    ----------
+    image : ndarray (h, w) uint8
+    exposure, reference : Exposure or None
+        The frame's and the reference frame's (:func:`mouth_exposure`).
+    tolerance : float, optional
+        Relative level change below which the frame is returned as it is.
+
+    Returns
+    -------
+    ndarray
+        ``image`` itself, or a rescaled uint8 copy (saturating).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = Exposure(100.0, 0.0, (0, 0, 4, 4), level=120.0)
+    >>> img = np.full((4, 4), 60, np.uint8)
+    >>> int(match_level(img, Exposure(0.0, 0.0, (0, 0, 4, 4), level=60.0), ref)[0, 0])
+    120
+    >>> match_level(img, Exposure(0.0, 0.0, (0, 0, 4, 4), level=115.0), ref) is img
+    True
+    """
+    import cv2
+
+    if exposure is None or reference is None or not exposure.level > 0 or not reference.level > 0:
+        return image
+    gain = reference.level / exposure.level
+    if abs(gain - 1.0) <= tolerance:
+        return image
+    return cv2.convertScaleAbs(np.asarray(image), alpha=float(gain))
 
 
 MIN_HUE_CONTRAST = 0.01

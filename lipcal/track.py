@@ -48,8 +48,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ExposureError, LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
-from .face import (POINT_NAMES, check_exposure, exposure_ok, find_lips, load_points, measure_exposure, mouth_roi,
-                   validate_points)
+from .face import (POINT_NAMES, check_exposure, exposure_ok, find_lips, load_points, match_level, measure_exposure,
+                   mouth_exposure, mouth_roi, validate_points)
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
@@ -322,6 +322,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         _require()
         flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
     tracker = flow if flow is not None else LipFlow()
+    # Frames whose light changed are rescaled to the reference's level for the default tracker
+    # (lipcal.face.match_level); a given flow (or the torch one, which knows its frames) gets them as read.
+    level_match = flow is None
 
     n_est = info.n_frames + 16
     ts, idxs = [], []
@@ -367,10 +370,12 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             tracker.start(fr.image, start_points)
             started = True
             ref_contrast = _lip_contrast(fr, start_points)
-            span_ok = exposure_ok(fr.image, start_points)  # False: dark from the start (given points)
+            ref_exposure = mouth_exposure(fr.image, start_points)
+            span_ok = exposure_ok(ref_exposure)  # False: dark from the start (given points)
             raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
         else:
-            step = tracker.update(fr.image)
+            exposure = mouth_exposure(fr.image, raw[k - 1])
+            step = tracker.update(match_level(fr.image, exposure, ref_exposure) if level_match else fr.image)
             H = _compose(base_head, step.head)
             c = step.conf.copy()
             if not _plausible(step.points, rest_width):
@@ -380,8 +385,6 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 # them. A hand or a microphone in front of the mouth fails this check.
                 ratio = _lip_contrast(fr, step.points) / ref_contrast
                 c = c * float(np.clip(ratio / 0.5, 0.0, 1.0))
-            if not exposure_ok(fr.image, step.points, grey_span=span_ok):
-                c[:] = np.minimum(c, 0.05)  # the light changed: too dark or blown out to trust
             low_run = low_run + 1 if float(np.median(c)) < MIN_CONF else 0
             if low_run >= lost_frames:
                 lost = True
@@ -389,6 +392,10 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 # Lost: the flow may have followed whatever covered the mouth, so nothing it
                 # says is trusted (flagged) until the lips are found again.
                 c = np.minimum(c, 0.5 * MIN_CONF)
+            if not exposure_ok(exposure, grey_span=span_ok):
+                # The light changed: too dark or blown out to trust (flagged), but not lost: the
+                # flow goes on, and re-registers to its reference lips when the light returns.
+                c = np.minimum(c, 0.05)
             raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
             if redetect and lost and wait <= 0:
                 try:
@@ -401,6 +408,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 if det is not None:
                     base_head = H
                     tracker.start(fr.image, det.points)
+                    ref_exposure = mouth_exposure(fr.image, det.points)
                     raw[k] = det.points
                     conf[k] = np.full(6, 0.5 * det.score + 0.25)
                     low_run, lost = 0, False
