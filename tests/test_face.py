@@ -2,12 +2,13 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
 from lipcal.errors import ExposureError, NoFaceFoundError, ParameterError
-from lipcal.face import (MAX_CLIPPED, MIN_GREY_SPAN, POINT_NAMES, Exposure, check_exposure, exposure_ok, find_lips,
-                         load_points, measure_exposure, save_points)
+from lipcal.face import (LEVEL_TOLERANCE, MAX_CLIPPED, MIN_GREY_SPAN, POINT_NAMES, Exposure, check_exposure,
+                         exposure_ok, find_lips, load_points, match_level, measure_exposure, mouth_exposure, save_points)
 from synthface import SynthFace
 
 
@@ -133,7 +134,26 @@ def test_blown_out_face_is_refused_and_given_points_are_judged_too():
         find_lips(_gain(img, 3.0))
     assert err.value.value > MAX_CLIPPED
     pts = face.truth(0.0, 0.0, 0.0)
-    assert exposure_ok(img, pts)
-    assert not exposure_ok(_gain(img, 3.0), pts)
-    assert exposure_ok(_gain(img, 0.1), pts, grey_span=False) and not exposure_ok(_gain(img, 0.1), pts)
-    assert exposure_ok(img, pts + 1000.0)       # lips outside the picture: nothing to judge
+    assert exposure_ok(mouth_exposure(img, pts))
+    assert not exposure_ok(mouth_exposure(_gain(img, 3.0), pts))
+    dark = mouth_exposure(_gain(img, 0.1), pts)
+    assert exposure_ok(dark, grey_span=False) and not exposure_ok(dark)
+    assert mouth_exposure(img, pts + 1000.0) is None and exposure_ok(None)  # lips outside: nothing to judge
+
+
+def test_match_level_undoes_a_change_of_light():
+    # Halving the light halves every grey level (to within rounding); the mouth region's median
+    # then differs by 50% > LEVEL_TOLERANCE, and the gain (median ratio, ~2) brings each pixel
+    # back: within 1 level from the halved pixel's rounding (0.5, doubled), plus the gain's own
+    # error, the dim median's rounding over the median (0.5 / ~79, times a pixel's up-to-220
+    # levels: 1.4), plus the output's rounding (0.5): 3 levels.
+    face = SynthFace(size=(320, 240), seed=1)
+    gray = cv2.cvtColor(face.frame(0.0, 0.0, 0.0), cv2.COLOR_BGR2GRAY)
+    pts = face.truth(0.0, 0.0, 0.0)
+    ref = mouth_exposure(gray, pts)
+    dim = _gain(gray, 0.5)
+    back = match_level(dim, mouth_exposure(dim, pts), ref)
+    assert np.abs(back.astype(int) - gray.astype(int)).max() <= 3
+    # A change within the tolerance (the mouth opening moves the median by up to 5%) is left alone.
+    same = _gain(gray, 1.0 - 0.5 * LEVEL_TOLERANCE)
+    assert match_level(same, mouth_exposure(same, pts), ref) is same

@@ -99,6 +99,37 @@ def test_extreme_lighting_refused_or_accurate(track, base_tracks, case, word):
 
 
 @pytest.fixture(scope="session")
+def light_changes(corpus, tmp_path_factory):
+    """The clean face with its light changed for 0.4 s (1.0-1.4 s): {name: path}."""
+    out = tmp_path_factory.mktemp("light")
+    vf = "lutrgb=r='val*{g}':g='val*{g}':b='val*{g}':enable='between(t,1.0,1.4)',format=yuv420p"
+    return {name: make_badinput._filtered(corpus["base"], out, f"{name}.mp4", vf.format(g=g))
+            for name, g in (("dark_stretch", 0.08), ("dim_stretch", 0.5))}
+
+
+@pytest.mark.parametrize("name", ["dark_stretch", "dim_stretch"])
+def test_light_changing_mid_video(light_changes, base_tracks, tmp_path, name):
+    # x0.08 for 0.4 s (the mouth's region spans ~11 grey levels, under MIN_GREY_SPAN): those
+    # frames are flagged, not the whole video refused. x0.5 (span ~65 levels) is only a
+    # gain, which lipcal.face.match_level undoes for the flow: tracked as the clean video.
+    # Either way every confident frame is within the 3 px bound.
+    from .conftest import lipcal
+    from lipcal.track import Tracks
+
+    out = tmp_path / "tracks.csv"
+    run = lipcal("track", light_changes[name], "-o", out)
+    assert_clean_success(run)
+    tr = Tracks.from_csv(out)
+    changed = (tr.t >= 1.0 - 1e-6) & (tr.t <= 1.4 + 1e-6)
+    if name == "dark_stretch":
+        assert not tr.valid[changed].any()
+    else:
+        assert tr.valid[changed].all()
+    assert tr.valid[~changed].mean() >= 0.95
+    assert _disp_error(tr, base_tracks, tr.valid) < TOL_PX
+
+
+@pytest.fixture(scope="session")
 def clean_init(base_tracks, tmp_path_factory):
     """The clean video's frame-0 points as an --init file (the lights do not move the lips)."""
     from lipcal.face import save_points
