@@ -440,9 +440,20 @@ def measure_exposure(image, roi):
         raise ParameterError(f"measure_exposure: the region {roi} holds no pixels of the {img.shape[1]}x"
                              f"{img.shape[0]} image")
     gray = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2GRAY) if patch.ndim == 3 else patch
-    lo, mid, hi = np.percentile(gray, [2, 50, 98])
-    return Exposure(grey_span=float(hi - lo), clipped=float(np.mean(gray >= CLIP_LEVEL)),
-                    roi=(x0, y0, x1, y1), level=float(mid))
+    # Percentiles from the histogram (as np.percentile's linear interpolation between order
+    # statistics, but without a sort: this runs on every tracked frame).
+    cum = np.cumsum(np.bincount(np.asarray(gray, np.uint8).ravel(), minlength=256))
+    n = int(cum[-1])
+
+    def percentile(q):
+        pos = q / 100.0 * (n - 1)
+        i = int(np.floor(pos))
+        a, b = np.searchsorted(cum, [i, min(i + 1, n - 1)], side="right")
+        return float(a + (pos - i) * (b - a))
+
+    lo, mid, hi = percentile(2), percentile(50), percentile(98)
+    return Exposure(grey_span=hi - lo, clipped=float(n - cum[CLIP_LEVEL - 1]) / n,
+                    roi=(x0, y0, x1, y1), level=mid)
 
 
 def check_exposure(exposure, *, grey_span=True):
