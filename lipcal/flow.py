@@ -564,13 +564,11 @@ def _line_profile(gray, c, u, s, *, half=1.0, nperp=3):
     """Mean intensity at ``c + s * u`` (bilinear), averaged over ``nperp`` parallel lines ``half`` px either side."""
     import cv2
 
-    n = np.array([-u[1], u[0]])
-    offs = np.linspace(-half, half, nperp)
-    xs = c[0] + s[:, None] * u[0] + offs[None, :] * n[0]
-    ys = c[1] + s[:, None] * u[1] + offs[None, :] * n[1]
-    v = cv2.remap(gray, xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE)
-    return v.astype(np.float64).mean(axis=1)
+    offs = np.arange(nperp) * (2.0 * half / max(nperp - 1, 1)) - half
+    xs = (c[0] + s[:, None] * u[0] - offs[None, :] * u[1]).astype(np.float32)
+    ys = (c[1] + s[:, None] * u[1] + offs[None, :] * u[0]).astype(np.float32)
+    v = cv2.remap(gray, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return v.mean(axis=1, dtype=np.float64)
 
 
 def _profile_shift(profile, template, step, min_ncc):
@@ -578,14 +576,17 @@ def _profile_shift(profile, template, step, min_ncc):
 
     ``profile`` has ``m`` extra samples of ``step`` px on each side; the shift is in
     ``(-m, m) * step``, refined to sub-sample by a parabola. Returns ``(shift, ok)``:
-    not ok where the best correlation is below ``min_ncc`` or the best shift is at the
-    end of the range (the match may lie beyond it).
+    not ok where the template is flat (under 1 grey level sd), the best correlation is
+    below ``min_ncc``, or the best shift is at the end of the range (the match may lie beyond it).
     """
-    L = template.size
-    m = (profile.size - L) // 2
-    a = (template - template.mean()) / (template.std() * L + 1e-9)
-    win = np.lib.stride_tricks.sliding_window_view(profile, L)
-    sc = ((win - win.mean(axis=1, keepdims=True)) @ a) / (win.std(axis=1) + 1e-9)
+    import cv2
+
+    m = (profile.size - template.size) // 2
+    if template.std() < 1.0:   # a flat reference (no corner to see): nothing to match
+        return 0.0, False
+    # Zero-mean normalised cross-correlation of the template at every shift (OpenCV, one row).
+    sc = cv2.matchTemplate(profile.astype(np.float32)[None, :], template.astype(np.float32)[None, :],
+                           cv2.TM_CCOEFF_NORMED).ravel().astype(np.float64)
     j = int(np.argmax(sc))
     if sc[j] < min_ncc or j == 0 or j == sc.size - 1:
         return 0.0, False
