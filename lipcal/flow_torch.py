@@ -70,6 +70,7 @@ def default_device():
 
 # OpenCV's DIS PRESET_MEDIUM: patch size, patch stride, I1 border, EPS and INF of dis_flow.cpp
 PSZ, PSTR, BSZ, EPS, INF = 8, 3, 16, 0.001, 1e10
+DIS_VR_EPSILON = 0.01  # OpenCV 5's DIS refines with epsilon 0.01 (getVariationalRefinementEpsilon), not VR's 0.001
 torch = F = None  # bound by _load() on first use (torch stays optional)
 
 
@@ -150,12 +151,13 @@ def _ssd_setup(I1e, i, j, ux, uy, h, w):
 def _patch_diff(I1e, b, P0, i, j, ux, uy, h, w):
     """diff (n, 8, 8) between I1 (bilinear at the shifted patch) and the I0 patch P0 (n, 8, 8)."""
     fi, fj, w00, w01, w10, w11 = _ssd_setup(I1e, i, j, ux, uy, h, w)
+    we = I1e.shape[2]
     r9 = torch.arange(PSZ + 1, device=fi.device)
-    r = fi[:, None] + r9[None]
-    c = fj[:, None] + r9[None]
-    win = I1e[b[:, None, None], r[:, :, None], c[:, None, :]]  # (n, 9, 9)
+    off = r9[:, None] * we + r9[None, :]                                   # (9, 9) offsets in a row-major image
+    base = (b * I1e.shape[1] + fi) * we + fj
+    win = I1e.reshape(-1)[base[:, None, None] + off]                       # (n, 9, 9)
     A, Bm, C, D = win[:, :-1, :-1], win[:, :-1, 1:], win[:, 1:, :-1], win[:, 1:, 1:]
-    e = lambda x: x[:, None, None]
+    e = lambda x: x[:, None, None]  # noqa: E731
     return e(w00) * A + e(w01) * Bm + e(w10) * C + e(w11) * D - P0
 
 
@@ -216,14 +218,18 @@ def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
             pi = (ci * PSTR).float()
             pj = (cj * PSTR).float()
             p0 = P0[bi, ci, cj]
-            sx, sy = Sx[bi, ci, cj], Sy[bi, ci, cj]
-            best, _ = _ssd(_patch_diff(I1e, bi, p0, pi, pj, sx, sy, h, w))
-            for mask, ni, nj in ((hh, ci, hj), (hv, vi, cj)):
-                cx, cy = Sx[bi, ni, nj], Sy[bi, ni, nj]
-                cs, _ = _ssd(_patch_diff(I1e, bi, p0, pi, pj, cx, cy, h, w))
-                take = mask & (cs < best)
-                best = torch.where(take, cs, best)
-                sx, sy = torch.where(take, cx, sx), torch.where(take, cy, sy)
+            # the three candidates (own, horizontal and vertical neighbour's) in one evaluation, then chosen in order
+            cand_x = torch.cat([Sx[bi, ci, cj], Sx[bi, ci, hj], Sx[bi, vi, cj]])
+            cand_y = torch.cat([Sy[bi, ci, cj], Sy[bi, ci, hj], Sy[bi, vi, cj]])
+            rep = lambda x: torch.cat([x, x, x])  # noqa: E731
+            cs, _ = _ssd(_patch_diff(I1e, rep(bi), rep(p0), rep(pi), rep(pj), cand_x, cand_y, h, w))
+            m = bi.shape[0]
+            sx, sy, best = cand_x[:m], cand_y[:m], cs[:m]
+            for k, mask in ((1, hh), (2, hv)):
+                take = mask & (cs[k * m:(k + 1) * m] < best)
+                best = torch.where(take, cs[k * m:(k + 1) * m], best)
+                sx = torch.where(take, cand_x[k * m:(k + 1) * m], sx)
+                sy = torch.where(take, cand_y[k * m:(k + 1) * m], sy)
             ux, uy = sx.clone(), sy.clone()
             h11, h12, h22 = iH11[bi, ci, cj], iH12[bi, ci, cj], iH22[bi, ci, cj]
             gx, gy = gxs[bi, ci, cj], gys[bi, ci, cj]
@@ -325,11 +331,12 @@ def _dy(a):
     return p[:, 2:, :] - p[:, :-2, :]
 
 
-def variational_refinement(I0, I1, Wu, Wv, *, alpha=20.0, delta=5.0, gamma=10.0, fp_iter=5, sor_iter=5, omega=1.6):
+def variational_refinement(I0, I1, Wu, Wv, *, alpha=20.0, delta=5.0, gamma=10.0, epsilon=0.001, fp_iter=5,
+                           sor_iter=5, omega=1.6):
     """OpenCV's VariationalRefinement.calcUV on (B, h, w) images and flow (red-black SOR)."""
     B, h, w = I0.shape
     dev = I0.device
-    zeta2, eps2 = np.float32(0.1) ** 2, np.float32(0.001) ** 2
+    zeta2, eps2 = np.float32(0.1) ** 2, np.float32(epsilon) ** 2
     zeta2, eps2 = float(zeta2), float(eps2)
     ii = torch.arange(h, device=dev, dtype=torch.float32)[:, None]
     jj = torch.arange(w, device=dev, dtype=torch.float32)[None, :]
@@ -440,7 +447,7 @@ def _dis(prev, nxt, *, finest=1):
         gx, gy = sobel3(I0)
         Sx, Sy = inverse_search(I0, I1, gx, gy, Ux, Uy)
         Ux, Uy = densify(Sx, Sy, I0, I1)
-        Ux, Uy = variational_refinement(I0, I1, Ux, Uy)
+        Ux, Uy = variational_refinement(I0, I1, Ux, Uy, epsilon=DIS_VR_EPSILON)
         if i > finest:
             size = I0s[i - 1].shape[1:]
             Ux = F.interpolate(Ux[:, None], size=size, mode="bilinear", align_corners=False)[:, 0] * 2
@@ -450,13 +457,15 @@ def _dis(prev, nxt, *, finest=1):
     return U.permute(0, 2, 3, 1)
 
 
-def dense_flow(prev, nxt, *, device=None):
+def dense_flow(prev, nxt, *, finest_scale=1, device=None):
     """Dense optical flow from ``prev`` to ``nxt`` for a batch of frame pairs: OpenCV's DIS (PRESET_MEDIUM) in torch.
 
     Parameters
     ----------
     prev, nxt : ndarray, shape (B, H, W) uint8
         Gray frames; pair ``i`` is ``(prev[i], nxt[i])``. At least 16 px on a side.
+    finest_scale : int
+        DIS's finest pyramid scale (PRESET_MEDIUM: 1, i.e. half resolution; ``LipFlow.dense_finest_scale``).
     device : str, optional
         Default :func:`default_device`.
 
@@ -484,6 +493,8 @@ def dense_flow(prev, nxt, *, device=None):
     if min(a.shape[1:]) < MIN_DENSE_CROP or a.shape[0] == 0:
         raise ParameterError(f"frames must be at least {MIN_DENSE_CROP} px on a side and the batch non-empty, "
                              f"got {a.shape}")
+    if not isinstance(finest_scale, (int, np.integer)) or finest_scale < 0:
+        raise ParameterError(f"finest_scale must be a non-negative integer, got {finest_scale!r}")
     dev = default_device() if device is None else device
     # On the CPU the work is thousands of small operations: torch's intra-op threads only contend (measured on 2
     # cores: 0.6 s per pair with 1 thread, 2.5 s with 2), so it runs on one thread and batches instead.
@@ -494,7 +505,7 @@ def dense_flow(prev, nxt, *, device=None):
         with torch.no_grad():
             ta = torch.as_tensor(a, device=dev).float()
             tb = torch.as_tensor(b, device=dev).float()
-            return _dis(ta, tb).cpu().numpy().astype(np.float32)
+            return _dis(ta, tb, finest=int(finest_scale)).cpu().numpy().astype(np.float32)
     finally:
         torch.set_num_threads(threads)
 
@@ -573,7 +584,8 @@ class TorchLipFlow(LipFlow):
             j = min(len(self.frames) - 1, i + self.run_)
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
             nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
-            out = dense_flow(prev, nxt, device=self.device)
+            fs = 1 if self.dense_finest_scale is None else int(self.dense_finest_scale)
+            out = dense_flow(prev, nxt, finest_scale=fs, device=self.device)
             self.pairs_computed_ += j - i
             self.flows_ = {(i + n, crop): out[n] for n in range(1, j - i)}
             fl = out[0]

@@ -63,19 +63,29 @@ def test_variational_refinement_is_opencvs(rng):
 
 
 def test_dense_flow_is_opencvs_dis(rng):
-    # The whole DIS against OpenCV's own field on the same pair. Without the variational refinement the two agree to
-    # 1e-6 px; with it they differ by ~0.015 px (median): installed OpenCV 5.1's DIS refines differently from its
-    # stand-alone VariationalRefinement with the same settings, which this port reproduces (test above); the cause
-    # was not found. A hundredth of a pixel is an order below the tracker's 0.1 px agreement goal.
+    # The whole DIS against OpenCV's own field on the same pair: the same float32 operations in the same order, so
+    # equal to float rounding (1e-5 px here; ~1e-6 relative rounding of flows of a few px, amplified at most by a
+    # patch's stopping test, which stays far below the tracker's 0.1 px goal).
     a = texture(rng, (60, 80))
     pairs = [shift(a, 2.3, -1.2), shift(a, -6.5, 3.0)]
     ours = dense_flow(np.stack([a, a]), np.stack(pairs), device="cpu")
     assert ours.shape == (2, 60, 80, 2) and ours.dtype == np.float32
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     for f, b in zip(ours, pairs):
-        ref = dis.calc(a, b, None)
-        err = np.linalg.norm(f - ref, axis=2)[15:45, 15:65]  # inside: away from where content leaves the frame
-        assert np.median(err) < 0.03 and np.quantile(err, 0.99) < 0.1, (np.median(err), err.max())
+        err = np.linalg.norm(f - dis.calc(a, b, None), axis=2)
+        assert err.max() < 1e-3, err.max()
+
+
+def test_dense_flow_is_opencvs_dis_over_scales():
+    # a crop of the fast sample's mouth in motion (up to ~10 px): 3 pyramid scales, so also the upscaling between them
+    from lipcal.video import iter_frames
+
+    fr = [np.ascontiguousarray(f.image[230:401, 230:411]) for f in iter_frames(FAST, gray=True) if f.index in (30, 31)]
+    ours = dense_flow(fr[0][None], fr[1][None], device="cpu")[0]
+    ref = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(fr[0], fr[1], None)
+    assert np.linalg.norm(ref, axis=2).max() > 5.0
+    err = np.linalg.norm(ours - ref, axis=2)
+    assert np.quantile(err, 0.99) < 1e-3 and err.max() < 0.01, (np.quantile(err, 0.99), err.max())
 
 
 def test_same_answer_alone_or_in_a_batch(rng):
@@ -111,8 +121,6 @@ def clip():
 def test_backends_agree_on_a_moving_mouth(clip):
     # Both trackers from the same start, fed the same frames: the dense step is the only difference, and it is the
     # same computation, so the points agree to a small fraction of a pixel in every frame (the goal: 0.1 px).
-    # Not guaranteed everywhere: the port's ~0.015 px residual can flip one of LipFlow's threshold decisions (LK vs the
-    # dense fall-back, 1 px); started at frame 15 instead, the two differ by up to 2.2 px on one frame.
     frames, pts = clip
     cv_, th = LipFlow(), TorchLipFlow(frames, batch=4, device="cpu")
     cv_.start(frames[0], pts)
