@@ -386,10 +386,10 @@ def rts_smooth(z, *, dt=1.0, meas_sd=0.15, accel_sd=None, weights=None):
     """
     z = np.asarray(z, np.float64)
     one = z.ndim == 1
+    if z.ndim == 0 or z.shape[0] == 0 or z.size == 0:
+        return z.copy()
     Z = z.reshape(len(z), -1)
     n, k = Z.shape
-    if n == 0:
-        return z.copy()
     if not (np.isfinite(meas_sd) and meas_sd > 0):
         raise ParameterError(f"meas_sd must be positive, got {meas_sd!r}")
     q = (20.0 * meas_sd / dt ** 1.5) if accel_sd is None else float(accel_sd)
@@ -399,36 +399,48 @@ def rts_smooth(z, *, dt=1.0, meas_sd=0.15, accel_sd=None, weights=None):
     F = np.array([[1.0, dt], [0.0, 1.0]])
     Q = q * q * np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
     out = np.full_like(Z, np.nan)
-    for j in range(k):
-        w = W[:, j]
-        if not (w > 1e-6).any():
-            continue
-        zj = np.where(w > 1e-6, Z[:, j], 0.0)
-        first = int(np.argmax(w > 1e-6))
-        x = np.array([zj[first], 0.0])
-        P = np.diag([meas_sd ** 2 / max(w[first], 1e-6), (10 * meas_sd / dt) ** 2 + 1e6])
-        xs_f = np.zeros((n, 2))
-        Ps_f = np.zeros((n, 2, 2))
-        xs_p = np.zeros((n, 2))
-        Ps_p = np.zeros((n, 2, 2))
-        for i in range(n):
-            if i > 0:
-                x = F @ x
-                P = F @ P @ F.T + Q
-            xs_p[i], Ps_p[i] = x, P
-            if w[i] > 1e-6:
-                r = meas_sd ** 2 / w[i]
-                s = P[0, 0] + r
-                K = P[:, 0] / s
-                x = x + K * (zj[i] - x[0])
-                P = P - np.outer(K, P[0, :])
-            xs_f[i], Ps_f[i] = x, P
-        xs = xs_f.copy()
-        for i in range(n - 2, -1, -1):
-            C = Ps_f[i] @ F.T @ np.linalg.inv(Ps_p[i + 1])
-            xs[i] = xs_f[i] + C @ (xs[i + 1] - xs_p[i + 1])
-        out[:, j] = xs[:, 0]
+    has = W > 1e-6
+    cols = np.nonzero(has.any(axis=0))[0]
+    if cols.size:
+        out[:, cols] = _rts_columns(Z[:, cols], W[:, cols], has[:, cols], F, Q, meas_sd, dt)
     return out.reshape(z.shape) if not one else out[:, 0]
+
+
+def _rts_columns(Z, W, has, F, Q, meas_sd, dt):
+    """:func:`rts_smooth` of columns that each have a measurement, all columns at once.
+
+    State (c, 2) and covariance (c, 2, 2); each column starts from its first
+    measurement (and is predicted, unmeasured, from the first row on).
+    """
+    n, c = Z.shape
+    Zc = np.where(has, Z, 0.0)
+    first = np.argmax(has, axis=0)
+    ar = np.arange(c)
+    x = np.stack([Zc[first, ar], np.zeros(c)], axis=1)
+    P = np.zeros((c, 2, 2))
+    P[:, 0, 0] = meas_sd ** 2 / np.maximum(W[first, ar], 1e-6)
+    P[:, 1, 1] = (10 * meas_sd / dt) ** 2 + 1e6
+    xs_f = np.zeros((n, c, 2))
+    Ps_f = np.zeros((n, c, 2, 2))
+    xs_p = np.zeros((n, c, 2))
+    Ps_p = np.zeros((n, c, 2, 2))
+    for i in range(n):
+        if i > 0:
+            x = x @ F.T
+            P = F @ P @ F.T + Q
+        xs_p[i], Ps_p[i] = x, P
+        upd = has[i]
+        if upd.any():
+            r = meas_sd ** 2 / W[i, upd]
+            K = P[upd, :, 0] / (P[upd, 0, 0] + r)[:, None]
+            x[upd] = x[upd] + K * (Zc[i, upd] - x[upd, 0])[:, None]
+            P[upd] = P[upd] - K[:, :, None] * P[upd, 0, :][:, None, :]
+        xs_f[i], Ps_f[i] = x, P
+    xs = xs_f.copy()
+    for i in range(n - 2, -1, -1):
+        C = Ps_f[i] @ F.T @ np.linalg.inv(Ps_p[i + 1])
+        xs[i] = xs_f[i] + (C @ (xs[i + 1] - xs_p[i + 1])[:, :, None])[:, :, 0]
+    return xs[:, :, 0]
 
 
 # ------------------------------------------------------------ inner edges

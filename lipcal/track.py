@@ -435,8 +435,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         # worse than its own estimate); frames lost as a whole are bridged.
         frame_ok = np.median(conf, axis=1) >= MIN_CONF
         w = np.where(good, 1.0, np.where(frame_ok[:, None] & (conf > 0), 0.3, 0.0))
-        for j in range(6):
-            pts[:, j, :] = rts_smooth(raw[:, j, :], dt=dt, meas_sd=0.15, weights=np.repeat(w[:, j:j + 1], 2, 1))
+        # All twelve coordinates in one call (columns x0, y0, x1, ...; each point's weight on both).
+        pts = rts_smooth(raw.reshape(n, 12), dt=dt, meas_sd=0.15, weights=np.repeat(w, 2, axis=1)).reshape(n, 6, 2)
         hp = np.stack([heads[:, 0, 0], heads[:, 1, 0], heads[:, 0, 2], heads[:, 1, 2]], axis=1)
         hw = np.where(head_conf > 0.2, 1.0, 0.0)
         if hw.any():
