@@ -48,7 +48,8 @@ syllables/min and a synthetic clip):
 * DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
   12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
-* this tracker: 1.4 / 0.8 / 0.5 px, 0.16 px, 45-75 frames/s.
+* this tracker: 1.0 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
+  1.2 px, the inner points 0.6-1.7 px), 0.16 px, 45-85 frames/s.
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
@@ -56,7 +57,11 @@ teeth appearing) where LK's windows lose it; LK is more precise where it holds.
 So DIS medium on the mouth's crop predicts every frame's motion, LK with the
 forward-backward check refines it, the reference registration removes drift,
 and DIS is the fallback where LK disagrees. The cost is speed: DIS medium is
-about half of the ~15-20 ms per frame.
+about half of the ~12-15 ms per frame on one core, LK (chained, reference, skin
+points; forward and back) a quarter, decoding a tenth. Cheaper DIS settings
+(smaller crop margin, fewer gradient-descent iterations, a coarser finest scale)
+cut its time by up to 80% but moved the inner points by 0.2-2 px RMS on the
+sample videos, so they are not the default.
 
 Examples
 --------

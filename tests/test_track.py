@@ -166,8 +166,9 @@ def test_sample_video_outer_points_and_displacements(sample_tracks):
 
 
 @pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
-@pytest.mark.xfail(strict=True, reason="known limitation: on the rendered sample videos the corners and inner "
-                   "points miss the 0.5 px goal (corners ~1-2 px, inner ~1 px RMS); see the report")
+@pytest.mark.xfail(strict=True, reason="known limitation: on the rendered sample videos the inner points miss the "
+                   "0.5 px goal (RMS px upper/lower inner: slow 1.69/0.93, habitual 1.42/0.87, fast 0.57/0.61; "
+                   "corners now 0.24-0.52 px except slow's left corner, 1.17 px); see the report")
 def test_sample_video_rms_goal_all_points(sample_tracks):
     tr, truth, _ = sample_tracks
     rms = np.sqrt(np.mean(np.sum((tr.points - truth) ** 2, axis=2), axis=0))
