@@ -55,7 +55,7 @@ from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
@@ -73,6 +73,24 @@ the true one (the lower lip's 1.00-1.01; regression of the tracking error on the
 true displacement), and the gesture steps, which are read relative to the closed
 lips, inherit it. How the gain varies between faces, lighting and tracker versions
 is not known better; 5% is the stated prior (:func:`lipcal.infer.infer`, gain_sd)."""
+
+RATE_OFFSET_SD = 0.05
+"""Sd (log) of the step estimate's systematic error at one rate, independent between rates.
+
+At each rate lip contact hides a different share of each gesture, and the steps come
+from the pooled identification or (fast rates) from the gesture-by-gesture fits: on
+exact synthetic trajectories (no tracking error, ``python tools/bench_gestures.py``)
+the gesture fits' mean step is off by -4% to +11% depending on rate and region, and
+on the sample videos the two estimators differ by about 5-10% at neighbouring rates.
+Stated prior of :func:`lipcal.infer.infer`'s ``offset_sd``."""
+
+XI_SPREAD_FLOOR = 0.01
+"""Least spread of the damping ratio identified at one rate beyond its standard error.
+
+The tracker's errors differ from utterance to utterance: on the fast sample the
+upper lip's xi, fitted utterance by utterance, spreads over 0.284-0.300, more than
+the fits' standard errors; three rates are too few to estimate that spread
+(:func:`lipcal.infer.infer`'s ``xi_spread_floor``)."""
 
 SCALE_SD_MOUTH_WIDTH = 0.07
 """Relative sd of a pixel scale from an assumed mouth width (3-4 mm over 52 mm; :mod:`lipcal.gestures`)."""
@@ -288,6 +306,7 @@ def _posterior_diagnostics(post):
         "seed": post.seed,
         "tau_xi": {r: post.estimates[f"{r}.tau_xi"].mean for r in post.regions},
         "gain_sd": post.gain_sd,
+        "offset_sd": post.offset_sd,
         "gain": {r: post.estimates[f"{r}.gain"].to_dict() for r in post.regions if f"{r}.gain" in post.estimates},
     }
 
@@ -372,9 +391,19 @@ def _observations_for(groups, xi_obs):
 
 
 def _gesture_xi(gs):
-    """xi and its standard error from gestures' own fits (the "local" ones if there are enough)."""
+    """xi and its standard error from gestures' own fits (the "local" ones if there are enough).
+
+    Gestures with "shared" dynamics carry their run's xi: one value per run, so the
+    standard error is over the distinct values (runs), not over the gestures.
+    """
     local = [g.xi for g in gs if g.dynamics == "local"]
-    vals = np.asarray(local if len(local) >= 3 else [g.xi for g in gs], dtype=float)
+    if len(local) >= 3:
+        vals = np.asarray(local, dtype=float)
+    else:
+        vals = np.asarray([g.xi for g in gs], dtype=float)
+        shared = [round(g.xi, 9) for g in gs if g.dynamics == "shared"]
+        if shared and len(set(shared)) < len(shared):
+            vals = np.asarray(sorted(set(round(g.xi, 9) for g in gs)), dtype=float)
     if vals.size < 2 or np.ptp(vals) == 0:
         return None, None
     return float(np.clip(vals.mean(), 0.02, 0.98)), float(max(vals.std(ddof=1) / math.sqrt(vals.size), 1e-3))
@@ -688,6 +717,11 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
         for r in REGIONS:
             e = final.get((g.label, r))
             gests[r] = () if e is None else _gestures_from_ident(e, trajectories[(g.label, r)], r, min_amplitude_mm)
+            if g.utterances:
+                # a CV opening lies inside its utterance; an opening after the last syllable is
+                # the return to rest, which the model's s is not
+                spans = [(u.start, u.end) for _, u in g.utterances]
+                gests[r] = tuple(x for x in gests[r] if any(a <= x.onset <= b for a, b in spans))
             if len(gests[r]) < MIN_GESTURES and (g.label, r) in fallback_gestures:
                 gests[r] = _robust_openings(fallback_gestures[(g.label, r)], min_amplitude_mm)
                 from_gestures.add((g.label, r))
@@ -793,7 +827,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     **infer_options
         Passed to :func:`lipcal.infer.infer`. ``gain_sd`` defaults to the
         displacements' systematic error: :data:`TRACKING_GAIN_SD` combined with
-        :data:`SCALE_SD_MOUTH_WIDTH` unless ``mm_per_px`` is given.
+        :data:`SCALE_SD_MOUTH_WIDTH` unless ``mm_per_px`` is given; ``offset_sd``
+        to :data:`RATE_OFFSET_SD`, ``xi_spread_floor`` to :data:`XI_SPREAD_FLOOR`.
 
     Returns
     -------
@@ -827,6 +862,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     # the displacements' systematic gain error: the tracker's, and the scale's when assumed
     infer_options.setdefault("gain_sd", math.hypot(TRACKING_GAIN_SD,
                                                    0.0 if mm_per_px is not None else SCALE_SD_MOUTH_WIDTH))
+    infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
+    infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
 
     def stage_cb(stage, i):
         if progress is None:

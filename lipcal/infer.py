@@ -16,7 +16,7 @@ standard errors) and the damping ratio identified from the trajectories
 * (not sampled) a per-region spread ``tau_xi`` of the damping ratio
   identified at the different rates, beyond their white-noise standard errors
   (model misfit): estimated beforehand by the DerSimonian-Laird moment estimator
-  and added to each rate's variance.
+  (never below ``xi_spread_floor``) and added to each rate's variance.
 
 Predictions at each rate follow :func:`lipcal.strategy.kinematics` exactly:
 ``v = v_ref**lambda * v_ka(R)**(1 - lambda)`` with ``v_ka`` the speed that keeps
@@ -69,6 +69,14 @@ measured ``s`` and ``v`` are therefore the model's times ``exp(gamma)``, with
 ``gamma = <region>.log_gain`` sampled under a normal prior of sd ``gain_sd``:
 the intervals of ``s`` and ``v`` (and ``F/m``) include it; ``wn``, ``xi`` and the
 rate elasticities (the strategy), which depend on ratios, do not.
+
+Per-rate offset (``offset_sd > 0``): the steps at each rate come from an
+estimator whose systematic error depends on the rate (how much of each gesture
+lip contact hides, whether the pooled or the gesture-by-gesture fit measured
+it): a log error ``delta_k`` common to ``s_k`` and ``v_k``, normal with sd
+``offset_sd`` and independent between rates, marginalised by adding
+``offset_sd^2`` to every element of the rate's 2x2 scale matrix. It leaves
+``v_k / s_k`` (``wn``) as the data give it and widens the rate elasticities.
 
 Convergence (emcee's advice)
 ----------------------------
@@ -225,7 +233,7 @@ class Observation:
 
 
 def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=0.05, xi_se=0.01, gain_sd=0.0,
-                              rng=None):
+                              offset_sd=0.0, rng=None):
     """Observations of every region of ``profile`` at ``rates``, from its kinematics.
 
     Without ``rng`` the means are exact (the profile's kinematics) with the
@@ -238,7 +246,9 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     :meth:`Observation.from_gestures`. With ``gain_sd > 0`` every ``s_i`` and
     ``v_i`` of a region is also multiplied by one log-normal measurement gain
     ``exp(N(0, gain_sd))`` drawn per region (the error :func:`infer`'s
-    ``gain_sd`` allows for). A fit to them is a calibration test.
+    ``gain_sd`` allows for), and with ``offset_sd > 0`` those of one rate by a
+    further ``exp(N(0, offset_sd))`` drawn per region and rate. A fit to them
+    is a calibration test.
 
     Parameters
     ----------
@@ -250,8 +260,9 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
         Relative spread of the steps and relative error of the speeds.
     xi_se : float
         Standard error of the identified damping ratio.
-    gain_sd : float
-        Sd of the log measurement gain per region (drawn only with ``rng``).
+    gain_sd, offset_sd : float
+        Sd of the log measurement gain per region and of the per-rate log
+        offset (drawn only with ``rng``).
     rng : numpy.random.Generator, optional
 
     Examples
@@ -275,8 +286,9 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
                                        s_se=se * k.s, v_se=se_v * k.v, n=n, corr=rho, xi=xi, xi_se=xi_se))
                 continue
             ratio = np.exp(rng.normal(-0.5 * spread**2, spread, n))
-            s_i = gain * k.s * ratio
-            v_i = gain * k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
+            off = gain * (float(np.exp(rng.normal(0.0, offset_sd))) if offset_sd > 0 else 1.0)
+            s_i = off * k.s * ratio
+            v_i = off * k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
             x = float(np.clip(xi + rng.normal(0, xi_se), 0.01, 0.99))
             out.append(Observation.from_gestures(name, float(rate), s_i, v_i, xi=x, xi_se=xi_se))
     return tuple(out)
@@ -570,6 +582,8 @@ class Posterior:
     nonlinear_unit_mm: float = ve.DEFAULT_NONLINEAR_UNIT_MM
     single_rate: bool = False
     gain_sd: float = 0.0
+    offset_sd: float = 0.0
+    xi_spread_floor: float = 0.0
 
     def column(self, name):
         """The samples of one parameter."""
@@ -581,15 +595,18 @@ class Posterior:
     def predict(self, region, rates):
         """Posterior samples of ``(s, v, wn, force_per_mass)`` at ``rates``, each ``(n_samples, len(rates))``."""
         model = _Model(self.observations, self.reference_rate, self.valid_range, self.alpha,
-                       self.nonlinear_unit_mm, self.gain_sd)
+                       self.nonlinear_unit_mm, self.gain_sd, self.offset_sd, self.xi_spread_floor)
         return model.predict(self.samples, region, np.atleast_1d(np.asarray(rates, dtype=float)))
 
 
 # ---------------------------------------------------------------- model
 class _Model:
-    def __init__(self, observations, reference_rate, valid_range, alpha, unit, gain_sd=0.0):
+    def __init__(self, observations, reference_rate, valid_range, alpha, unit, gain_sd=0.0, offset_sd=0.0,
+                 xi_spread_floor=0.0):
         self.obs = tuple(observations)
+        self.xi_spread_floor = float(xi_spread_floor)
         self.gain_sd = float(gain_sd)
+        self.offset_sd = float(offset_sd)
         self.ref = float(reference_rate)
         self.lo, self.hi = (float(x) for x in valid_range)
         self.alpha, self.unit = float(alpha), float(unit)
@@ -627,10 +644,13 @@ class _Model:
             n_g = np.array([o.n for o in os_], dtype=float)
             nu = np.maximum(n_g - 2.0, 1.0)
             cov = cov * (np.maximum(n_g - 1.0, 1.0) / nu)[:, None, None]
+            # a systematic error of this rate's step estimate, the same on log s and log v
+            cov = cov + self.offset_sd**2 * np.ones((2, 2))[None]
             icov = np.linalg.inv(cov)
             xi_obs = np.array([o.xi for o in os_ if o.xi is not None])
             xi_se = np.array([o.xi_se for o in os_ if o.xi is not None])
-            tau_xi = _between_rate_spread(xi_obs, xi_se)
+            # at least the stated floor: three rates cannot show a spread the estimator has
+            tau_xi = max(_between_rate_spread(xi_obs, xi_se), self.xi_spread_floor) if xi_obs.size else 0.0
             self.data[r] = dict(rates=rates, y=y, icov=icov, nu=nu, xi=xi_obs, xi_se=xi_se,
                                 xi_var=xi_se**2 + tau_xi**2, tau_xi=tau_xi)
 
@@ -977,7 +997,7 @@ def _validate(observations, reference_rate, valid_range, rope):
 
 def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walkers=None, max_steps=40000,
           block=250, pilot_steps=600, rope=ROPE, alpha=ve.DEFAULT_ALPHA, nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM,
-          gain_sd=0.0, progress=None):
+          gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, progress=None):
     """Sample the posterior of the lip parameters with emcee.
 
     Parameters
@@ -1009,6 +1029,14 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         and rate of the region); 0 (default) takes the displacements as
         calibrated. With ``gain_sd > 0`` a parameter ``<region>.log_gain`` with a
         normal prior of that sd is sampled (see Noise model).
+    offset_sd : float
+        Standard deviation of a systematic log error of the step estimate at one
+        rate, the same on ``s`` and ``v`` (independent between rates); 0 (default):
+        none. Added to each observation's covariance (see Noise model).
+    xi_spread_floor : float
+        Least value of ``tau_xi``, the spread of the damping ratio identified at
+        one rate beyond its standard error (default 0: the moment estimate alone,
+        which three rates often put at 0).
     progress : callable, optional
         Called as ``progress(steps_done, steps_needed_estimate)``.
 
@@ -1028,17 +1056,22 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
     obs, ref, vr = _validate(observations, reference_rate, valid_range, rope)
     if not (np.isfinite(gain_sd) and 0 <= gain_sd < 1):
         raise ParameterError(f"gain_sd must be in [0, 1) (a log-gain sd), got {gain_sd!r}")
+    if not (np.isfinite(offset_sd) and 0 <= offset_sd < 1):
+        raise ParameterError(f"offset_sd must be in [0, 1) (a log sd), got {offset_sd!r}")
+    if not (np.isfinite(xi_spread_floor) and 0 <= xi_spread_floor < 1):
+        raise ParameterError(f"xi_spread_floor must be in [0, 1), got {xi_spread_floor!r}")
     with _one_blas_thread():
         return _infer(obs, ref, vr, seed=seed, n_walkers=n_walkers, max_steps=max_steps, block=block,
                       pilot_steps=pilot_steps, rope=rope, alpha=alpha, nonlinear_unit_mm=nonlinear_unit_mm,
-                      gain_sd=float(gain_sd), progress=progress)
+                      gain_sd=float(gain_sd), offset_sd=float(offset_sd),
+                      xi_spread_floor=float(xi_spread_floor), progress=progress)
 
 
 def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope, alpha, nonlinear_unit_mm,
-           progress, gain_sd=0.0):
+           progress, gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0):
     import emcee
 
-    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm, gain_sd)
+    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm, gain_sd, offset_sd, xi_spread_floor)
     rng = np.random.default_rng(seed)
     nw = int(n_walkers) if n_walkers is not None else max(24, 2 * model.ndim + 2)
     nw += nw % 2
@@ -1114,4 +1147,5 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
                      thin=thin, converged=True, reference_rate=ref, valid_range=vr, rates=model.rates,
                      regions=model.regions, estimates=est, at_rates=at_rates, strategy=decision,
                      observations=obs, seed=int(seed), alpha=float(alpha),
-                     nonlinear_unit_mm=float(nonlinear_unit_mm), single_rate=model.single, gain_sd=float(gain_sd))
+                     nonlinear_unit_mm=float(nonlinear_unit_mm), single_rate=model.single, gain_sd=float(gain_sd),
+                     offset_sd=float(offset_sd), xi_spread_floor=float(xi_spread_floor))
