@@ -665,6 +665,9 @@ class LipFlow:
         videos the inner points are then 0.1-0.25 px RMS better (the open edges'
         gradient centroids lie outside the true inner contour), but on the real
         carphone clip fewer frames stay valid (62% instead of over 70%).
+        Where the outer points are no further apart than at rest (plus ``seam_gap``
+        mouth widths, default 0.005) the lips are closed, and a seam found next to
+        one inner point takes both (None: off).
 
     Notes
     -----
@@ -689,6 +692,7 @@ class LipFlow:
         self.edge_radius = 0.04
         self.edge_gate = 0.011
         self.edge_refine_open = True
+        self.seam_gap = 0.005
         self.dense_margin = 0.3
         self.dense_finest_scale = None
         self.dense_conf = 0.5
@@ -728,6 +732,7 @@ class LipFlow:
         self.helpers0_ = [p[k] + self.offsets_[k] for k in range(6)]
         self.helpers0_all_ = p[self.owner_] + self.offsets_all_
         axis = p[1] - p[0]
+        self.rest_gap_ = float(p[5, 1] - p[2, 1])
         self.mid_frac_ = np.array([float((p[k] - p[0]) @ axis) / float(axis @ axis) for k in range(6)])
         # Rigid skin points: nose and upper cheeks, a band above the mouth.
         if skin_points is None and self.head_compensation:
@@ -912,10 +917,17 @@ class LipFlow:
             # real test video (carphone) the snapped points are what keeps frames valid:
             # ``edge_refine_open = False`` snaps only the seam of closed lips.
             ok = ok and (self.edge_refine_open or ui == li)
-            if ok and abs(ui - new[3, 1]) <= gate:
+            near_u, near_l = abs(ui - new[3, 1]) <= gate, abs(li - new[4, 1]) <= gate
+            if ok and ui == li and self.seam_gap is not None and (near_u or near_l):
+                # Closed lips (the outer points no further apart than at rest, frame 0) and the
+                # seam found next to one inner point: both lie on it. An inner point the flow
+                # left inside its lip when the lips closed comes back.
+                if new[5, 1] - new[2, 1] <= self.rest_gap_ + self.seam_gap * self.mouth_width_:
+                    near_u = near_l = True
+            if ok and near_u:
                 new[3, 1] = ui
                 conf[3] = max(conf[3], 0.8)
-            if ok and abs(li - new[4, 1]) <= gate:
+            if ok and near_l:
                 new[4, 1] = li
                 conf[4] = max(conf[4], 0.8)
         # Order along the mouth's vertical: outer above inner on each lip, and the inner

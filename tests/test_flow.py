@@ -194,3 +194,20 @@ def test_corner_refinement_brings_a_slid_corner_back(clip):
             assert np.all(err < 0.3), err
         else:
             assert np.all(err > 2.0), err
+
+
+def test_closed_lips_bring_a_stray_inner_point_back_to_the_seam(clip):
+    # Lips closed as at rest (frame 0; the outer points as far apart as then), the lower
+    # inner point on the seam and the upper one left 2.2 px up inside its lip (what the flow
+    # does when the lips close fast; beyond the 1.5 px gate of edge snapping, inside the
+    # edge search's 2.6 px radius for this 64 px mouth): both inner points go to the seam,
+    # which the edge search finds to sub-pixel precision (0.5 px bounds the seam's
+    # darkest-row estimate under sensor noise sd 2). Without the rule the stray point stays.
+    _, grays, truth, _ = clip
+    for gap, back in ((0.005, True), (None, False)):
+        lf = LipFlow(drift_correction=False, corner_refine=False).start(grays[0], truth[0])
+        lf.seam_gap = gap
+        lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, 0], [0, -2.2], [0, 0], [0, 0]])
+        step = lf.update(grays[0])
+        err = abs(step.points[3, 1] - truth[0][3, 1])
+        assert (err < 0.5) if back else (err > 1.5), err
