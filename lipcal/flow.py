@@ -48,8 +48,8 @@ syllables/min and a synthetic clip):
 * DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
   12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
-* this tracker: 1.0 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
-  1.2 px, the inner points 0.6-1.7 px), 0.16 px, 45-85 frames/s.
+* this tracker: 0.9 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
+  1.2 px, the inner points 0.55-1.4 px), 0.16 px, 45-85 frames/s.
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
