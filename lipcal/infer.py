@@ -233,7 +233,7 @@ class Observation:
 
 
 def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=0.05, xi_se=0.01, gain_sd=0.0,
-                              offset_sd=0.0, rng=None):
+                              offset_sd=0.0, xi_spread=0.0, rng=None):
     """Observations of every region of ``profile`` at ``rates``, from its kinematics.
 
     Without ``rng`` the means are exact (the profile's kinematics) with the
@@ -263,6 +263,9 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     gain_sd, offset_sd : float
         Sd of the log measurement gain per region and of the per-rate log
         offset (drawn only with ``rng``).
+    xi_spread : float
+        Sd of a per-rate error of the identified damping ratio beyond ``xi_se``
+        (drawn only with ``rng``; the reported standard error stays ``xi_se``).
     rng : numpy.random.Generator, optional
 
     Examples
@@ -289,7 +292,7 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
             off = gain * (float(np.exp(rng.normal(0.0, offset_sd))) if offset_sd > 0 else 1.0)
             s_i = off * k.s * ratio
             v_i = off * k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
-            x = float(np.clip(xi + rng.normal(0, xi_se), 0.01, 0.99))
+            x = float(np.clip(xi + rng.normal(0, np.hypot(xi_se, xi_spread)), 0.01, 0.99))
             out.append(Observation.from_gestures(name, float(rate), s_i, v_i, xi=x, xi_se=xi_se))
     return tuple(out)
 

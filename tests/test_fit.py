@@ -217,3 +217,48 @@ def test_fit_videos_passes_the_backend_to_the_tracker():
     video = ROOT / "sample_videos" / "fast" / "video.mp4"
     with pytest.raises(ParameterError, match="backend"):
         fit_videos([video], backend="cuda")
+
+
+@pytest.fixture(scope="session")
+def sample_fit():
+    from lipcal.fit import fit_videos
+
+    folder = ROOT / "sample_videos"
+    labels = ("slow", "habitual", "fast")
+    if not all((folder / lab / "video.mp4").exists() for lab in labels):
+        pytest.skip("sample videos not present")
+    truth = {lab: json.loads((folder / lab / "truth.json").read_text()) for lab in labels}
+    res = fit_videos([folder / lab / "video.mp4" for lab in labels], mm_per_px=truth["slow"]["mm_per_px"], seed=0)
+    return res, truth, load_profile(folder / "profile.json")
+
+
+def _truth_and_intervals(res, truth, true_profile):
+    """(name, true value, Estimate) for every parameter the sample videos know the truth of."""
+    prof = res.profile
+    rows = []
+    for r in ("upper_lip", "lower_lip"):
+        for k in ("xi", "wn", "s_ref", "v_ref"):
+            rows.append((f"{r}.{k}", getattr(true_profile.region(r), k).mean, getattr(prof.region(r), k)))
+    for g, rec in zip(res.groups, res.profile.to_dict()["rates"]):
+        tr = truth[g.label]
+        us = tr["utterances"]
+        rate = 60.0 * sum(u["syllables"] for u in us) / sum(u["end"] - u["start"] for u in us)
+        rows.append((f"{g.label}.rate", rate, g.rate))
+        for i, r in enumerate(("upper_lip", "lower_lip")):
+            at = res.posterior.at_rates[r][[x.label for x in res.groups].index(g.label)]
+            for k in ("s", "v", "wn"):
+                rows.append((f"{g.label}.{r}.{k}", tr["regions"][r][k], at[k]))
+    return rows
+
+
+def test_sample_videos_truth_inside_the_95_intervals(sample_fit):
+    """The three sample videos: the 95% intervals of the 8 parameters and of s, v, wn and the rate at each
+    rate (29 in all) hold the truth as calibrated intervals should. Even perfectly calibrated, 29
+    intervals miss on average 1.45 times and 4 or more with probability 0.055 (binomial, 0.05 per
+    interval; the intervals share data, which widens that spread): at most 3 misses are allowed."""
+    res, truth, true_profile = sample_fit
+    rows = _truth_and_intervals(res, truth, true_profile)
+    assert len(rows) == 29
+    misses = [(name, value, (est.lo, est.hi)) for name, value, est in rows if not est.contains(value)]
+    assert len(misses) <= 3, misses
+    assert res.profile.strategy.label == true_profile.strategy.label

@@ -152,3 +152,45 @@ def test_fixed_xi_fits_wn_and_steps(rng):
     np.testing.assert_allclose(held.steps_[0], np.diff(np.r_[0.0, targets]), atol=0.3)
     with pytest.raises(ParameterError):
         LipDynamicsIdentifier(xi=1.5).fit([tr])
+
+
+def test_variable_projection_jacobian_is_exact(rng):
+    """The analytic (Golub-Pereyra) Jacobian of the projected residuals equals central differences.
+
+    Central differences with a 1e-6 step are accurate to about step^2 * |r'''| ~ 1e-9 relative;
+    1e-5 of the largest entry leaves room for round-off in the projections."""
+    from scipy.optimize._numdiff import approx_derivative
+
+    from lipcal.identify import _StepProblem
+
+    trajs = []
+    for j in range(3):
+        t = np.arange(40) / 30.0 + j
+        sw = [t[0] + 0.31, t[0] + 0.72]
+        x = piecewise_response(t, xi=0.3, wn=40.0, switch_times=sw, targets=[3.0, 1.0], x0=0.5, v0=2.0)
+        mask = np.ones(t.size, bool)
+        mask[10:13] = False
+        trajs.append(Trajectory(t, x + rng.normal(0, 0.05, t.size), switches=sw, mask=mask))
+    for xi_fixed in (None, 0.3):
+        prob = _StepProblem(trajs, 0.02, True, xi_fixed)
+        dyn = [np.log(0.3 * 38.0), np.log(38.0 * 0.95)] if xi_fixed is None else [np.log(38.0)]
+        p = np.r_[dyn, 0.003 * rng.normal(size=prob.n_shift)]
+        J = prob.jacobian(p)
+        Jn = approx_derivative(prob.residuals, p, method="3-point", rel_step=1e-6)
+        np.testing.assert_allclose(J, Jn, atol=1e-5 * np.abs(Jn).max())
+
+
+def test_correlated_errors_widen_the_dynamics_error(rng):
+    """Tracking-like errors correlated within each gesture: the cluster-robust sd of wn is not below
+    the white-noise one, and the truth lies within 3 of them over the pooled fit."""
+    xi, wn = 0.3, 40.0
+    trajs = []
+    for _ in range(30):
+        t = np.arange(12) / 30.0
+        x = piecewise_response(t, xi=xi, wn=wn, switch_times=[0.0], targets=[rng.uniform(2, 6)])
+        # one error per gesture (a gain the flow gets wrong by ~5%) plus white noise
+        x = x * (1 + rng.normal(0, 0.05)) + rng.normal(0, 0.03, t.size)
+        trajs.append(Trajectory(t, x))
+    est = LipDynamicsIdentifier().fit(trajs)
+    assert est.wn_sd_ > 0 and abs(est.wn_ - wn) < 3 * est.wn_sd_
+    assert len(est.steps_sd_) == len(est.steps_)

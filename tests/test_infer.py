@@ -136,3 +136,55 @@ def test_observation_validation():
         infer([o, Observation(region="upper_lip", rate=117, s=1, v=10, s_se=0.1, v_se=1, n=5)])
     with pytest.raises(NotEnoughDataError):
         infer([])
+
+
+@pytest.fixture(scope="session")
+def gained_observations():
+    # the default speaker's exact means, every s and v of the lower lip read 8% low (a tracker's gain)
+    from dataclasses import replace
+
+    obs = observations_from_profile(default_profile(), RATES, n=20)
+    g = 0.92
+    return tuple(replace(o, s=o.s * g, v=o.v * g, s_se=o.s_se * g, v_se=o.v_se * g) if o.region == "lower_lip"
+                 else o for o in obs)
+
+
+_PLAIN = {}
+
+
+def _plain_posterior(obs):
+    """The posterior without the video error terms, computed once."""
+    if "post" not in _PLAIN:
+        _PLAIN["post"] = infer(obs, seed=1)
+    return _PLAIN["post"]
+
+
+def test_measurement_gain_term_covers_a_systematic_scale_error(gained_observations):
+    """An 8% gain error is 1.6 sd of a 5% gain prior: inside the 95% interval of s_ref and v_ref with the
+    term; without it the gestures' scatter (3.4% per rate, ~2% pooled) puts the truth outside. The
+    damping ratio and wn (ratios of s and v) are the same with and without it."""
+    truth = default_profile().region("lower_lip")
+    plain = _plain_posterior(gained_observations)
+    gained = infer(gained_observations, seed=1, gain_sd=0.05)
+    assert not plain.estimates["lower_lip.s_ref"].contains(truth.s_ref.mean)
+    assert gained.estimates["lower_lip.s_ref"].contains(truth.s_ref.mean)
+    assert gained.estimates["lower_lip.v_ref"].contains(truth.v_ref.mean)
+    assert gained.estimates["lower_lip.gain"].contains(0.92)
+    assert "lower_lip.log_gain" in gained.names and "lower_lip.log_gain" not in plain.names
+    for post in (plain, gained):
+        assert post.estimates["lower_lip.xi"].contains(truth.xi.mean)
+        assert post.estimates["lower_lip.wn"].contains(truth.wn.mean)
+    # the posterior's predictions use the same model (gain parameters included)
+    s, v, wn, a = gained.predict("lower_lip", [190.0])
+    assert s.shape == (gained.samples.shape[0], 1)
+
+
+def test_offset_and_floor_widen_and_are_validated(gained_observations):
+    base = _plain_posterior(gained_observations)
+    wide = infer(gained_observations, seed=1, offset_sd=0.05, xi_spread_floor=0.01)
+    assert wide.estimates["lower_lip.s_ref"].sd > base.estimates["lower_lip.s_ref"].sd
+    assert wide.estimates["lower_lip.xi"].sd > base.estimates["lower_lip.xi"].sd
+    assert wide.estimates["lower_lip.tau_xi"].mean == pytest.approx(0.01)
+    for bad in (dict(gain_sd=-0.1), dict(offset_sd=float("nan")), dict(xi_spread_floor=2.0)):
+        with pytest.raises(ParameterError):
+            infer(gained_observations, **bad)

@@ -3,8 +3,10 @@
 For each speaker (``lipcal.infer.sample_prior_profile``), gestures are drawn at the
 gesture level at three rates (``lipcal.infer.observations_from_profile``: step sizes
 varying 15% from syllable to syllable, speeds with 5% measurement error, xi identified
-with error 0.01, and each region's s and v times one measurement gain drawn from the
-prior that ``lipcal fit`` states for video, sd ``lipcal.fit.TRACKING_GAIN_SD``), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
+with error 0.01; by default also as ``lipcal fit`` states for video: each region's s
+and v times one measurement gain of log-sd ``lipcal.fit.TRACKING_GAIN_SD``, those of each
+rate times an offset of log-sd ``lipcal.fit.RATE_OFFSET_SD``, and xi at each rate off by a
+further ``lipcal.fit.XI_SPREAD_FLOOR``), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
 video: ``lipcal.infer.infer``), and every true parameter is checked against its 95%
 interval. A calibrated fit contains the truth about 95% of the time.
 
@@ -36,19 +38,21 @@ def truth_values(profile):
     return out
 
 
-def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), gain_sd=None, verbose=True):
-    from lipcal.fit import TRACKING_GAIN_SD
+def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), video_errors=True, verbose=True):
+    from lipcal.fit import RATE_OFFSET_SD, TRACKING_GAIN_SD, XI_SPREAD_FLOOR
     from lipcal.infer import infer, observations_from_profile, sample_prior_profile
 
-    gain_sd = TRACKING_GAIN_SD if gain_sd is None else float(gain_sd)
+    err = (dict(gain_sd=TRACKING_GAIN_SD, offset_sd=RATE_OFFSET_SD, xi_spread_floor=XI_SPREAD_FLOOR)
+           if video_errors else dict(gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0))
 
     rng = np.random.default_rng(seed)
     hits, labels = {}, []
     t0 = time.perf_counter()
     for i in range(n_speakers):
         prof = sample_prior_profile(rng, rates=rates)
-        obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng, gain_sd=gain_sd)
-        post = infer(obs, seed=i, gain_sd=gain_sd)
+        obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng, gain_sd=err["gain_sd"],
+                                        offset_sd=err["offset_sd"], xi_spread=err["xi_spread_floor"])
+        post = infer(obs, seed=i, **err)
         for name, value in truth_values(prof).items():
             hits.setdefault(name, []).append(post.estimates[name].contains(value))
         for j, rate in enumerate(post.rates):
@@ -64,7 +68,7 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
     wall = time.perf_counter() - t0
     all_hits = np.concatenate([np.asarray(v) for v in hits.values()])
     if verbose:
-        print(f"\n{n_speakers} speakers x {n_gestures} gestures per region and rate, gain sd {gain_sd}, {wall:.0f} s")
+        print(f"\n{n_speakers} speakers x {n_gestures} gestures per region and rate, {err}, {wall:.0f} s")
         lo, hi = _binomial_range(n_speakers)
         print(f"{'parameter':<28}{'coverage of 95% interval':>26}{'binomial se':>13}   "
               f"(95% coverage gives {lo:.2f}-{hi:.2f} by chance with {n_speakers} speakers)")
@@ -72,8 +76,11 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
             p = float(np.mean(h))
             print(f"{name:<28}{p:>26.2f}{np.sqrt(p * (1 - p) / len(h)):>13.3f}")
         p = float(all_hits.mean())
-        print(f"{'all':<28}{p:>26.3f}{np.sqrt(0.95 * 0.05 / all_hits.size):>13.3f}   ({all_hits.size} intervals, "
-              "not independent: one speaker's intervals share its data)")
+        # one speaker's intervals share its data: the standard error over speakers (cluster)
+        per_speaker = np.mean(np.array([np.concatenate([np.asarray(v).reshape(n_speakers, -1)[i] for v in hits.values()])
+                                        for i in range(n_speakers)]), axis=1)
+        print(f"{'all':<28}{p:>26.3f}{per_speaker.std(ddof=1) / np.sqrt(n_speakers):>13.3f}   "
+              f"({all_hits.size} intervals; se over the {n_speakers} speakers, whose intervals share data)")
         agree = np.mean([a == b for a, b, _ in labels])
         decisive = [(a == b) for a, b, p in labels if p >= 0.9]
         print(f"strategy label right: {agree:.2f}; among decisive (P >= 0.9) labels: "
@@ -93,10 +100,10 @@ def main(argv=None):
     parser.add_argument("--speakers", type=int, default=20)
     parser.add_argument("--gestures", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--gain-sd", type=float, default=None,
-                        help="sd of the log measurement gain (default lipcal.fit.TRACKING_GAIN_SD; 0: none)")
+    parser.add_argument("--no-video-errors", action="store_true",
+                        help="no measurement gain, per-rate offset or xi spread (data and fit)")
     args = parser.parse_args(argv)
-    coverage(args.speakers, args.gestures, args.seed, gain_sd=args.gain_sd)
+    coverage(args.speakers, args.gestures, args.seed, video_errors=not args.no_video_errors)
 
 
 if __name__ == "__main__":
