@@ -3,12 +3,14 @@
 The default tracker (:class:`lipcal.flow.LipFlow`) predicts each frame's lip
 motion with OpenCV's DIS dense flow (``PRESET_MEDIUM``) on a crop around the
 mouth and refines it with LK. The later steps (forward-backward checked LK,
-median flow, the fall-back to the dense value where LK disagrees, the
-re-registration to frame 0) take the dense prediction as it is, so two dense
-methods that differ by a pixel give tracks that differ by a pixel: measured,
+median flow, the fall-back to the dense value where LK disagrees by over 1 px,
+the re-registration to frame 0) take the dense prediction as it is, so two dense
+methods that differ by a pixel give tracks that differ by a pixel. Measured on
+the fast sample: a dense Lucas-Kanade (this module's first version) differed
+from DIS by up to 19 px at the lip points and the tracks by up to 34 px; even
 OpenCV's own DIS run on a crop 2 px off moved the tracker's points by more than
-0.1 px on 27% of the fast sample's frames (up to 3.6 px). A backend that agrees
-with the default one must therefore compute the same quantity on the same crop.
+0.1 px on 27% of the frames (up to 3.6 px in one step). A backend that agrees
+with the default one must compute the same field on the same crop.
 
 :func:`dense_flow` is DIS written in torch, step for step as OpenCV 5 computes
 it (Kroeger et al. 2016): an INTER_AREA pyramid (coarsest scale from the image
@@ -17,18 +19,18 @@ size, finest scale 1), per scale the patch inverse search (8x8 patches, stride
 over OpenCV's 8 fixed stripes with spatial propagation, here as a wavefront over
 the stripes' anti-diagonals), the densification (photometric weights), and the
 variational refinement (5 fixed-point x 5 red-black SOR iterations, colour and
-gradient constancy, alpha 20, delta 5, gamma 10), bilinear upscaling between
-scales. It runs on a batch of frame pairs of one size (frames of one video or of
-several), on the GPU when torch sees one, else on the CPU. Measured against
-``cv2.DISOpticalFlow`` on sample crops: the pyramid, gradients, inverse search,
-densification and variational refinement agree to float rounding (<= 1e-4 px)
-stage by stage; chained, float-rounding differences (bilinear upscaling) move a
-few pixels of the dense field by up to ~0.3 px (median 0.01 px).
+gradient constancy, alpha 20, delta 5, gamma 10, epsilon 0.01), bilinear
+upscaling between scales. It runs on a batch of frame pairs of one size (frames
+of one video or of several), on the GPU when torch sees one, else on the CPU
+(one thread: the work is many small operations). Against ``cv2.DISOpticalFlow``
+(tests): the pyramid and gradients are equal, the refinement and the whole field
+equal to float rounding (<= 0.002 px on sample crops).
 
 :class:`TorchLipFlow` is a LipFlow whose dense step is :func:`dense_flow` on the
-exact crop the default backend uses; it computes a batch of the next frame pairs
-at once on the current crop and uses each only if the tracker asks for that crop
-(the crop follows the lips, so the batch grows while the crop stays put).
+exact crop the default backend uses (:func:`dense_crop`); it computes the next
+frame pairs in one batch on the current crop and uses each only if the tracker
+asks for that crop (the crop follows the lips: the batch doubles while it stays
+put and restarts at one when it moves).
 
 torch is imported only here, and only when called.
 """
