@@ -30,7 +30,8 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   tissue (when the lips spread or part, the tissue the flow follows slides away
   from it), so each frame the corners are re-located by matching the reference
   frame's intensity profiles along and across the corner line (normalised
-  cross-correlation, a few px of search per frame);
+  cross-correlation, a few px of search around the flow's estimate; the flow
+  itself goes on from its own estimate, so a wrong match cannot accumulate);
 * **shape**: the inner points are snapped to the inner lip edges (or the seam of
   closed lips) on the middle column where that moves them by little
   (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
@@ -48,8 +49,8 @@ syllables/min and a synthetic clip):
 * DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
   12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
-* this tracker: 0.9 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
-  1.2 px, the inner points 0.55-1.4 px), 0.16 px, 45-85 frames/s.
+* this tracker: 1.1 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
+  1.4 px, the inner points 0.6-1.8 px), 0.21 px, 45-90 frames/s.
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
@@ -665,9 +666,11 @@ class LipFlow:
         videos the inner points are then 0.1-0.25 px RMS better (the open edges'
         gradient centroids lie outside the true inner contour), but on the real
         carphone clip fewer frames stay valid (62% instead of over 70%).
-        Where the outer points are no further apart than at rest (plus ``seam_gap``
-        mouth widths, default 0.005) the lips are closed, and a seam found next to
-        one inner point takes both (None: off).
+        With ``seam_gap`` set (mouth widths, e.g. 0.005; default None: off), where the
+        outer points are no further apart than at rest plus that the lips are taken
+        as closed, and a seam found next to one inner point takes both. Measured: the
+        samples' inner points 0.0-0.55 px RMS better, but on carphone the track is
+        lost at frame 77 and not found again (62% valid frames instead of 82%).
 
     Notes
     -----
@@ -689,10 +692,14 @@ class LipFlow:
         self.corner_perp_gate = 0.02
         self.corner_step = 0.25
         self.corner_min_ncc = 0.8
+        # Whether the re-located corners also feed the next frame's flow. Off: a wrong match
+        # stays in its frame (on the slow sample, feeding them back let one wrong match
+        # hold the left corner 9-16 px off for 100 frames under small setting changes).
+        self.corner_feedback = False
         self.edge_radius = 0.04
         self.edge_gate = 0.011
         self.edge_refine_open = True
-        self.seam_gap = 0.005
+        self.seam_gap = None
         self.dense_margin = 0.3
         self.dense_finest_scale = None
         self.dense_conf = 0.5
@@ -936,10 +943,13 @@ class LipFlow:
             new[3, 1] = new[4, 1] = 0.5 * (new[3, 1] + new[4, 1])
         new[2, 1] = min(new[2, 1], new[3, 1])
         new[5, 1] = max(new[5, 1], new[4, 1])
+        out = new.copy()
         if self.corner_refine:
-            self._refine_corners(gray, new)
+            self._refine_corners(gray, out)
+            if self.corner_feedback:
+                new = out
         self.points_ = new
         self.prev_ = gray
         self.n_ += 1
-        return FlowStep(points=new.copy(), conf=np.clip(conf, 0.0, 1.0), head=self.head_.copy(),
+        return FlowStep(points=out, conf=np.clip(conf, 0.0, 1.0), head=self.head_.copy(),
                         head_conf=head_conf, drift_corrected=corrected)

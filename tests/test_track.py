@@ -167,8 +167,8 @@ def test_sample_video_outer_points_and_displacements(sample_tracks):
 
 @pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
 @pytest.mark.xfail(strict=True, reason="known limitation: on the rendered sample videos the inner points miss the "
-                   "0.5 px goal (RMS px upper/lower inner: slow 1.29/0.94, habitual 1.36/0.71, fast 0.55/0.61; "
-                   "corners now 0.24-0.52 px except slow's left corner, 1.17 px); see the report")
+                   "0.5 px goal (RMS px upper/lower inner: slow 1.83/0.98, habitual 1.23/0.90, fast 0.58/0.62; "
+                   "corners now 0.24-0.50 px except slow's left corner, 1.42 px); see the report")
 def test_sample_video_rms_goal_all_points(sample_tracks):
     tr, truth, _ = sample_tracks
     rms = np.sqrt(np.mean(np.sum((tr.points - truth) ** 2, axis=2), axis=0))
