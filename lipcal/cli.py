@@ -457,7 +457,7 @@ def _add_track(sub):
                    help='six lip points of frame 0: {"frame": 0, "points": {"left_corner": [x, y], ...}}')
     p.add_argument("--no-smooth", action="store_true", help="skip the RTS smoothing")
     p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
-                   help="dense flow of the tracker: OpenCV DIS (default) or batched torch/kornia (lipcal[torch])")
+                   help="dense flow of the tracker: OpenCV DIS (default) or the same DIS in batched torch (lipcal[torch])")
 
 
 def _run_track(args):
