@@ -775,16 +775,13 @@ class LipFlow:
                 if ok:
                     p[k] = p[k] + d * dirs[k]
 
-    def _dense_displacements(self, a, b, helpers, cuts):
-        """Median DIS displacement of each point's helpers, on a crop around the mouth."""
-        import cv2
+    def _dense_crop(self, helpers, shape):
+        """``(x0, y0, x1, y1)``: the crop around the mouth that the dense step runs on.
 
-        if self.dis_ is None:
-            self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-            if self.dense_finest_scale is not None:
-                self.dis_.setFinestScale(int(self.dense_finest_scale))
+        (Every dense backend uses this crop: DIS on a crop a few px off gives another field.)
+        """
         w = self.mouth_width_
-        h_img, w_img = a.shape
+        h_img, w_img = shape
         mx, my = self.dense_margin * w, (self.dense_margin + 0.1) * w
         x0 = int(max(0, helpers[:, 0].min() - mx))
         x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
@@ -794,6 +791,17 @@ class LipFlow:
         # a mistaken detection, a very small video) to MIN_DENSE_CROP within the image.
         x0, x1 = _grow_span(x0, x1, MIN_DENSE_CROP, w_img)
         y0, y1 = _grow_span(y0, y1, MIN_DENSE_CROP, h_img)
+        return x0, y0, x1, y1
+
+    def _dense_displacements(self, a, b, helpers, cuts):
+        """Median DIS displacement of each point's helpers, on a crop around the mouth."""
+        import cv2
+
+        if self.dis_ is None:
+            self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+            if self.dense_finest_scale is not None:
+                self.dis_.setFinestScale(int(self.dense_finest_scale))
+        x0, y0, x1, y1 = self._dense_crop(helpers, a.shape)
         fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,

@@ -27,7 +27,7 @@ of one video or of several), on the GPU when torch sees one, else on the CPU
 equal to float rounding (<= 0.002 px on sample crops).
 
 :class:`TorchLipFlow` is a LipFlow whose dense step is :func:`dense_flow` on the
-exact crop the default backend uses (:func:`dense_crop`); it computes the next
+exact crop the default backend uses (``LipFlow._dense_crop``); it computes the next
 frame pairs in one batch on the current crop and uses each only if the tracker
 asks for that crop (the crop follows the lips: the batch doubles while it stays
 put and restarts at one when it moves).
@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 from .errors import ParameterError
-from .flow import MIN_DENSE_CROP, LipFlow, _grow_span, _robust_groups
+from .flow import MIN_DENSE_CROP, LipFlow, _robust_groups
 
 __all__ = ["available", "default_device", "dense_flow", "TorchLipFlow", "track_video"]
 
@@ -512,19 +512,6 @@ def dense_flow(prev, nxt, *, finest_scale=1, device=None):
         torch.set_num_threads(threads)
 
 
-def dense_crop(helpers, shape, mouth_width, margin):
-    """The crop ``(x0, y0, x1, y1)`` on which :class:`lipcal.flow.LipFlow` runs its dense flow (the same bounds)."""
-    h_img, w_img = shape
-    mx, my = margin * mouth_width, (margin + 0.1) * mouth_width
-    x0 = int(max(0, helpers[:, 0].min() - mx))
-    x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
-    y0 = int(max(0, helpers[:, 1].min() - my))
-    y1 = int(min(h_img, helpers[:, 1].max() + my + 1))
-    x0, x1 = _grow_span(x0, x1, MIN_DENSE_CROP, w_img)
-    y0, y1 = _grow_span(y0, y1, MIN_DENSE_CROP, h_img)
-    return x0, y0, x1, y1
-
-
 class TorchLipFlow(LipFlow):
     """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` (torch) in batches.
 
@@ -578,7 +565,7 @@ class TorchLipFlow(LipFlow):
 
         i = self._locate(b, self.cursor_) - 1
         self.cursor_ = i + 1
-        crop = dense_crop(helpers, a.shape, self.mouth_width_, self.dense_margin)
+        crop = self._dense_crop(helpers, a.shape)
         fl = self.flows_.pop((i, crop), None)
         if fl is None:
             self.run_ = 1 if self.flows_ else min(self.batch, 2 * self.run_)  # a miss restarts the doubling
