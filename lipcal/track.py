@@ -222,6 +222,19 @@ def _mean_finite(*values):
     return float(np.mean(v)) if v else np.nan
 
 
+def _matches_level(tracker):
+    """Whether ``tracker`` is fed level-matched frames: every tracker but the torch backend's.
+
+    (:class:`lipcal.flow_torch.TorchLipFlow` finds each frame it is given in the video's frames it
+    was built with, so it must get them unchanged. Without lipcal.flow_torch imported no tracker
+    can be one.)
+    """
+    import sys
+
+    torch_module = sys.modules.get("lipcal.flow_torch")
+    return torch_module is None or not isinstance(tracker, torch_module.TorchLipFlow)
+
+
 def _find_start(frames, search_frames, path):
     """Find the lips in the first frames; returns (index, frame, points, buffered frames)."""
     searched, last, exposure = [], None, None
@@ -273,9 +286,10 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         flagged (confidence below :data:`MIN_CONF`) and the lips are searched again every
         third frame until found (default True).
     flow : LipFlow, optional
-        A configured (unstarted) tracker; default ``LipFlow()``.
+        A configured (unstarted) tracker; default ``LipFlow()``. It is fed the frames with their
+        grey level matched to the start frame's where the light changed (all but the torch backend's).
     backend : {"opencv", "torch"}
-        The dense step of the default tracker: OpenCV's DIS (default) or the batched torch/kornia flow of
+        The dense step of the default tracker: OpenCV's DIS (default) or the batched torch port of DIS in
         :mod:`lipcal.flow_torch` (needs ``lipcal[torch]``; reads the gray frames into memory first).
 
     Returns
@@ -322,9 +336,10 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         _require()
         flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
     tracker = flow if flow is not None else LipFlow()
-    # Frames whose light changed are rescaled to the reference's level for the default tracker
-    # (lipcal.face.match_level); a given flow (or the torch one, which knows its frames) gets them as read.
-    level_match = flow is None
+    # Frames whose light changed are rescaled to the reference's level (lipcal.face.match_level),
+    # whoever configured the tracker; only the torch backend gets them as read: it looks each frame
+    # up in its own frame list (and so agrees with the OpenCV backend within 0.1 px).
+    level_match = _matches_level(tracker)
 
     n_est = info.n_frames + 16
     ts, idxs = [], []

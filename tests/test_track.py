@@ -194,3 +194,38 @@ def test_occlusion_is_flagged_and_tracking_recovers(tmp_path):
     after = slice(36, 50)
     err = np.linalg.norm(tr.points[after] - truth[after], axis=2)
     assert np.all(np.median(err[:, [2, 5]], axis=0) < 2.0), err.mean(axis=0)
+
+
+def test_a_configured_tracker_gets_level_matched_frames(tmp_path):
+    # A caller's own LipFlow must get the same exposure level matching as the default one
+    # (it used to get the frames as read: carphone kept 0.625 instead of 0.833 valid frames).
+    # Frames 20-39 are dimmed to x0.6, a 40% change, well beyond LEVEL_TOLERANCE (10%): the
+    # tracker must see them brought back to frame 0's level, so their mouth region's median
+    # (which lipcal.face.match_level matches) within a few grey levels of frame 0's
+    # (rounding and the 8-bit saturation of a gain), not 0.6 of it.
+    from lipcal.face import mouth_exposure
+    from lipcal.flow import LipFlow
+
+    face, frames, truth, _ = make_clip(40, size=(320, 240), amp=4.0, noise=1.0, seed=5)
+    for i in range(20, 40):
+        frames[i] = (frames[i].astype(np.float64) * 0.6).round().astype(np.uint8)
+    path = tmp_path / "dimmed.mp4"
+    write_video(path, frames, fps=30.0, crf=18)
+
+    class Spy(LipFlow):
+        seen = []
+
+        def update(self, gray):
+            self.seen.append(gray)
+            return super().update(gray)
+
+    spy = Spy()
+    tr = track_video(path, init=truth[0], flow=spy)
+    from lipcal.video import iter_frames
+
+    level0 = mouth_exposure(next(iter_frames(path, gray=True)).image, truth[0]).level
+    levels = np.array([mouth_exposure(g, truth[i + 1]).level for i, g in enumerate(spy.seen)])
+    assert len(levels) == 39
+    assert np.all(np.abs(levels[20:] - level0) < 0.05 * level0), levels[20:] / level0
+    default = track_video(path, init=truth[0])
+    np.testing.assert_allclose(tr.points, default.points, atol=1e-9)
