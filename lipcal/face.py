@@ -326,7 +326,7 @@ def _lip_roi(face, shape):
     x0 = int(max(0, face.x + 0.15 * face.w))
     x1 = int(min(w, face.x + 0.85 * face.w))
     y0 = int(max(0, face.y + 0.6 * face.h))
-    y1 = int(min(h, face.y + 1.02 * face.h))
+    y1 = int(min(h, face.y + 1.12 * face.h))  # a wide-open lower lip reaches ~1.0 h
     return x0, y0, x1, y1
 
 
@@ -590,6 +590,13 @@ face), 0.0002 on a grey texture that the face cascade mistook for a face (whose 
 ratio alone, being scale-free, passed). 0.01 lies well between.
 """
 
+_CAVITY_LUMA = 0.4
+"""Luma, as a fraction of the search region's median (the skin's), below which a pixel is the
+mouth's dark opening rather than lip. Measured on the sample videos' open mouths (luma / skin):
+cavity 0.12, lips 0.66-0.76, teeth 0.99; 0.4 lies between the cavity and the lips with room for
+lips darker than these.
+"""
+
 # Thresholds tried on the pseudo-hue (percentiles of the search region): the lips
 # cover roughly 5-35% of it, depending on the face box and how open the mouth is.
 _PERCENTILES = (65, 70, 75, 80, 85, 90, 93)
@@ -612,6 +619,10 @@ def _segment_lips(bgr, face, roi):
     gray = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY)
     ph, pw = hue.shape
     cx_face = face.x + face.w / 2.0 - x0
+    # The mouth's opening (the oral cavity) is often redder in pseudo-hue than the lips but far
+    # darker than the skin: the region's median luma is the skin's (the lips and the opening
+    # cover under half of it).
+    dark = gray < _CAVITY_LUMA * float(np.median(gray))
     best = None
     for q in _PERCENTILES:
         thr = np.percentile(hue, q)
@@ -625,6 +636,9 @@ def _segment_lips(bgr, face, roi):
             if off > 0.15 or bh > 1.2 * bw:
                 continue
             comp = labels == k
+            lip_px = comp & ~dark
+            if lip_px.sum() < 0.5 * area:
+                continue  # mostly the dark opening: not a lip (the lips are the blob around it)
             # An open mouth splits the lips into two blobs with the dark opening between:
             # join the blobs above or below this one that share its columns.
             partners = [j for j in range(1, n) if j != k and stats[j][4] >= 0.2 * area
@@ -648,7 +662,7 @@ def _segment_lips(bgr, face, roi):
             ring = cv2.dilate(filled.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) & ~filled
             if ring.sum() < 8:
                 continue
-            a, b = hue[comp], hue[ring]
+            a, b = hue[comp & ~dark], hue[ring]
             if a.mean() - b.mean() < MIN_HUE_CONTRAST:
                 continue
             fisher = (a.mean() - b.mean()) ** 2 / (a.var() + b.var() + 1e-12)
@@ -662,8 +676,80 @@ def _segment_lips(bgr, face, roi):
     # oral cavity, whose pseudo-hue is often as high as the lips') or much brighter
     # (teeth), or not lip-coloured and darker than the lips.
     med = float(np.median(gray[comp]))
-    opening = filled & ((gray < 0.6 * med) | (gray > min(250.0, 1.6 * med)) | (~comp & (gray < med)))
-    return filled, opening, gray, score
+    # Teeth and a pale tongue are not lip-coloured: every non-lip pixel inside the mouth is opening.
+    opening = filled & ((gray < 0.6 * med) | (gray > min(250.0, 1.6 * med)) | ~comp)
+    return filled, opening, gray, score, comp & ~dark
+
+
+def _half_crossing(profile, start, step):
+    """Where ``profile`` (1-D, >= 0.5 at ``start``, in units of the lip contrast) first falls below
+    0.5 walking from ``start`` by ``step`` (+1 or -1): the sub-pixel index, or None."""
+    i = start
+    while 0 <= i + step < profile.size:
+        a, b = profile[i], profile[i + step]
+        if b < 0.5:
+            return i + step * (a - 0.5) / (a - b)
+        i += step
+    return None
+
+
+def _refine_outer(pts, hue, filled, lips):
+    """Move the corners and the outer lip edges to where the lip colour is half-way to the skin's.
+
+    The mask's edge is where the blurred pseudo-hue crosses the winning threshold, which is set
+    by the region's percentiles, not by this face's lip and skin colours: so it can sit anywhere
+    between the lip and the skin. The edge of a blurred step is where the profile crosses half
+    its height (the blur is symmetric), so each outer point is put where the pseudo-hue, scaled
+    so that 0 is the skin's level and 1 the lips', crosses 0.5. At a corner the lips taper to a
+    wedge a few pixels thick whose colour, blurred by the camera, fades before the wedge ends;
+    the strongest lip colour across the lip line (a few rows either side) is walked outward to
+    its half point -- the corner of a lip outline drawn through the half-contrast edge.
+    Points whose profile does not start above half (a lip too pale there) keep the mask's place.
+    """
+    import cv2
+
+    if lips.sum() < 12:
+        return pts
+    ph, pw = hue.shape
+    width = float(pts[1, 0] - pts[0, 0])
+    hue = cv2.GaussianBlur(hue, (0, 0), 1.0)  # sensor noise only: the half point needs no more
+    near = cv2.dilate(filled.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    far = cv2.dilate(filled.astype(np.uint8), np.ones((19, 19), np.uint8)).astype(bool)
+    skin_band = far & ~near
+    if skin_band.sum() < 12:
+        return pts
+    lip_level, skin_level = float(np.median(hue[lips])), float(np.median(hue[skin_band]))
+    if lip_level - skin_level < MIN_HUE_CONTRAST:
+        return pts
+    rel = (hue - skin_level) / (lip_level - skin_level)
+    out = pts.copy()
+    reach = max(2, int(round(0.05 * width)))   # how far inside the mask's edge the walk starts
+    # Corners: along the corner's row, the strongest lip colour within a few rows.
+    rows = max(1, int(round(0.02 * width)))
+    for k, step in ((0, -1), (1, +1)):
+        x, y = int(round(pts[k, 0])), int(round(pts[k, 1]))
+        y0, y1 = max(0, y - rows), min(ph, y + rows + 1)
+        if y1 <= y0:
+            continue
+        prof = rel[y0:y1].max(axis=0)
+        start = min(pw - 1, max(0, x - step * reach))
+        if prof[start] < 0.5:
+            continue
+        xc = _half_crossing(prof, start, step)
+        if xc is not None:
+            out[k, 0] = xc
+    # Outer edges: on the middle column (three columns' mean), walking out of each lip.
+    xm = int(round(pts[2, 0]))
+    cols = rel[:, max(0, xm - 1):min(pw, xm + 2)].mean(axis=1)
+    for k, step in ((2, -1), (5, +1)):
+        y = int(round(pts[k, 1] - step * 0.5))  # the mask's last lip pixel
+        start = min(ph - 1, max(0, y - step * reach))
+        if not (0 <= y < ph) or cols[start] < 0.5:
+            continue
+        yc = _half_crossing(cols, start, step)
+        if yc is not None:
+            out[k, 1] = yc
+    return out
 
 
 def find_lips(image, *, face=None, min_score=0.3, exposure=True):
@@ -705,18 +791,18 @@ def find_lips(image, *, face=None, min_score=0.3, exposure=True):
         seg = _segment_lips(img, box, roi)
         if seg is None:
             continue
-        filled, opening, gray, score = seg
-        if best is None or score > best[0]:
-            best = (score, box, roi, filled, opening, gray)
+        if best is None or seg[3] > best[0]:
+            best = (seg[3], box, roi) + seg[:3] + seg[4:]
     if best is None or best[0] < min_score:
         got = "" if best is None else f" (best lip score {best[0]:.2f} < {min_score:g})"
         raise NoFaceFoundError(f"a face but no clear lips in the frame{got}; give the six lip points "
                                "with --init points.json")
-    score, box, roi, filled, opening, gray = best
+    score, box, roi, filled, opening, gray, lips = best
     if exposure:
         # Only once lips were found: a grey texture the cascade took for a face may span few
         # grey levels too, and is refused above as having no lips.
         check_exposure(measure_exposure(img, roi))
     pts = lip_points_from_mask(filled, opening, gray=gray)
+    pts = _refine_outer(pts, _pseudo_hue(img[roi[1]:roi[3], roi[0]:roi[2]]), filled, lips)
     pts = pts + np.array([roi[0], roi[1]], dtype=np.float64)
     return LipDetection(points=pts, face=box, score=float(score), mask=filled, roi=tuple(int(v) for v in roi))

@@ -172,6 +172,37 @@ def _plausible(points, rest_width):
     return 0.5 * rest_width <= width <= 1.8 * rest_width
 
 
+MIN_HEIGHT_RATIO = 0.6
+"""Smallest outer height (upper_outer to lower_outer) of re-found lips, as a fraction of the thinnest
+confident outer height tracked so far (the lips at rest or closed).
+
+Argument: the outer height is the two lips' thickness plus the opening, so it is least with the lips
+closed; spreading the lips (a smile, /i/) stretches and thins them by about 20-30%, and pressing them
+together (a bilabial) flattens them a little more: 0.6 leaves room for both. A "mouth" thinner than
+that is one lip, or the opening alone, that the colour segmentation took for the lips (measured on
+the sample videos before find_lips knew open mouths: 12-15 px found on mouths 82-89 px open, 50 px
+at rest), and restarting the tracker on it would make every later point wrong with full confidence.
+"""
+
+WIDTH_RANGE = (0.6, 1.5)
+"""Re-found mouth width, as a fraction of the width at the start, that is accepted.
+
+Argument: rounding (/u/, /o/) narrows the mouth by up to ~30% and spreading widens it by up to
+~20-25% (50 mm at rest; Farkas 1994 norms); on top of that the face may come nearer or go further
+(a few percent in a seated recording, more with a hand-held phone): 0.6-1.5.
+"""
+
+
+def _plausible_redetection(points, *, rest_height, rest_width):
+    """Whether re-found lips are plausibly this speaker's whole mouth (see :data:`MIN_HEIGHT_RATIO`,
+    :data:`WIDTH_RANGE`)."""
+    p = np.asarray(points, np.float64)
+    height = float(np.linalg.norm(p[5] - p[2]))
+    width = float(np.linalg.norm(p[1] - p[0]))
+    return (height >= MIN_HEIGHT_RATIO * rest_height
+            and WIDTH_RANGE[0] * rest_width <= width <= WIDTH_RANGE[1] * rest_width)
+
+
 # Pseudo-hue contrast (lips minus skin) below which a video is treated as having no
 # usable lip colour (grey-scale, or lips the colour of the skin): the check is skipped.
 _MIN_CONTRAST = 0.01
@@ -284,7 +315,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     redetect : bool, optional
         After ``lost_frames`` frames of low confidence the track is lost: every frame is
         flagged (confidence below :data:`MIN_CONF`) and the lips are searched again every
-        third frame until found (default True).
+        third frame until found (default True). Lips found thinner or narrower than the speaker's
+        can be (:data:`MIN_HEIGHT_RATIO`, :data:`WIDTH_RANGE`) are not taken: the search goes on.
     flow : LipFlow, optional
         A configured (unstarted) tracker; default ``LipFlow()``. It is fed the frames with their
         grey level matched to the start frame's where the light changed (all but the torch backend's).
@@ -363,6 +395,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     low_run, lost, wait = 0, False, 0
     redetect_every = 3   # frames between attempts to find the lips again while lost
     rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
+    rest_height = float(np.linalg.norm(start_points[5] - start_points[2]))  # thinnest confident so far
     k = 0
 
     def frames_all():
@@ -412,6 +445,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 # flow goes on, and re-registers to its reference lips when the light returns.
                 c = np.minimum(c, 0.05)
             raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
+            if np.all(c >= MIN_CONF):
+                rest_height = min(rest_height, float(np.linalg.norm(step.points[5] - step.points[2])))
             if redetect and lost and wait <= 0:
                 try:
                     det = find_lips(fr.bgr())
@@ -420,6 +455,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 if det is not None and ref_contrast > _MIN_CONTRAST \
                         and _lip_contrast(fr, det.points) < 0.5 * ref_contrast:
                     det = None  # "lips" that are not as red as the speaker's were: not the lips
+                if det is not None and not _plausible_redetection(det.points, rest_height=rest_height,
+                                                                  rest_width=rest_width):
+                    det = None  # one lip, or the opening alone: keep waiting for the whole mouth
                 if det is not None:
                     base_head = H
                     tracker.start(fr.image, det.points)
