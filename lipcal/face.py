@@ -676,8 +676,12 @@ def _segment_lips(bgr, face, roi):
     # oral cavity, whose pseudo-hue is often as high as the lips') or much brighter
     # (teeth), or not lip-coloured and darker than the lips.
     med = float(np.median(gray[comp]))
-    # Teeth and a pale tongue are not lip-coloured: every non-lip pixel inside the mouth is opening.
-    opening = filled & ((gray < 0.6 * med) | (gray > min(250.0, 1.6 * med)) | ~comp)
+    # Teeth and a pale tongue are not lip-coloured either: a non-lip pixel well inside the mouth
+    # (not in the notches of its outline, such as the Cupid's bow, that the fill closed) is opening.
+    kk = max(3, int(round(0.08 * int(filled.any(axis=0).sum()))) | 1)
+    inside = cv2.erode(filled.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kk, kk))).astype(bool)
+    opening = filled & ((gray < 0.6 * med) | (gray > min(250.0, 1.6 * med)) | (~comp & (gray < med))
+                        | (inside & ~comp))
     return filled, opening, gray, score, comp & ~dark
 
 

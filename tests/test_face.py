@@ -157,3 +157,43 @@ def test_match_level_undoes_a_change_of_light():
     # A change within the tolerance (the mouth opening moves the median by up to 5%) is left alone.
     same = _gain(gray, 1.0 - 0.5 * LEVEL_TOLERANCE)
     assert match_level(same, mouth_exposure(same, pts), ref) is same
+
+
+@pytest.fixture(scope="module")
+def open_mouth():
+    """The synthesizer's face at 320x240: frame 0 at rest and frame 18, the widest-open 'a' of 八
+    (outer height 46.8 px against 24.8 px at rest). Returns [(bgr image, true points), ...]."""
+    from lipcal.synth import animate, render_frames
+
+    from itertools import islice
+
+    frames = render_frames(animate("八百标兵", fps=30.0), size=(320, 240), noise_sd=1.5, seed=3)
+    got = {f.index: (np.ascontiguousarray(f.image[..., ::-1]), f.points) for f in islice(frames, 19)}
+    return [got[0], got[18]]
+
+
+def test_find_lips_finds_an_open_mouth_whole(open_mouth):
+    # On an open mouth the lips are two blobs with the dark, red (high pseudo-hue) oral cavity
+    # between: before, the cavity alone won on its uniform colour and the "mouth" came out a
+    # third of its true height (12-15 px found on sample mouths 82-89 px open, points up to 40 px
+    # off). The whole mouth must be found: its outer height within 10% (the gap between a found
+    # lip and the whole mouth is 60% or more), corners and outer edges within 2.5 px (edges are
+    # placed at the half-contrast point of the pseudo-hue, blurred over ~2 px by the camera and
+    # the 4:2:0 chroma; measured on the sample videos: corners p95 1.0 px, outer edges p95 2.5 px).
+    for img, truth in open_mouth:
+        det = find_lips(img)
+        err = np.linalg.norm(det.points - truth, axis=1)
+        height, true_height = det.points[5, 1] - det.points[2, 1], truth[5, 1] - truth[2, 1]
+        assert abs(height / true_height - 1.0) < 0.1, (height, true_height)
+        assert np.all(err[[0, 1, 2, 5]] < 2.5), err
+
+
+def test_find_lips_corners_not_inside_the_mouth(open_mouth):
+    # The mask's corner sat ~4 px inside the true one at rest (the lips taper to a wedge whose
+    # blurred colour falls below the region's percentile threshold), making a mouth-width mm
+    # scale 5.5% too large; at the half-contrast point the width is within 2% (2.6 px of a
+    # 137 px mouth at 640x480, here 1.4 px of 69 px).
+    img, truth = open_mouth[0]
+    det = find_lips(img)
+    width, true_width = det.points[1, 0] - det.points[0, 0], truth[1, 0] - truth[0, 0]
+    assert abs(width / true_width - 1.0) < 0.02, (width, true_width)

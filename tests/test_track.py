@@ -229,3 +229,92 @@ def test_a_configured_tracker_gets_level_matched_frames(tmp_path):
     assert np.all(np.abs(levels[20:] - level0) < 0.05 * level0), levels[20:] / level0
     default = track_video(path, init=truth[0])
     np.testing.assert_allclose(tr.points, default.points, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def occluded_open(tmp_path_factory):
+    """The synthesizer's face (320x240) with a skin-coloured block over the mouth for 0.5 s (frames
+    3-17) that ends on the widest-open 'a' of 八 (frames 17-20: outer height 42-47 px, 24.8 at rest):
+    the lips are searched again while the mouth is open. Returns (path, true points)."""
+    from itertools import islice
+
+    from lipcal.synth import animate, render_frames
+
+    frames = list(islice(render_frames(animate("八百标兵", fps=30.0), size=(320, 240), head_motion_px=1.0,
+                                       noise_sd=1.5, seed=3), 45))
+    images = [np.ascontiguousarray(f.image[..., ::-1]) for f in frames]
+    truth = np.array([f.points for f in frames])
+    for i in range(3, 18):
+        x0, y0 = int(truth[i, 0, 0]) - 12, int(truth[i, 2, 1]) - 12
+        images[i][y0:y0 + 73, x0:x0 + int(truth[i, 1, 0] - truth[i, 0, 0]) + 24] = (150, 170, 200)
+    path = tmp_path_factory.mktemp("occluded_open") / "occluded_open.mp4"
+    write_video(path, images, fps=30.0, crf=18)
+    return path, truth
+
+
+# A restart on one lip or on the opening alone puts points 20-30 px off (measured on this clip
+# with the detector that did not know open mouths and no guard: 19-32 px on confident frames);
+# a right restart carries the detector's error on an open mouth (inner points up to ~3 px on
+# the sample videos' open frames) plus the flow's: 6 px separates the two. Held on the corners
+# and outer points (the mm scale and the displacements come from them); the inner points of an
+# open mouth found by colour are up to ~9 px off (teeth and tongue), a known limitation.
+OUTER = [0, 1, 2, 5]
+RESTART_TOL_PX = 6.0
+
+
+def test_re_search_on_an_open_mouth_restarts_right(occluded_open):
+    from lipcal.track import MIN_CONF
+
+    path, truth = occluded_open
+    tr = track_video(path)
+    assert (tr.conf[6:18].min(axis=1) < MIN_CONF).all()   # covered (after lost_frames): flagged
+    assert tr.valid[21:].mean() > 0.9                      # found again, on the open mouth or after
+    err = np.linalg.norm(tr.points - truth, axis=2)
+    assert err[18:, OUTER][tr.valid[18:]].max() < RESTART_TOL_PX, err[18:].max(axis=1)
+
+
+def test_a_collapsed_re_detection_is_not_taken(occluded_open, monkeypatch):
+    # Simulate the old failure: on open frames the detector returns the red oral cavity as a thin
+    # closed mouth (outer height 12 px against 24.8 at rest, under MIN_HEIGHT_RATIO; its pseudo-hue
+    # passes the tracker's lip-colour check). The guard must refuse it and
+    # keep searching until the whole mouth is found, so no confident point is a wrong restart.
+    import lipcal.track as track_module
+    from lipcal.face import LipDetection
+
+    real = track_module.find_lips
+
+    def lower_lip_only(image, **kw):
+        det = real(image, **kw)
+        p = det.points.copy()
+        if p[5, 1] - p[2, 1] > 30.0:  # open (24.8 px at rest)
+            mid = 0.5 * (p[3, 1] + p[4, 1])
+            p[2:, 1] = mid - 6.0, mid, mid, mid + 6.0
+        return LipDetection(points=p, face=det.face, score=det.score, mask=det.mask, roi=det.roi)
+
+    monkeypatch.setattr(track_module, "find_lips", lower_lip_only)
+    path, truth = occluded_open
+    tr = track_video(path, redetect=True)
+    err = np.linalg.norm(tr.points - truth, axis=2)
+    assert tr.valid[24:].mean() > 0.9
+    assert err[18:, OUTER][tr.valid[18:]].max() < RESTART_TOL_PX, err[18:].max(axis=1)
+
+
+def test_plausible_redetection_bounds():
+    from lipcal.track import MIN_HEIGHT_RATIO, WIDTH_RANGE, _plausible_redetection
+
+    rest = np.array([[0.0, 10.0], [60.0, 10.0], [30.0, 0.0], [30.0, 10.0], [30.0, 10.0], [30.0, 20.0]])
+
+    def mouth(width, height):
+        p = rest.copy()
+        p[0, 0], p[1, 0] = 30.0 - width / 2, 30.0 + width / 2
+        p[2, 1], p[5, 1] = 10.0 - height / 2, 10.0 + height / 2
+        return p
+
+    def ok(p):
+        return _plausible_redetection(p, rest_height=20.0, rest_width=60.0)
+
+    assert ok(rest) and ok(mouth(60.0, 60.0))                 # open wide: fine
+    assert ok(mouth(60.0, 20.0 * MIN_HEIGHT_RATIO + 0.1))      # spread thin lips
+    assert not ok(mouth(60.0, 20.0 * MIN_HEIGHT_RATIO - 0.1))  # one lip
+    assert not ok(mouth(60.0 * WIDTH_RANGE[0] - 0.5, 20.0)) and not ok(mouth(60.0 * WIDTH_RANGE[1] + 0.5, 20.0))
+    assert ok(mouth(60.0 * WIDTH_RANGE[0] + 0.5, 20.0)) and ok(mouth(60.0 * WIDTH_RANGE[1] - 0.5, 20.0))
