@@ -24,8 +24,12 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
 * **temporal smoothing that keeps peaks**: a constant-velocity Kalman filter with
   a Rauch-Tung-Striebel smoother (:func:`rts_smooth`), weighting each frame by its
   confidence and bridging rejected frames;
-* **large motion**: DIS dense flow on the mouth's crop predicts each frame's lip
-  motion (the lips of fast speech move tens of px per frame) and LK refines it;
+* **large motion**: each frame, pyramidal LK first starts from a motion model's
+  prediction (the head's motion and the lips' own last motion) and is kept where
+  every point's helpers pass the forward-backward check; where one does not (on
+  the sample videos about 55% of the frames, mostly the corners), DIS dense flow
+  on the mouth's crop predicts the lip motion (the lips of fast speech move tens
+  of px per frame) and LK refines it (``dense_fallback``);
 * **corners**: a mouth corner is where the lip contours meet, not a point of
   tissue (when the lips spread or part, the tissue the flow follows slides away
   from it), so each frame the corners are re-located by matching the reference
@@ -55,14 +59,21 @@ syllables/min and a synthetic clip):
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
 teeth appearing) where LK's windows lose it; LK is more precise where it holds.
-So DIS medium on the mouth's crop predicts every frame's motion, LK with the
-forward-backward check refines it, the reference registration removes drift,
-and DIS is the fallback where LK disagrees. The cost is speed: DIS medium is
-about half of the ~12-15 ms per frame on one core, LK (chained, reference, skin
-points; forward and back) a quarter, decoding a tenth. Cheaper DIS settings
-(smaller crop margin, fewer gradient-descent iterations, a coarser finest scale)
-cut its time by up to 80% but moved the inner points by 0.2-2 px RMS on the
-sample videos, so they are not the default.
+So LK with the forward-backward check follows the lips where it holds, DIS
+medium on the mouth's crop predicts the motion where it does not (LK refines
+it), the reference registration removes drift, and DIS is also the fallback
+where the refined LK disagrees with it. Speed (CPU time, one core, 640x480,
+``tools/bench_track.py``): with DIS every frame, DIS medium was about half of
+the ~12 ms per frame, LK (chained, reference, skin points; forward and back) a
+quarter, decoding a twentieth (80 frames/s end to end). Running DIS only where
+LK from the motion model fails its check leaves the RMS error against the truth
+of every point on every sample video within 0.01 px of that (and carphone's valid
+frames the same) and skips DIS in 40-45% of the sample frames (~100 frames/s).
+Cheaper DIS settings do not pay: a coarser finest scale (2 or 3) makes the
+points 0.3-5 px RMS worse against the truth on the sample videos; DIS on the
+failing points' own small crops makes slow's left corner 0.1 px worse;
+accepting LK at a lower confidence (0.3) the slow sample's upper inner point
+0.05 px worse.
 
 Examples
 --------
@@ -214,7 +225,11 @@ def track_points(prev, nxt, points, *, init=None, win=15, levels=3, fb_max=1.0, 
     h, w = shape
     inside = (p1[:, 0] >= 0) & (p1[:, 1] >= 0) & (p1[:, 0] <= w - 1) & (p1[:, 1] <= h - 1)
     ok = good & inside & (fb <= fb_max)
-    return PointTrack(points=p1, fb_error=fb, residual=err1.ravel().astype(np.float64), ok=ok)
+    # LK leaves the error of a point it lost unset (any bits, a signalling NaN among them,
+    # whose cast would raise a floating-point warning): inf there.
+    res = err1.ravel().copy()
+    res[st1.ravel() != 1] = np.inf
+    return PointTrack(points=p1, fb_error=fb, residual=res.astype(np.float64), ok=ok)
 
 
 def robust_displacement(displacements, ok, *, spread_scale=0.5):
@@ -672,6 +687,16 @@ class LipFlow:
         samples' inner points 0.0-0.55 px RMS better, but on carphone the track is
         lost at frame 77 and not found again (62% valid frames instead of 82%).
 
+    Attributes
+    ----------
+    dense_fallback : bool
+        True (default): the dense step runs only in frames where LK from the motion
+        model's prediction fails (a point whose helpers' confidence is under
+        ``fallback_conf``, 0.5); False: DIS every frame (the earlier design, 20-25%
+        slower, the same accuracy against the truth).
+    n_dense_ : int
+        Frames since :meth:`start` in which the dense step ran.
+
     Notes
     -----
     Call :meth:`start` with the first frame and its six points, then :meth:`update`
@@ -703,6 +728,10 @@ class LipFlow:
         self.dense_margin = 0.3
         self.dense_finest_scale = None
         self.dense_conf = 0.5
+        self.dense_fallback = True
+        self.fallback_conf = 0.5
+        self.fallback_levels = 2
+        self.skin_levels = 2
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -749,6 +778,8 @@ class LipFlow:
         self.head_ = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         self.crop_ = None
         self.n_ = 1
+        self.vel_ = np.zeros((6, 2))
+        self.n_dense_ = 0
         u = (p[1] - p[0]) / width
         n = np.array([-u[1], u[0]])
         R = max(4.0, self.corner_radius * width)
@@ -856,7 +887,8 @@ class LipFlow:
             # Registered to the reference directly (from the last transform); chained
             # frame to frame only where that fails.
             guess = apply_similarity(self.head_, self.skin0_)
-            rf = self._track(ref_img, gray, self.skin0_, init=guess, **kw)
+            rf = self._track(ref_img, gray, self.skin0_, init=guess, win=self.win_, levels=self.skin_levels,
+                             fb_max=self.fb_max)
             skin, good = rf.points, rf.ok
             if good.mean() < 0.5:
                 ch = self._track(prev_img, gray, self.skin_, **kw)
@@ -875,16 +907,30 @@ class LipFlow:
         all_prev = self.points_[owner] + offs
         dense_d = None
         all_init = pred[owner] + offs
-        if self.dense:
+        ch = None
+        if self.dense and self.dense_fallback:
+            # First pyramidal LK from a motion model's prediction (the head's motion and the
+            # lips' own last motion); DIS only where it fails the check below.
+            vpred = pred + self.vel_
+            ch = self._track(prev_img, gray, all_prev, init=vpred[owner] + offs, win=self.win_,
+                             levels=self.fallback_levels, fb_max=self.fb_max)
+            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+            with np.errstate(invalid="ignore"):
+                lk_ok = bool(np.all(np.isfinite(meds)) and np.all(confs >= self.fallback_conf))
+            if not lk_ok:
+                ch = None
+        if ch is None and self.dense:
             # DIS on the mouth's crop predicts the motion (it follows tens of px per frame,
             # where LK's windows lose track, e.g. when teeth appear); LK refines it.
             dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
+            self.n_dense_ += 1
             all_init = (self.points_ + dense_d)[owner] + offs
             ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
                              fb_max=self.fb_max)
-        else:
+            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+        elif ch is None:
             ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
-        meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
         finite = np.all(np.isfinite(meds), axis=1)
         if dense_d is not None:
             # LK disagrees or lost it: the dense flow, at half confidence.
@@ -956,6 +1002,7 @@ class LipFlow:
             self._refine_corners(gray, out)
             if self.corner_feedback:
                 new = out
+        self.vel_ = new - pred  # the lips' own motion this frame (head motion is in ``pred``)
         self.points_ = new
         self.prev_ = gray
         self.n_ += 1

@@ -211,3 +211,22 @@ def test_closed_lips_bring_a_stray_inner_point_back_to_the_seam(clip):
         step = lf.update(grays[0])
         err = abs(step.points[3, 1] - truth[0][3, 1])
         assert (err < 0.5) if back else (err > 1.5), err
+
+
+def test_dense_step_only_where_lk_fails_and_as_accurate(clip):
+    # DIS as a fallback: LK from the motion model's prediction, checked forward-backward, is
+    # kept where every point's helpers pass; DIS then LK run only in the other frames. Where
+    # the check passes both paths end in the same LK minimum, so the points are as accurate
+    # as with DIS every frame: per point within 0.05 px RMS of it (LK's precision on this
+    # texture and noise is ~0.1 px; the two differ by only part of that), and DIS runs in
+    # fewer frames (here the lips move a few px a frame, which LK's pyramid follows).
+    _, grays, truth, _ = clip
+    runs = {}
+    for fallback in (True, False):
+        lf = LipFlow().start(grays[0], truth[0])
+        lf.dense_fallback = fallback
+        est = np.concatenate([truth[:1], np.stack([lf.update(g).points for g in grays[1:]])])
+        runs[fallback] = (_rms(est, truth), lf.n_dense_)
+    assert runs[False][1] == len(grays) - 1
+    assert runs[True][1] < 0.5 * (len(grays) - 1), runs[True][1]
+    assert np.all(runs[True][0] <= runs[False][0] + 0.05), runs

@@ -130,7 +130,8 @@ def test_backends_agree_on_a_moving_mouth(clip):
         a, b = cv_.update(f), th.update(f)
         worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
     assert worst < 0.1, worst
-    assert th.pairs_used_ == len(frames) - 1 and th.pairs_computed_ >= th.pairs_used_
+    # the dense step runs where LK from the motion model fails its check (LipFlow.dense_fallback), the same frames
+    assert 0 < th.n_dense_ == cv_.n_dense_ == th.pairs_used_ <= len(frames) - 1 and th.pairs_computed_ >= th.pairs_used_
     with pytest.raises(ParameterError, match="frame list"):
         th.update(np.zeros_like(frames[0]))
 
