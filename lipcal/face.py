@@ -236,17 +236,32 @@ def detect_faces(image, *, min_size=24):
 
 
 # -------------------------------------------------------------------- lips
-def _largest_run(flags):
-    """(start, stop) of the longest run of True in a 1-D bool array, or None."""
-    best, start = None, None
+def _opening_run(flags, max_gap):
+    """The longest run of True in a 1-D bool array once runs apart by at most ``max_gap`` False
+    values are joined: (start, stop), or None."""
+    runs, start = [], None
     for i, f in enumerate(list(flags) + [False]):
         if f and start is None:
             start = i
         elif not f and start is not None:
-            if best is None or i - start > best[1] - best[0]:
-                best = (start, i)
+            if runs and start - runs[-1][1] <= max_gap:
+                runs[-1] = (runs[-1][0], i)
+            else:
+                runs.append((start, i))
             start = None
-    return best
+    return max(runs, key=lambda r: r[1] - r[0]) if runs else None
+
+
+MAX_OPENING_GAP = 0.08
+"""Widest band of lip-coloured pixels (in mouth widths) inside the opening that is not a lip.
+
+An open mouth shows upper teeth, the dark cavity, the tongue and the lower teeth; the edge
+between two of them can be as red as a lip for a few pixels and would split the opening, the
+inner point then landing on a tooth's edge (measured: lower_inner up to 22 px off on the sample
+videos' open frames). A lip at the middle of the mouth is 0.14-0.2 mouth widths thick (upper and
+lower vermilion ~7-10 mm of a ~50 mm mouth, thinned when stretched open), so a band under 0.08
+is a detail of the opening, not a lip.
+"""
 
 
 def lip_points_from_mask(mask, opening, *, gray=None):
@@ -257,7 +272,9 @@ def lip_points_from_mask(mask, opening, *, gray=None):
     mask : ndarray of bool, (h, w)
         Lips together with the opening between them (one blob).
     opening : ndarray of bool, (h, w)
-        The dark opening between the lips (may be empty: lips closed).
+        The dark opening between the lips (may be empty: lips closed). On the middle column its
+        longest run is taken, bands of non-opening pixels thinner than :data:`MAX_OPENING_GAP`
+        mouth widths inside it (the edge of a tooth) being counted as opening.
     gray : ndarray, (h, w), optional
         Luma, used to find the seam of closed lips (its darkest row on the middle
         column); without it the seam is the middle of the mouth.
@@ -295,7 +312,7 @@ def lip_points_from_mask(mask, opening, *, gray=None):
             continue
         tops.append(ys[0] - 0.5)
         bottoms.append(ys[-1] + 0.5)
-        run = _largest_run(opening[:, x])
+        run = _opening_run(opening[:, x], MAX_OPENING_GAP * (x1 - x0 + 1))
         if run is not None:
             itops.append(run[0] - 0.5)
             ibots.append(run[1] - 0.5)
@@ -703,12 +720,17 @@ def _refine_outer(pts, hue, filled, lips):
     The mask's edge is where the blurred pseudo-hue crosses the winning threshold, which is set
     by the region's percentiles, not by this face's lip and skin colours: so it can sit anywhere
     between the lip and the skin. The edge of a blurred step is where the profile crosses half
-    its height (the blur is symmetric), so each outer point is put where the pseudo-hue, scaled
-    so that 0 is the skin's level and 1 the lips', crosses 0.5. At a corner the lips taper to a
-    wedge a few pixels thick whose colour, blurred by the camera, fades before the wedge ends;
-    the strongest lip colour across the lip line (a few rows either side) is walked outward to
-    its half point -- the corner of a lip outline drawn through the half-contrast edge.
-    Points whose profile does not start above half (a lip too pale there) keep the mask's place.
+    its height (the blur is symmetric), so each outer point is put where the pseudo-hue crosses
+    half-way from the skin's level just beyond the mask's edge (the skin's colour varies over the
+    face: the level is taken on the same profile, 2 to 2 + r px outside, r = 5% of the mouth's
+    width) to the lip's (the same profile's median 2 to 2 + r px inside: the mask's edge may sit a
+    few px off the true one, either way, so both levels are read clear of it). At a corner the
+    lips taper to a wedge a few pixels thick whose colour, blurred by the camera, fades before the
+    wedge ends: there the strongest lip colour across the lip line (a few rows either side) is
+    walked outward to half-way between the skin beyond and the lips' median colour -- the corner of
+    a lip outline drawn through the half-contrast edge. A point whose profile does not start above
+    half (a lip too pale there) or whose contrast is under :data:`MIN_HUE_CONTRAST` keeps the mask's
+    place.
     """
     import cv2
 
@@ -716,41 +738,47 @@ def _refine_outer(pts, hue, filled, lips):
         return pts
     ph, pw = hue.shape
     width = float(pts[1, 0] - pts[0, 0])
+    raw = hue
     hue = cv2.GaussianBlur(hue, (0, 0), 1.0)  # sensor noise only: the half point needs no more
-    near = cv2.dilate(filled.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
-    far = cv2.dilate(filled.astype(np.uint8), np.ones((19, 19), np.uint8)).astype(bool)
-    skin_band = far & ~near
-    if skin_band.sum() < 12:
-        return pts
-    lip_level, skin_level = float(np.median(hue[lips])), float(np.median(hue[skin_band]))
-    if lip_level - skin_level < MIN_HUE_CONTRAST:
-        return pts
-    rel = (hue - skin_level) / (lip_level - skin_level)
+    lip_level = float(np.median(hue[lips]))
+    reach = max(3, int(round(0.05 * width)))
+
+    def refine(prof, edge, step, lip=None):
+        """Half-contrast crossing of ``prof`` near the mask's last lip sample ``edge``, walking by ``step``."""
+        n = prof.size
+        if not 0 <= edge < n:
+            return None
+        outside = prof[[i for i in range(edge + 2 * step, edge + (2 + reach) * step, step) if 0 <= i < n]]
+        inside = prof[[i for i in range(edge - 2 * step, edge - (2 + reach) * step, -step) if 0 <= i < n]]
+        if outside.size == 0 or inside.size == 0:
+            return None
+        skin = float(np.median(outside))
+        top = float(np.median(inside)) if lip is None else lip
+        if top - skin < MIN_HUE_CONTRAST:
+            return None
+        rel = (prof - skin) / (top - skin)
+        start = edge - step * (1 + reach) if lip is None else edge - step
+        start = min(n - 1, max(0, start))
+        if rel[start] < 0.5:
+            return None
+        return _half_crossing(rel, start, step)
+
     out = pts.copy()
-    reach = max(2, int(round(0.05 * width)))   # how far inside the mask's edge the walk starts
-    # Corners: along the corner's row, the strongest lip colour within a few rows.
     rows = max(1, int(round(0.02 * width)))
     for k, step in ((0, -1), (1, +1)):
         x, y = int(round(pts[k, 0])), int(round(pts[k, 1]))
         y0, y1 = max(0, y - rows), min(ph, y + rows + 1)
         if y1 <= y0:
             continue
-        prof = rel[y0:y1].max(axis=0)
-        start = min(pw - 1, max(0, x - step * reach))
-        if prof[start] < 0.5:
-            continue
-        xc = _half_crossing(prof, start, step)
+        # Unblurred across the line: spread or pressed lips meet in a seam one or two pixels thick.
+        xc = refine(cv2.GaussianBlur(raw[y0:y1], (0, 0), sigmaX=1.0, sigmaY=0.01).max(axis=0), x, step,
+                    lip=lip_level)
         if xc is not None:
             out[k, 0] = xc
-    # Outer edges: on the middle column (three columns' mean), walking out of each lip.
     xm = int(round(pts[2, 0]))
-    cols = rel[:, max(0, xm - 1):min(pw, xm + 2)].mean(axis=1)
+    cols = hue[:, max(0, xm - 1):min(pw, xm + 2)].mean(axis=1)
     for k, step in ((2, -1), (5, +1)):
-        y = int(round(pts[k, 1] - step * 0.5))  # the mask's last lip pixel
-        start = min(ph - 1, max(0, y - step * reach))
-        if not (0 <= y < ph) or cols[start] < 0.5:
-            continue
-        yc = _half_crossing(cols, start, step)
+        yc = refine(cols, int(round(pts[k, 1] - step * 0.5)), step)
         if yc is not None:
             out[k, 1] = yc
     return out

@@ -393,6 +393,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     base_head = eye.copy()      # reference face -> face of the tracker's current start frame
     low_run, lost, wait = 0, False, 0
+    badly_lit = False    # the previous frame was too dark or blown out to trust
     redetect_every = 3   # frames between attempts to find the lips again while lost
     rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
     rest_height = float(np.linalg.norm(start_points[5] - start_points[2]))  # thinnest confident so far
@@ -444,6 +445,13 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 # The light changed: too dark or blown out to trust (flagged), but not lost: the
                 # flow goes on, and re-registers to its reference lips when the light returns.
                 c = np.minimum(c, 0.05)
+                badly_lit = True
+            elif badly_lit:
+                # The first frame back: its flow step started from the badly lit frame, and the
+                # re-registration to the reference lips needs this frame to pull it back (measured
+                # on the bad-input dark stretch: upper_outer 3.3 px off here, 0.0 px one frame later).
+                c = np.minimum(c, 0.5 * MIN_CONF)
+                badly_lit = False
             raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
             if np.all(c >= MIN_CONF):
                 rest_height = min(rest_height, float(np.linalg.norm(step.points[5] - step.points[2])))
