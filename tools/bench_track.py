@@ -4,7 +4,8 @@ In one run, on the same videos: plain pyramidal Lucas-Kanade on the six points,
 DIS dense flow (OpenCV, presets FAST and MEDIUM) sampled at the six points, RLOF
 (``cv2.optflow``, dense on the mouth's crop, sampled at the six points: the sparse
 RLOF of the OpenCV 5.1 wheel does not move its points), and lipcal's tracker
-(:class:`lipcal.flow.LipFlow` inside :func:`lipcal.track.track_video`); each
+(:class:`lipcal.flow.LipFlow` inside :func:`lipcal.track.track_video`; also its
+earlier design, DIS dense flow in every frame, for the speed-up); each
 starts from the true points of frame 0 and is scored by the RMS error (px) of
 each point against ``points.csv`` and by frames per second. Decoding alone
 (PyAV, gray) is timed on the same file: no tracker can beat it, and lipcal's
@@ -130,16 +131,24 @@ def run_rlof(frames, p0, margin):
     return np.stack(out), time.perf_counter() - t0
 
 
-def run_lipflow(frames, p0):
+def make_flow(every_frame=False):
+    """lipcal's tracker; ``every_frame``: the earlier design, DIS in every frame (``dense_fallback = False``)."""
     from lipcal.flow import LipFlow
 
-    t0 = time.perf_counter()
-    lf = LipFlow().start(frames[0], p0)
+    lf = LipFlow()
+    lf.dense_fallback = not every_frame
+    return lf
+
+
+def run_lipflow(frames, p0, every_frame=False):
+    """Returns the points, the wall and CPU seconds, and the share of frames the dense step ran in."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    lf = make_flow(every_frame).start(frames[0], p0)
     out = [p0.copy()] + [lf.update(f).points for f in frames[1:]]
-    return np.stack(out), time.perf_counter() - t0
+    return np.stack(out), time.perf_counter() - t0, time.process_time() - c0, lf.n_dense_ / max(1, len(frames) - 1)
 
 
-def run_track_video(path, p0, limit):
+def run_track_video(path, p0, limit, every_frame=False):
     from lipcal.track import track_video
     from lipcal.video import iter_frames, write_video
 
@@ -149,7 +158,7 @@ def run_track_video(path, p0, limit):
         write_video(tmp, (f.image for f in iter_frames(path, stop=limit)), fps=30.0, crf=10)
         src = tmp
     t0, c0 = time.perf_counter(), time.process_time()
-    tr = track_video(src, init=p0)
+    tr = track_video(src, init=p0, flow=make_flow(every_frame))
     return tr, time.perf_counter() - t0, time.process_time() - c0, src
 
 
@@ -211,11 +220,17 @@ def main(argv=None):
         m = min(n, args.rlof_frames)
         est, dt = run_rlof(frames[:m], p0, margin=0.4 * width)
         rows[f"RLOF dense (first {m} frames)"] = (rms(est, truth[:m]), (m - 1) / dt)
-        est, dt = run_lipflow(frames, p0)
-        rows["lipcal flow (predecoded, raw)"] = (rms(est, truth), (n - 1) / dt)
-        tr, dt, cpu_dt, _ = run_track_video(path, p0, limit)
-        rows["lipcal track_video (decode+track+smooth)"] = (rms(tr.points, truth), tr.n_frames / dt)
-        cpu_fps_track = tr.n_frames / max(cpu_dt, 1e-9)
+        cpu = {}
+        dense_share = {}
+        for every, tag in ((True, ", DIS every frame"), (False, "")):
+            est, dt, cdt, share = run_lipflow(frames, p0, every_frame=every)
+            rows[f"lipcal flow{tag} (predecoded, raw)"] = (rms(est, truth), (n - 1) / dt)
+            cpu[f"flow{tag}"] = (n - 1) / max(cdt, 1e-9)
+            dense_share[f"flow{tag}"] = share
+            tr, dt, cpu_dt, _ = run_track_video(path, p0, limit, every_frame=every)
+            rows[f"lipcal track_video{tag} (decode+track+smooth)"] = (rms(tr.points, truth), tr.n_frames / dt)
+            cpu[f"track_video{tag}"] = tr.n_frames / max(cpu_dt, 1e-9)
+        cpu_fps_track = cpu["track_video"]
         fps_video = 30.0
         res = {"video": name, "frames": n, "size": list(frames[0].shape[::-1]), "decode_fps_gray": fps_dec,
                "decode_fps_bgr": fps_dec_bgr,
@@ -228,6 +243,8 @@ def main(argv=None):
         res["lipcal_cpu_fps"] = round(cpu_fps_track, 1)
         res["lipcal_cpu_speed_over_decode"] = round(cpu_fps_track / cpu_fps_dec, 3)
         res["lipcal_realtime_factor"] = round(lip_fps / fps_video, 2)
+        res["cpu_fps"] = {k: round(v, 1) for k, v in cpu.items()}
+        res["dense_step_share"] = {k: round(v, 3) for k, v in dense_share.items()}
         results.append(res)
         print(f"\n== {name}: {n} frames {frames[0].shape[1]}x{frames[0].shape[0]}, "
               f"decode alone {fps_dec:.0f} fps gray ({fps_dec_bgr:.0f} fps BGR)")
@@ -239,6 +256,11 @@ def main(argv=None):
               f"{res['lipcal_realtime_factor']:.1f} x real time (30 fps); CPU time: {cpu_fps_track:.1f} fps, "
               f"{res['lipcal_cpu_speed_over_decode']:.3f} x decoding ({cpu_fps_dec:.0f} fps), "
               f"{cpu_fps_track / fps_video:.1f} x real time")
+        print("CPU fps: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+              + f"; decoding alone {cpu_fps_dec:.0f}; new/old design: flow "
+              f"{cpu['flow'] / cpu['flow, DIS every frame']:.2f}x, track_video "
+              f"{cpu['track_video'] / cpu['track_video, DIS every frame']:.2f}x; dense step in "
+              f"{dense_share['flow']:.0%} of the frames (DIS every frame: {dense_share['flow, DIS every frame']:.0%})")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
