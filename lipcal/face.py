@@ -333,17 +333,23 @@ def lip_points_from_mask(mask, opening, *, gray=None):
                      [float(xm), li], [float(xm), float(np.median(bottoms))]])
 
 
+TALL_BOTTOM = 1.25
+"""Bottom of the search region, in face-box heights below the box's top, when the lips reach the
+usual bottom (1.02): the lower lip of a mouth open as wide as speech opens it (~40 mm, on a face
+box ~150 mm high ~0.25 h below its rest place, ~0.9 h) lies above 1.2 h."""
+
+
 def _pseudo_hue(bgr):
     b = bgr.astype(np.float32)
     return b[..., 2] / (b[..., 2] + b[..., 1] + 1.0)
 
 
-def _lip_roi(face, shape):
+def _lip_roi(face, shape, *, bottom=1.02):
     h, w = shape[:2]
     x0 = int(max(0, face.x + 0.15 * face.w))
     x1 = int(min(w, face.x + 0.85 * face.w))
     y0 = int(max(0, face.y + 0.6 * face.h))
-    y1 = int(min(h, face.y + 1.12 * face.h))  # a wide-open lower lip reaches ~1.0 h
+    y1 = int(min(h, face.y + bottom * face.h))
     return x0, y0, x1, y1
 
 
@@ -729,8 +735,9 @@ def _refine_outer(pts, hue, filled, lips):
     wedge ends: there the strongest lip colour across the lip line (a few rows either side) is
     walked outward to half-way between the skin beyond and the lips' median colour -- the corner of
     a lip outline drawn through the half-contrast edge. A point whose profile does not start above
-    half (a lip too pale there) or whose contrast is under :data:`MIN_HUE_CONTRAST` keeps the mask's
-    place.
+    half (a lip too pale there), whose contrast is under :data:`MIN_HUE_CONTRAST`, or whose lip is
+    too thin to read its level 2 px clear of both its edges (a mouth a few pixels high, as in a
+    176x144 video, where 4:2:0 chroma has two samples across a lip) keeps the mask's place.
     """
     import cv2
 
@@ -738,16 +745,15 @@ def _refine_outer(pts, hue, filled, lips):
         return pts
     ph, pw = hue.shape
     width = float(pts[1, 0] - pts[0, 0])
-    raw = hue
     hue = cv2.GaussianBlur(hue, (0, 0), 1.0)  # sensor noise only: the half point needs no more
     lip_level = float(np.median(hue[lips]))
     reach = max(3, int(round(0.05 * width)))
 
-    def refine(prof, edge, step, lip=None):
+    def refine(prof, edge, step, lip=None, thickness=None):
         """Half-contrast crossing of ``prof`` near the mask's last lip sample ``edge``, walking by ``step``."""
         n = prof.size
-        if not 0 <= edge < n:
-            return None
+        if not 0 <= edge < n or (thickness is not None and thickness < 2 + reach + 2):
+            return None  # a lip too thin to read its colour 2 px clear of both its edges
         outside = prof[[i for i in range(edge + 2 * step, edge + (2 + reach) * step, step) if 0 <= i < n]]
         inside = prof[[i for i in range(edge - 2 * step, edge - (2 + reach) * step, -step) if 0 <= i < n]]
         if outside.size == 0 or inside.size == 0:
@@ -770,15 +776,13 @@ def _refine_outer(pts, hue, filled, lips):
         y0, y1 = max(0, y - rows), min(ph, y + rows + 1)
         if y1 <= y0:
             continue
-        # Unblurred across the line: spread or pressed lips meet in a seam one or two pixels thick.
-        xc = refine(cv2.GaussianBlur(raw[y0:y1], (0, 0), sigmaX=1.0, sigmaY=0.01).max(axis=0), x, step,
-                    lip=lip_level)
+        xc = refine(hue[y0:y1].max(axis=0), x, step, lip=lip_level)
         if xc is not None:
             out[k, 0] = xc
     xm = int(round(pts[2, 0]))
     cols = hue[:, max(0, xm - 1):min(pw, xm + 2)].mean(axis=1)
-    for k, step in ((2, -1), (5, +1)):
-        yc = refine(cols, int(round(pts[k, 1] - step * 0.5)), step)
+    for k, inner, step in ((2, 3, -1), (5, 4, +1)):
+        yc = refine(cols, int(round(pts[k, 1] - step * 0.5)), step, thickness=abs(pts[inner, 1] - pts[k, 1]))
         if yc is not None:
             out[k, 1] = yc
     return out
@@ -823,6 +827,13 @@ def find_lips(image, *, face=None, min_score=0.3, exposure=True):
         seg = _segment_lips(img, box, roi)
         if seg is None:
             continue
+        if seg[0][-1].any() and roi[3] < img.shape[0]:
+            # The lips reach the region's bottom: a wide-open mouth (its lower lip down to ~1.0 face
+            # heights on the sample videos) cut off. Search again with room below it.
+            tall = _lip_roi(box, img.shape, bottom=TALL_BOTTOM)
+            seg_tall = _segment_lips(img, box, tall)
+            if seg_tall is not None:
+                roi, seg = tall, seg_tall
         if best is None or seg[3] > best[0]:
             best = (seg[3], box, roi) + seg[:3] + seg[4:]
     if best is None or best[0] < min_score:

@@ -193,6 +193,21 @@ Argument: rounding (/u/, /o/) narrows the mouth by up to ~30% and spreading wide
 """
 
 
+def _face_around(points):
+    """The face box in which :func:`lipcal.face.find_lips` would search for this mouth.
+
+    A frontal mouth at rest is about 0.39 face-box widths wide with its centre about 0.8 box
+    heights below the box's top (the synthetic face: 66 px in a 168 px box; the sample videos:
+    centre at 0.80 h), so the box is rebuilt from the mouth's width and centre.
+    """
+    from .face import FaceBox
+
+    p = np.asarray(points, np.float64)
+    w = max(8.0, float(np.linalg.norm(p[1] - p[0]))) / 0.39
+    cx, cy = float(p[:, 0].mean()), 0.5 * float(p[2, 1] + p[5, 1])
+    return FaceBox(cx - 0.5 * w, cy - 0.8 * w, w, w)
+
+
 def _plausible_redetection(points, *, rest_height, rest_width):
     """Whether re-found lips are plausibly this speaker's whole mouth (see :data:`MIN_HEIGHT_RATIO`,
     :data:`WIDTH_RANGE`)."""
@@ -394,6 +409,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     base_head = eye.copy()      # reference face -> face of the tracker's current start frame
     low_run, lost, wait = 0, False, 0
     badly_lit = False    # the previous frame was too dark or blown out to trust
+    last_good = start_points  # the last points tracked with confidence
     redetect_every = 3   # frames between attempts to find the lips again while lost
     rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
     rest_height = float(np.linalg.norm(start_points[5] - start_points[2]))  # thinnest confident so far
@@ -454,12 +470,21 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 badly_lit = False
             raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf
             if np.all(c >= MIN_CONF):
+                last_good = step.points
                 rest_height = min(rest_height, float(np.linalg.norm(step.points[5] - step.points[2])))
             if redetect and lost and wait <= 0:
+                image = fr.bgr()
                 try:
-                    det = find_lips(fr.bgr())
+                    det = find_lips(image)
                 except NoFaceFoundError:
                     det = None
+                if det is None and last_good is not None:
+                    # No frontal face (a turned or tilted head; the colour segmentation needs
+                    # none): search where the mouth last was.
+                    try:
+                        det = find_lips(image, face=_face_around(last_good))
+                    except NoFaceFoundError:
+                        det = None
                 if det is not None and ref_contrast > _MIN_CONTRAST \
                         and _lip_contrast(fr, det.points) < 0.5 * ref_contrast:
                     det = None  # "lips" that are not as red as the speaker's were: not the lips
