@@ -618,6 +618,9 @@ def _add_fit(sub):
     p.add_argument("--seed", type=int, default=0, help="seed of the sampler (same seed, same profile)")
     p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
                    help="tracker's dense-flow backend (torch needs the [torch] extra; see lipcal track --backend)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help=("worker processes for tracking and gesture fitting, one video each (default: the "
+                         "available cores; 0: in this process); the profile does not depend on N >= 1"))
 
 
 def _run_fit(args):
@@ -640,7 +643,7 @@ def _run_fit(args):
 
         res = fit_videos(args.videos, text=args.text, transcript=args.transcript, mm_per_px=args.mm_per_px,
                          mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress,
-                         backend=args.backend)
+                         backend=args.backend, jobs=args.jobs)
         if args.report:
             from .report import write_report
 

@@ -44,7 +44,12 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import math
+import multiprocessing as mp
+import os
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +60,7 @@ from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "available_cores",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
@@ -162,7 +167,11 @@ class FitResult:
         Per region: counts of rejected gestures by reason.
     warnings : tuple of str
     timings : dict of str to float
-        Wall time per stage (s).
+        Wall time per stage (s). With several worker processes (``fit_videos``'s
+        ``jobs``) ``track``, ``rate`` and ``gestures`` are summed over the
+        workers, and ``videos`` is the elapsed time of those three stages together.
+    cpu_timings : dict of str to float
+        CPU time per stage (s), summed over the processes that ran it.
     """
 
     profile: Profile
@@ -178,6 +187,7 @@ class FitResult:
     rejected: dict = field(default_factory=dict)
     warnings: tuple = ()
     timings: dict = field(default_factory=dict)
+    cpu_timings: dict = field(default_factory=dict)
 
 
 # ------------------------------------------------------------- grouping
@@ -357,8 +367,9 @@ def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(
         groups = tuple(RateGroup(label=lab, utterances=(), rate=Estimate.exact(r), start=0.0, end=1.0,
                                  syllables=1, gestures={}) for lab, r in zip(labels, rates))
     cb = None if progress is None else (lambda done, total: progress("posterior", done, total))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     post = infer(obs, seed=seed, progress=cb, **infer_options)
+    t_post, c_post = time.perf_counter() - t0, time.process_time() - c0
     diag = {"posterior": _posterior_diagnostics(post),
             "observations": [{"region": o.region, "rate": o.rate, "s": o.s, "v": o.v, "s_se": o.s_se,
                               "v_se": o.v_se, "corr": o.corr, "n": o.n, "xi": o.xi, "xi_se": o.xi_se}
@@ -373,7 +384,8 @@ def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(
     profile = _build_profile(post, groups, scale=scale, diagnostics=diag, sources=list(sources), seed=seed,
                              rate_source=rate_source)
     return FitResult(profile=profile, posterior=post, groups=tuple(groups), observations=obs,
-                     warnings=tuple(warnings), timings={"posterior": time.perf_counter() - t0})
+                     warnings=tuple(warnings), timings={"posterior": t_post},
+                     cpu_timings={"posterior": c_post})
 
 
 # ------------------------------------------------------------- gestures
@@ -688,7 +700,7 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
 
     fallback_gestures = fallback_gestures or {}
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     free = _identify(groups, trajectories)
     if progress is not None:
         progress("identify", 1, 2)
@@ -709,7 +721,7 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
                 final[key] = free[key]
     if progress is not None:
         progress("identify", 2, 2)
-    t_ident = time.perf_counter() - t0
+    t_ident, c_ident = time.perf_counter() - t0, time.process_time() - c0
     kept, warnings, obs, counts = [], [], [], []
     from_gestures = set()
     for g in groups:
@@ -768,7 +780,10 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
                            rate_source=rate_source, progress=progress, **infer_options)
     timings = dict(res.timings)
     timings["identify"] = t_ident
-    return _replace(res, identification=final, trajectories=dict(trajectories), timings=timings)
+    cpu_timings = dict(res.cpu_timings)
+    cpu_timings["identify"] = c_ident
+    return _replace(res, identification=final, trajectories=dict(trajectories), timings=timings,
+                    cpu_timings=cpu_timings)
 
 
 # ---------------------------------------------------------------- video
@@ -801,8 +816,201 @@ def utterance_groups(utterances_by_video, *, fps=30.0):
             for lab, m in zip(_labels(len(raw)), raw)]
 
 
+# ------------------------------------------------------- per-video work
+def available_cores():
+    """CPU cores this process may run on (its affinity mask, not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _jobs(jobs, n_videos):
+    """Worker processes for the per-video stages; 0 means in this process.
+
+    ``None`` (default): the available cores. In a daemonic process (a Dask or
+    multiprocessing worker, which may not have children) or off the main thread
+    (a threaded scheduler already runs fits side by side) the work stays in this
+    process whatever is asked.
+    """
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 0):
+        raise ParameterError(f"jobs must be a whole number >= 0 (0: in this process), got {jobs!r}")
+    if mp.current_process().daemon or threading.current_thread() is not threading.main_thread():
+        return 0
+    if jobs is None:
+        jobs = available_cores()
+    return int(min(jobs, n_videos))
+
+
+def _video_work(index, path, opts, report=None):
+    """Stages 1-3 of one video: tracks, utterances, scale, gesture fits (a worker's task).
+
+    BLAS is held to one thread so that the gesture fits' local optima do not depend
+    on how many threads a process happens to get (the same numbers in a worker and
+    in the calling process). ``report(stage, done, total)`` gets the progress.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from . import gestures as G
+    from .rate import measure_rate
+    from .track import track_video
+
+    wall, cpu = {}, {}
+
+    def timed(stage, func, *args, **kwargs):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = func(*args, **kwargs)
+        wall[stage], cpu[stage] = time.perf_counter() - t0, time.process_time() - c0
+        return out
+
+    track_cb = None if report is None else (lambda done, total: report("track", done, total))
+    with threadpool_limits(limits=1, user_api="blas"):
+        tr = timed("track", track_video, path, progress=track_cb, backend=opts["backend"])
+        rep = timed("rate", measure_rate, path, text=opts["text"])
+        if report is not None:
+            report("rate", 1, 1)
+        t0, c0 = time.perf_counter(), time.process_time()
+        ap_px = tr.upper_lip_px + tr.lower_lip_px
+        if opts["mm_per_px"] is not None:
+            sc = G.pixel_scale(mm_per_px=opts["mm_per_px"])
+        else:
+            sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px),
+                               mouth_width_mm=opts["mouth_width_mm"])
+        xs = {r: np.where(tr.valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
+        contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
+        # Both lips together: the lower lip first, the upper lip with its change times (alone, the
+        # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
+        fits = G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=opts["contact_mm"])
+        wall["gestures"], cpu["gestures"] = time.perf_counter() - t0, time.process_time() - c0
+        if report is not None:
+            report("gestures", 1, 1)
+    return {"index": index, "tracks": tr, "utterances": tuple(rep.utterances),
+            "rate_source": rep.utterances[0].source if rep.utterances else "audio", "scale": sc,
+            "series": (tr.t, xs, contact), "fits": fits, "wall": wall, "cpu": cpu}
+
+
+_QUEUE = None
+_BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_blas_env():
+    """Children started inside load BLAS single-threaded.
+
+    Measured (fast sample, ``fit_lips`` five times on the same input in one process):
+    with OpenBLAS loaded for 2 threads the fits differ from call to call (change times
+    by up to 0.2 ms, once the number of changes), even held to one thread by
+    threadpoolctl; loaded with ``OPENBLAS_NUM_THREADS=1`` they are identical.
+    """
+    old = {k: os.environ.get(k) for k in _BLAS_ENV}
+    os.environ.update({k: "1" for k in _BLAS_ENV})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _worker_init(queue):
+    """A worker process: progress goes to ``queue``; Ctrl-C is the parent's to handle."""
+    global _QUEUE
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _QUEUE = queue
+
+
+def _worker_task(index, path, opts):
+    def report(stage, done, total):
+        _QUEUE.put((index, stage, done, total))
+
+    try:
+        return _video_work(index, path, opts, report)
+    except LipcalError as exc:
+        # some errors take keyword-only arguments that unpickling would not pass: sent as parts
+        return {"index": index, "error": (type(exc), exc.args, dict(vars(exc)))}
+
+
+def _raise_remote(err):
+    cls, args, state = err
+    exc = cls.__new__(cls)
+    BaseException.__init__(exc, *args)
+    exc.__dict__.update(state)
+    raise exc
+
+
+class _Progress:
+    """Per-video progress of the stages ``track``, ``rate`` and ``gestures``, summed over videos."""
+
+    def __init__(self, progress, n):
+        self.progress, self.n = progress, n
+        self.state = {}
+
+    def __call__(self, index, stage, done, total):
+        if self.progress is None:
+            return
+        if stage != "track":
+            self.state[(stage, index)] = (1, 1)
+            self.progress(stage, sum(1 for s, _ in self.state if s == stage), self.n)
+            return
+        self.state[(stage, index)] = (done, max(total, 1))
+        frac = sum(min(d / t, 1.0) for (s, _), (d, t) in self.state.items() if s == stage) / self.n
+        self.progress("track", int(round(1000 * frac)), 1000)
+
+
+def _run_videos(paths, opts, *, jobs, progress=None):
+    """:func:`_video_work` for every video, in this process or in ``jobs`` worker processes."""
+    bar = _Progress(progress, len(paths))
+    if jobs == 0:
+        return [_video_work(i, p, opts, (lambda s, d, t, i=i: bar(i, s, d, t))) for i, p in enumerate(paths)]
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+    from queue import Empty
+
+    # spawn, not fork: a forked child inherits OpenCV's and BLAS's thread pools without their
+    # threads (a hang) and any lock a thread held (a progress bar's on stderr). Spawn re-imports
+    # the calling script, which needs the ``if __name__ == "__main__":`` guard.
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(queue,))
+    results = [None] * len(paths)
+    try:
+        with _single_threaded_blas_env():  # the workers start (and load BLAS) during submit
+            pending = {pool.submit(_worker_task, i, str(p), opts) for i, p in enumerate(paths)}
+        while pending:
+            finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+            while True:
+                try:
+                    bar(*queue.get_nowait())
+                except Empty:
+                    break
+            for fut in finished:
+                try:
+                    out = fut.result()
+                except BrokenProcessPool:
+                    raise LipcalError(
+                        "a worker process died (out of memory, killed, or it could not start: a script "
+                        "that calls fit_videos needs an if __name__ == '__main__': guard); run with jobs=1 "
+                        "(lipcal fit --jobs 1) to see the error in this process") from None
+                if "error" in out:
+                    _raise_remote(out["error"])
+                results[out["index"]] = out
+    except BaseException:
+        # Ctrl-C or an error: stop every worker now (nothing was written; no orphans left)
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    finally:
+        pool.shutdown(wait=True)
+        queue.close()
+        queue.join_thread()
+    return results
+
+
 def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
-               progress=None, contact_mm=0.5, backend="opencv", **infer_options):
+               progress=None, contact_mm=0.5, backend="opencv", jobs=None, **infer_options):
     """Run the whole ``lipcal fit`` pipeline on one or more videos.
 
     Parameters
@@ -824,6 +1032,16 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         Aperture (mm) below which the lips touch: those frames are not fitted.
     backend : {"opencv", "torch"}
         The tracker's dense-flow backend (:func:`lipcal.track.track_video`).
+    jobs : int, optional
+        Worker processes for the per-video stages (tracking, rate, gesture fits),
+        at most one per video: default the available cores (:func:`available_cores`);
+        0 runs them in this process, as does a call from a daemonic process (a
+        Dask worker) or from a thread other than the main one. The workers load
+        BLAS single-threaded, which makes the gesture fits reproducible: every
+        ``jobs >= 1`` gives the same profile. In this process that holds only if
+        BLAS was loaded single-threaded (``OPENBLAS_NUM_THREADS=1``); otherwise
+        the gesture fits' last digits, and through them the profile's, can change
+        from call to call.
     **infer_options
         Passed to :func:`lipcal.infer.infer`. ``gain_sd`` defaults to the
         displacements' systematic error: :data:`TRACKING_GAIN_SD` combined with
@@ -840,9 +1058,10 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     """
     from . import gestures as G
     from .identify import LipDynamicsIdentifier, compare_libraries
-    from .rate import measure_rate
-    from .track import track_video
 
+    if getattr(mp.current_process(), "_inheriting", False):
+        raise LipcalError("fit_videos was called while a worker process was starting: put the calling "
+                          "script's code under if __name__ == '__main__':, or use jobs=1")
     paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
     if not paths:
         raise ParameterError("give at least one video")
@@ -865,44 +1084,22 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
     infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
 
-    def stage_cb(stage, i):
-        if progress is None:
-            return None
-        return lambda done, total: progress(stage, done + i * total, total * len(paths))
-
-    tracks, utterances, rate_sources = [], [], []
-    for i, p in enumerate(paths):
-        t0 = time.perf_counter()
-        tracks.append(track_video(p, progress=stage_cb("track", i), backend=backend))
-        timings["track"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        rep = measure_rate(p, text=text)
-        utterances.append(tuple(rep.utterances))
-        rate_sources.append(rep.utterances[0].source if rep.utterances else "audio")
-        timings["rate"] += time.perf_counter() - t0
-        if progress is not None:
-            progress("rate", i + 1, len(paths))
-
-    # --- millimetres, contact, target switch times from the gestures
-    t0 = time.perf_counter()
-    series, scales, fits = [], [], []
-    for vi, tr in enumerate(tracks):
-        ap_px = tr.upper_lip_px + tr.lower_lip_px
-        if mm_per_px is not None:
-            sc = G.pixel_scale(mm_per_px=mm_per_px)
-        else:
-            sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px), mouth_width_mm=mouth_width_mm)
-        scales.append(sc)
-        valid = tr.valid
-        xs = {r: np.where(valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
-        contact = (xs["upper_lip"] + xs["lower_lip"]) < contact_mm
-        series.append((tr.t, xs, contact))
-        # Both lips together: the lower lip first, the upper lip with its change times (alone, the
-        # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
-        fits.append(G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=contact_mm))
-        if progress is not None:
-            progress("gestures", vi + 1, len(tracks))
-    timings["gestures"] += time.perf_counter() - t0
+    opts = {"text": text, "backend": backend, "mm_per_px": mm_per_px, "mouth_width_mm": mouth_width_mm,
+            "contact_mm": contact_mm}
+    t_videos = time.perf_counter()
+    done = _run_videos(paths, opts, jobs=_jobs(jobs, len(paths)), progress=progress)
+    timings["videos"] = time.perf_counter() - t_videos
+    cpu = {k: 0.0 for k in ("track", "rate", "gestures")}
+    for d in done:
+        for k in cpu:
+            timings[k] += d["wall"][k]
+            cpu[k] += d["cpu"][k]
+    tracks = [d["tracks"] for d in done]
+    utterances = [d["utterances"] for d in done]
+    rate_sources = [d["rate_source"] for d in done]
+    scales = [d["scale"] for d in done]
+    fits = [d["fits"] for d in done]
+    series = [d["series"] for d in done]
 
     fps = float(np.median([tr.fps for tr in tracks]))
     groups = utterance_groups(utterances, fps=fps)
@@ -927,7 +1124,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                 trajs += _runs(t, np.where(sel, xs[r], np.nan), ~contact, onsets)
             trajectories[(g.label, r)] = trajs
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     libraries, sindy = {}, {}
     for r in REGIONS:
         pooled = [tr for (_, rr), trs in trajectories.items() if rr == r for tr in trs]
@@ -936,7 +1133,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
             sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
         except LipcalError as exc:
             sindy[r] = f"not identified: {exc}"
-    t_sindy = time.perf_counter() - t0
+    t_sindy, c_sindy = time.perf_counter() - t0, time.process_time() - c0
     rejected = {}
     for f in fits:
         for r in REGIONS:
@@ -963,5 +1160,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                            **infer_options)
     timings["identify"] = res.timings["identify"] + t_sindy
     timings["posterior"] = res.timings["posterior"]
+    cpu["identify"] = res.cpu_timings["identify"] + c_sindy
+    cpu["posterior"] = res.cpu_timings["posterior"]
     return _replace(res, sindy=sindy, libraries=libraries, gesture_fits=tuple(fits), tracks=tuple(tracks),
-                    rejected=rejected, timings=timings)
+                    rejected=rejected, timings=timings, cpu_timings=cpu)

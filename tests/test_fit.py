@@ -219,6 +219,75 @@ def test_fit_videos_passes_the_backend_to_the_tracker():
         fit_videos([video], backend="cuda")
 
 
+def test_jobs_must_be_a_whole_number(tmp_path):
+    from lipcal.fit import fit_videos
+
+    f = tmp_path / "v.mp4"
+    f.write_bytes(b"not a video")
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ParameterError, match="jobs"):
+            fit_videos([f], jobs=bad)
+
+
+def test_per_video_work_stays_in_process_off_the_main_thread():
+    # a threaded scheduler (or a daemonic Dask worker, which may not have children) runs fits
+    # side by side: there the videos are not spread over processes
+    import threading
+
+    from lipcal.fit import _jobs
+
+    assert _jobs(None, 3) >= 1 and _jobs(5, 2) == 2 and _jobs(0, 3) == 0
+    seen = []
+    th = threading.Thread(target=lambda: seen.append(_jobs(2, 3)))
+    th.start()
+    th.join()
+    assert seen == [0]
+
+
+def test_worker_errors_reach_the_caller_as_the_same_lipcal_error(tmp_path):
+    from lipcal.errors import VideoError
+    from lipcal.fit import fit_videos
+
+    files = []
+    for name in ("a.mp4", "b.mp4"):
+        files.append(tmp_path / name)
+        files[-1].write_bytes(b"not a video")
+    with pytest.raises(VideoError) as in_process:
+        fit_videos(files, jobs=0)
+    with pytest.raises(VideoError) as workers:
+        fit_videos(files, jobs=2)
+    # the first video to fail stops the others: in the workers that may be either one
+    def shape(err):
+        return str(err.value).replace("b.mp4", "a.mp4")
+
+    assert shape(workers) == shape(in_process) and "\n" not in str(workers.value)
+
+
+def test_worker_processes_give_the_same_numbers():
+    """The per-video stages of one video in two worker processes at once: every number equal.
+
+    The workers load BLAS single-threaded; with a multi-threaded OpenBLAS the gesture fits
+    of one input differed from call to call in their last digits (and then in their local
+    optima), which no tolerance could argue for. Progress comes back from the workers."""
+    from lipcal.fit import _run_videos
+
+    video = ROOT / "sample_videos" / "fast" / "video.mp4"
+    if not video.exists():
+        pytest.skip("sample videos not present")
+    opts = {"text": None, "backend": "opencv", "mm_per_px": 0.3634, "mouth_width_mm": None, "contact_mm": 0.5}
+    calls = []
+    a, b = _run_videos([video, video], opts, jobs=2, progress=lambda *c: calls.append(c))
+    assert np.array_equal(a["tracks"].points, b["tracks"].points)
+    assert a["utterances"] == b["utterances"]
+    for r in ("upper_lip", "lower_lip"):
+        fa, fb = a["fits"][r], b["fits"][r]
+        assert fa.gestures == fb.gestures and fa.rejected == fb.rejected
+        assert np.array_equal(fa.changes, fb.changes) and np.array_equal(fa.wn, fb.wn)
+        assert np.array_equal(fa.xi, fb.xi) and fa.rmse == fb.rmse
+    assert {c[0] for c in calls} == {"track", "rate", "gestures"}
+    assert ("track", 1000, 1000) in calls and ("gestures", 2, 2) in calls
+
+
 @pytest.fixture(scope="session")
 def sample_fit():
     from lipcal.fit import fit_videos

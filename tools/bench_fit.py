@@ -1,7 +1,9 @@
 """Benchmarks of ``lipcal fit``.
 
-``python tools/bench_fit.py``            wall time of the fit on the bundled 3-rate sample videos,
-                                          as a ratio to their duration, split by stage.
+``python tools/bench_fit.py``            wall and CPU time of the fit on the bundled 3-rate sample
+                                          videos, as a ratio to their duration, split by stage,
+                                          with 1 and 2 worker processes (``--jobs 1 2``) in one run;
+                                          also checks that both give the same profile.
 ``python tools/bench_fit.py --methods``  accuracy of the four identification methods of
                                           :mod:`lipcal.identify` at 30 and 60 fps (the numbers in
                                           its docstring).
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -65,8 +68,23 @@ def bench_methods(reps=20, noise=0.05, seed=0):
     return rows
 
 
-def bench_videos(folder=ROOT / "sample_videos"):
-    from lipcal.fit import fit_videos
+def _children_cpu():
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def bench_videos(folder=ROOT / "sample_videos", jobs=(1, 2)):
+    """``fit_videos`` on the three sample videos once per entry of ``jobs``, in this one run.
+
+    Prints wall and CPU time per stage as ratios to the videos' duration. With
+    several workers the per-video stages' wall times are summed over the workers
+    (``videos`` is their elapsed time together); CPU time is summed over the
+    processes. On a shared machine the CPU times are the steadier figure.
+    Also checks that every number of the profile is the same for every ``jobs``.
+    """
+    from lipcal.fit import available_cores, fit_videos
     from lipcal.video import probe
 
     labels = ("slow", "habitual", "fast")
@@ -77,14 +95,37 @@ def bench_videos(folder=ROOT / "sample_videos"):
         return None
     truth = json.loads((folder / "slow" / "truth.json").read_text())
     duration = sum(probe(p).duration for p in paths)
-    t0 = time.perf_counter()
-    result = fit_videos(paths, mm_per_px=truth["mm_per_px"], seed=0)
-    wall = time.perf_counter() - t0
-    print(f"lipcal fit on {len(paths)} sample videos, {duration:.1f} s of video: "
-          f"{wall:.1f} s wall, {wall / duration:.2f} x real time")
-    for stage, seconds in result.timings.items():
-        print(f"  {stage:<12}{seconds:>8.2f} s   {seconds / duration:>6.2f} x real time")
-    return wall / duration
+    print(f"lipcal fit on {len(paths)} sample videos, {duration:.1f} s of video, {available_cores()} cores "
+          f"available, load average {os.getloadavg()[0]:.1f} at the start")
+    rows, profiles = {}, {}
+    for n in jobs:
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
+        result = fit_videos(paths, mm_per_px=truth["mm_per_px"], seed=0, jobs=n)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0 + _children_cpu() - k0
+        rows[n] = (wall, cpu, dict(result.timings), dict(result.cpu_timings))
+        prof = result.profile.to_dict()
+        prof["provenance"].pop("created", None)
+        profiles[n] = json.dumps(prof, sort_keys=True)
+    stages = ("track", "rate", "gestures", "videos", "identify", "posterior")
+    head = "".join(f"{f'jobs={n} wall':>14}{f'jobs={n} cpu':>14}" for n in jobs)
+    print(f"{'x real time':<12}{head}")
+    for st in stages:
+        line = f"{st:<12}"
+        for n in jobs:
+            wall_t, cpu_t = rows[n][2].get(st), rows[n][3].get(st)
+            line += f"{wall_t / duration:>14.3f}" if wall_t is not None else f"{'':>14}"
+            line += f"{cpu_t / duration:>14.3f}" if cpu_t is not None else f"{'':>14}"
+        print(line)
+    line = f"{'total':<12}"
+    for n in jobs:
+        line += f"{rows[n][0] / duration:>14.3f}{rows[n][1] / duration:>14.3f}"
+    print(line)
+    print("  (stage wall times of the per-video stages are summed over the workers; total = whole call,")
+    print("   total cpu includes the worker processes and their start-up)")
+    same = len(set(profiles.values())) == 1
+    print(f"profiles identical for jobs in {tuple(jobs)}: {same}")
+    return {n: rows[n][0] / duration for n in jobs}, same
 
 
 def main(argv=None):
@@ -92,11 +133,13 @@ def main(argv=None):
     parser.add_argument("--methods", action="store_true", help="compare the identification methods")
     parser.add_argument("--reps", type=int, default=20)
     parser.add_argument("--noise", type=float, default=0.05)
+    parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2],
+                        help="worker counts to time in this one run (default: 1 2)")
     args = parser.parse_args(argv)
     if args.methods:
         bench_methods(reps=args.reps, noise=args.noise)
     else:
-        bench_videos()
+        bench_videos(jobs=args.jobs)
 
 
 if __name__ == "__main__":
