@@ -729,14 +729,15 @@ def _refine_outer(pts, hue, filled, lips):
     its height (the blur is symmetric), so each outer point is put where the pseudo-hue crosses
     half-way from the skin's level just beyond the mask's edge (the skin's colour varies over the
     face: the level is taken on the same profile, 2 to 2 + r px outside, r = 5% of the mouth's
-    width) to the lip's (the same profile's median 2 to 2 + r px inside: the mask's edge may sit a
-    few px off the true one, either way, so both levels are read clear of it). At a corner the
+    width) to the lip's (the same profile's median over the middle half of the lip, between the
+    outer and the inner point), walking out from the lip's middle: a mask that leaked a few px
+    into the skin (a low threshold) is pulled back to the lip's edge. At a corner the
     lips taper to a wedge a few pixels thick whose colour, blurred by the camera, fades before the
     wedge ends: there the strongest lip colour across the lip line (a few rows either side) is
     walked outward to half-way between the skin beyond and the lips' median colour -- the corner of
     a lip outline drawn through the half-contrast edge. A point whose profile does not start above
     half (a lip too pale there), whose contrast is under :data:`MIN_HUE_CONTRAST`, or whose lip is
-    too thin to read its level 2 px clear of both its edges (a mouth a few pixels high, as in a
+    thinner than 4 + r px (its level cannot be read 2 px clear of both its edges: a mouth a few px high, as in a
     176x144 video, where 4:2:0 chroma has two samples across a lip) keeps the mask's place.
     """
     import cv2
@@ -749,22 +750,42 @@ def _refine_outer(pts, hue, filled, lips):
     lip_level = float(np.median(hue[lips]))
     reach = max(3, int(round(0.05 * width)))
 
-    def refine(prof, edge, step, lip=None, thickness=None):
-        """Half-contrast crossing of ``prof`` near the mask's last lip sample ``edge``, walking by ``step``."""
+    def refine_corner(prof, edge, step):
+        """Half-contrast crossing of ``prof`` from just inside the mask's corner column ``edge``
+        outward by ``step``: lip level the lips' median, skin level 2 to 2 + r px beyond."""
         n = prof.size
-        if not 0 <= edge < n or (thickness is not None and thickness < 2 + reach + 2):
-            return None  # a lip too thin to read its colour 2 px clear of both its edges
+        if not 0 <= edge < n:
+            return None
         outside = prof[[i for i in range(edge + 2 * step, edge + (2 + reach) * step, step) if 0 <= i < n]]
-        inside = prof[[i for i in range(edge - 2 * step, edge - (2 + reach) * step, -step) if 0 <= i < n]]
-        if outside.size == 0 or inside.size == 0:
+        if outside.size == 0:
             return None
         skin = float(np.median(outside))
-        top = float(np.median(inside)) if lip is None else lip
+        if lip_level - skin < MIN_HUE_CONTRAST:
+            return None
+        rel = (prof - skin) / (lip_level - skin)
+        start = min(n - 1, max(0, edge - step))
+        if rel[start] < 0.5:
+            return None
+        return _half_crossing(rel, start, step)
+
+    def refine_edge(prof, outer, inner, step):
+        """Half-contrast crossing of ``prof`` from the lip's middle (between ``inner`` and the mask's
+        ``outer`` edge) outward by ``step``: lip level the median of the lip's middle half, skin
+        level the median 2 to 2 + r px beyond the mask's edge."""
+        n = prof.size
+        edge = int(round(outer - step * 0.5))
+        a, b = sorted((outer, inner))
+        if b - a < 2 + reach + 2 or not 0 <= edge < n:
+            return None
+        body = prof[int(np.ceil(a + 0.25 * (b - a))):int(np.floor(a + 0.75 * (b - a))) + 1]
+        outside = prof[[i for i in range(edge + 2 * step, edge + (2 + reach) * step, step) if 0 <= i < n]]
+        if body.size == 0 or outside.size == 0:
+            return None
+        skin, top = float(np.median(outside)), float(np.median(body))
         if top - skin < MIN_HUE_CONTRAST:
             return None
         rel = (prof - skin) / (top - skin)
-        start = edge - step * (1 + reach) if lip is None else edge - step
-        start = min(n - 1, max(0, start))
+        start = min(n - 1, max(0, int(round(0.5 * (outer + inner)))))
         if rel[start] < 0.5:
             return None
         return _half_crossing(rel, start, step)
@@ -776,13 +797,13 @@ def _refine_outer(pts, hue, filled, lips):
         y0, y1 = max(0, y - rows), min(ph, y + rows + 1)
         if y1 <= y0:
             continue
-        xc = refine(hue[y0:y1].max(axis=0), x, step, lip=lip_level)
+        xc = refine_corner(hue[y0:y1].max(axis=0), x, step)
         if xc is not None:
             out[k, 0] = xc
     xm = int(round(pts[2, 0]))
     cols = hue[:, max(0, xm - 1):min(pw, xm + 2)].mean(axis=1)
     for k, inner, step in ((2, 3, -1), (5, 4, +1)):
-        yc = refine(cols, int(round(pts[k, 1] - step * 0.5)), step, thickness=abs(pts[inner, 1] - pts[k, 1]))
+        yc = refine_edge(cols, pts[k, 1], pts[inner, 1], step)
         if yc is not None:
             out[k, 1] = yc
     return out
