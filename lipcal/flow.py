@@ -54,7 +54,8 @@ syllables/min and a synthetic clip):
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
   12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
 * this tracker: 1.1 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
-  1.4 px, the inner points 0.6-1.8 px), 0.21 px, 45-90 frames/s.
+  1.4 px, the inner points 0.6-1.8 px), 0.21 px, 87-105 frames/s end to end in
+  CPU time (82-94 with DIS every frame, in the same runs), 150-170 synthetic.
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
@@ -69,6 +70,14 @@ quarter, decoding a twentieth (80 frames/s end to end). Running DIS only where
 LK from the motion model fails its check leaves the RMS error against the truth
 of every point on every sample video within 0.01 px of that (and carphone's valid
 frames the same) and skips DIS in 40-45% of the sample frames (~100 frames/s).
+(OpenCV 5.1's Python binding takes no prebuilt pyramids for LK, so its six
+calls a frame cannot share them.) Other cuts of 5-10% were measured and not
+taken: fewer LK iterations (10, eps 0.03: the samples as good, but carphone 69%
+valid frames instead of 70%), the reference pass on one pyramid level (carphone
+68%), 20 skin points instead of 40 or accepting LK at confidence 0.4 (slow's
+left corner 0.15 px worse), DIS then LK only on the points that failed (slow's
+left corner 0.12 px worse), a smaller DIS crop margin (0.2 or 0.1 mouth widths
+instead of 0.3: slow's right corner 0.8-1.0 px worse).
 Cheaper DIS settings do not pay: a coarser finest scale (2 or 3) makes the
 points 0.3-5 px RMS worse against the truth on the sample videos; DIS on the
 failing points' own small crops makes slow's left corner 0.1 px worse;
