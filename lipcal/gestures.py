@@ -379,7 +379,9 @@ def _simulate(t, t0, x0, v0, changes, targets, wn, xi):
     K = len(changes)
     wn = np.broadcast_to(np.asarray(wn, float), (K + 1,))
     xi = np.broadcast_to(np.asarray(xi, float), (K + 1,))
-    starts = np.r_[t0, changes]
+    # a change the fit moved before the run's first frame acts from that frame (run backwards,
+    # the recurrence grows as exp(xi wn |tau|) and overflowed: seen in-process on a sample video)
+    starts = np.maximum(np.r_[t0, changes], t0)
     pos = np.empty(K + 1)
     vel = np.empty(K + 1)
     pos[0], vel[0] = x0, v0

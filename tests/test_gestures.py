@@ -272,3 +272,16 @@ def test_pixel_scale():
     assert rest_width_px(w, np.r_[np.zeros(30), np.full(70, 20.0)]) == 150.0
     with pytest.raises(NotEnoughDataError):
         rest_width_px(np.full(3, np.nan), np.zeros(3))
+
+
+def test_a_change_before_the_run_acts_from_its_first_frame():
+    # A fitted change time can leave the run on its early side; run backwards from the run's
+    # start the exact recurrence grows as exp(xi wn |tau|) (here e^1960: an OverflowError).
+    # The target then holds from the first frame: the same response as a change at t0.
+    from lipcal.gestures import _simulate
+
+    t = np.arange(0.0, 0.5, 1 / 30)
+    early, _, _ = _simulate(t, 0.0, 0.0, 0.0, np.array([-5.0]), np.array([0.0, 2.0]), 400.0, 0.98)
+    at_t0, _, _ = _simulate(t, 0.0, 0.0, 0.0, np.array([0.0]), np.array([0.0, 2.0]), 400.0, 0.98)
+    assert np.all(np.isfinite(early))
+    np.testing.assert_allclose(early, at_t0, rtol=0, atol=1e-12)
