@@ -68,8 +68,11 @@ where the refined LK disagrees with it. Speed (CPU time, one core, 640x480,
 the ~12 ms per frame, LK (chained, reference, skin points; forward and back) a
 quarter, decoding a twentieth (80 frames/s end to end). Running DIS only where
 LK from the motion model fails its check leaves the RMS error against the truth
-of every point on every sample video within 0.01 px of that (and carphone's valid
-frames the same) and skips DIS in 40-45% of the sample frames (~100 frames/s).
+of every point on every sample video within 0.01 px of that and skips DIS in
+40-45% of the sample frames (~100 frames/s). On a crop under 2500 px (carphone's
+16 px mouth: ~800 px) DIS costs no more than the first LK pass, so it runs every
+frame there (carphone's valid frames are the earlier design's: with the fallback
+they were 89% instead of 94%).
 (OpenCV 5.1's Python binding takes no prebuilt pyramids for LK, so its six
 calls a frame cannot share them.) Other cuts of 5-10% were measured and not
 taken: fewer LK iterations (10, eps 0.03: the samples as good, but carphone 69%
@@ -701,8 +704,10 @@ class LipFlow:
     dense_fallback : bool
         True (default): the dense step runs only in frames where LK from the motion
         model's prediction fails (a point whose helpers' confidence is under
-        ``fallback_conf``, 0.5); False: DIS every frame (the earlier design, 20-25%
-        slower, the same accuracy against the truth).
+        ``fallback_conf``, 0.5) and DIS's crop is at least ``fallback_min_crop``
+        (2500 px: on smaller crops, e.g. carphone's 16 px mouth, DIS costs about what
+        the first LK pass does); False: DIS every frame (the earlier design, 15-25%
+        slower on the sample videos, the same accuracy against the truth).
     n_dense_ : int
         Frames since :meth:`start` in which the dense step ran.
 
@@ -741,6 +746,9 @@ class LipFlow:
         self.fallback_conf = 0.5
         self.fallback_levels = 2
         self.skin_levels = 2
+        # Below this crop area (px) DIS costs about what the first LK pass does (a 30x30 crop
+        # 0.28 ms, the first pass 0.34 ms; 50x50 ~1 ms): no frame to gain, DIS every frame.
+        self.fallback_min_crop = 2500
         self.levels = int(levels)
         self.fb_max = float(fb_max)
         self.drift_correction = bool(drift_correction)
@@ -833,6 +841,10 @@ class LipFlow:
         y0, y1 = _grow_span(y0, y1, MIN_DENSE_CROP, h_img)
         return x0, y0, x1, y1
 
+    def _dense_area(self, helpers, shape):
+        x0, y0, x1, y1 = self._dense_crop(helpers, shape)
+        return (x1 - x0) * (y1 - y0)
+
     def _dense_displacements(self, a, b, helpers, cuts):
         """Median DIS displacement of each point's helpers, on a crop around the mouth."""
         import cv2
@@ -917,7 +929,7 @@ class LipFlow:
         dense_d = None
         all_init = pred[owner] + offs
         ch = None
-        if self.dense and self.dense_fallback:
+        if self.dense and self.dense_fallback and self._dense_area(all_prev, gray.shape) >= self.fallback_min_crop:
             # First pyramidal LK from a motion model's prediction (the head's motion and the
             # lips' own last motion); DIS only where it fails the check below.
             vpred = pred + self.vel_

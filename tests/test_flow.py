@@ -230,3 +230,16 @@ def test_dense_step_only_where_lk_fails_and_as_accurate(clip):
     assert runs[False][1] == len(grays) - 1
     assert runs[True][1] < 0.5 * (len(grays) - 1), runs[True][1]
     assert np.all(runs[True][0] <= runs[False][0] + 0.05), runs
+
+
+def test_small_mouths_run_the_dense_step_every_frame(clip):
+    # A 16 px mouth (the clip at a quarter size, like carphone's): DIS's crop is under
+    # fallback_min_crop, where DIS costs no more than the first LK pass, so it runs every frame.
+    _, grays, truth, _ = clip
+    small = [cv2.resize(g, (g.shape[1] // 4, g.shape[0] // 4), interpolation=cv2.INTER_AREA) for g in grays[:8]]
+    lf = LipFlow().start(small[0], (truth[0] + 0.5) / 4 - 0.5)
+    x0, y0, x1, y1 = lf._dense_crop(lf.helpers0_all_, small[0].shape)
+    assert (x1 - x0) * (y1 - y0) < lf.fallback_min_crop
+    for g in small[1:]:
+        lf.update(g)
+    assert lf.n_dense_ == len(small) - 1
