@@ -486,9 +486,11 @@ def check_exposure(exposure, *, grey_span=True):
     ----------
     exposure : Exposure
     grey_span : bool, optional
-        Check the grey-level span (default True). Tracking from given points needs no
-        colour, only the lips' edges, which survive a dark picture but not clipping: with
-        ``init`` points only clipping is checked.
+        Check the grey-level span (default True). The tracker checks it for given
+        ``init`` points too: from the true points, the flow on an 8%-brightness picture
+        (10-15 grey levels) still put confident frames 3.1-3.5 px off the clean video's
+        lip displacements (a fifth of the lower lip's travel there), so a picture too dark
+        to find the lips in is also too dark to follow them.
 
     Returns
     -------
@@ -515,10 +517,9 @@ def check_exposure(exposure, *, grey_span=True):
             measure="clipped", value=exposure.clipped, limit=MAX_CLIPPED)
     if grey_span and exposure.grey_span < MIN_GREY_SPAN:
         raise ExposureError(
-            f"the picture is too dark to find the lips by colour: the mouth's region spans only "
+            f"the picture is too dark to find and follow the lips: the mouth's region spans only "
             f"{exposure.grey_span:.0f} grey levels (at least {MIN_GREY_SPAN:g} are needed); light the face "
-            "and record again, or give the six lip points of frame 0 with --init points.json "
-            "(tracking from them needs no colour)",
+            "and record again (brightening the file afterwards does not bring back what the encoder dropped)",
             measure="grey_span", value=exposure.grey_span, limit=MIN_GREY_SPAN)
     return exposure
 

@@ -365,9 +365,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         if first is None:
             raise VideoError(f"{path}: no frames to track")
         start_points = validate_points(init, shape=first.image.shape, name="init points")
-        try:  # given points need no colour, but clipped lips have no edges to follow
-            check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)),
-                           grey_span=False)
+        try:  # too dark or clipped: the flow cannot follow the lips' edges even from given points
+            check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)))
         except ExposureError as exc:
             raise ExposureError(f"{path}: {exc}", measure=exc.measure, value=exc.value, limit=exc.limit,
                                 frames=(first.index,)) from None

@@ -94,7 +94,7 @@ def test_measure_exposure_on_a_ramp():
 def test_check_exposure_at_its_bounds():
     roi = (0, 0, 10, 10)
     assert check_exposure(Exposure(MIN_GREY_SPAN, MAX_CLIPPED, roi)).grey_span == MIN_GREY_SPAN  # bounds pass
-    with pytest.raises(ExposureError, match=r"too dark.*only 23 grey levels \(at least 24.*--init") as err:
+    with pytest.raises(ExposureError, match=r"too dark.*only 23 grey levels \(at least 24.*record again") as err:
         check_exposure(Exposure(MIN_GREY_SPAN - 1, 0.0, roi))
     assert (err.value.measure, err.value.value, err.value.limit) == ("grey_span", MIN_GREY_SPAN - 1, MIN_GREY_SPAN)
     assert isinstance(err.value, NoFaceFoundError)    # "no lips to trust": a tracker keeps searching

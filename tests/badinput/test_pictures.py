@@ -139,18 +139,13 @@ def clean_init(base_tracks, tmp_path_factory):
     return path
 
 
-@pytest.mark.xfail(strict=False, reason="at the bound: the flow on the x0.08 picture (~11 grey levels) puts confident "
-                   "frames 2.6-3.5 px from the clean tracks depending on the start points (3.46 px from the synthesizer's "
-                   "true frame-0 points, 3.06 px from the detected ones; outer points up to 5.5 px from the truth): "
-                   "a tracking-accuracy limit on dark pictures, not the start")
-def test_dark_with_init_points_is_accurate(track, base_tracks, clean_init):
-    # The dark refusal's advice: tracking from given points needs only the lips' edges, which
-    # 0.08 x brightness keeps (the flow is on luma, scale-free up to noise): every confident
-    # frame within the 3 px bound.
-    run, tr, _ = track("dark", "--init", clean_init)
-    assert_clean_success(run)
-    assert tr.valid.mean() >= 0.9
-    assert _disp_error(tr, base_tracks, tr.valid) < TOL_PX
+def test_dark_is_refused_even_with_init_points(track, clean_init):
+    # From given points the flow on the x0.08 picture (~11 grey levels) put confident frames
+    # 2.6-3.5 px from the clean tracks (over the 3 px bound; outer points up to 5.5 px from
+    # the truth) depending on the start: too dark to follow the lips, so refused as too dark.
+    run, _, out = track("dark", "--init", clean_init)
+    assert_user_error(run, "too dark", "at least 24", "record again")
+    assert not out.exists()
 
 
 def test_blown_out_is_refused_even_with_init_points(track, clean_init):
