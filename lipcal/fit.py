@@ -959,6 +959,15 @@ class _Progress:
         self.progress("track", int(round(1000 * frac)), 1000)
 
 
+def _duration(path):
+    from .video import probe
+
+    try:
+        return float(probe(path).duration)
+    except LipcalError:  # the worker will say what is wrong with it
+        return 0.0
+
+
 def _run_videos(paths, opts, *, jobs, progress=None):
     """:func:`_video_work` for every video, in this process or in ``jobs`` worker processes."""
     bar = _Progress(progress, len(paths))
@@ -977,7 +986,9 @@ def _run_videos(paths, opts, *, jobs, progress=None):
     results = [None] * len(paths)
     try:
         with _single_threaded_blas_env():  # the workers start (and load BLAS) during submit
-            pending = {pool.submit(_worker_task, i, str(p), opts) for i, p in enumerate(paths)}
+            # longest first, so that no long video is left to start last on one worker
+            order = sorted(range(len(paths)), key=lambda i: -_duration(paths[i]))
+            pending = {pool.submit(_worker_task, i, str(paths[i]), opts) for i in order}
         while pending:
             finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
             while True:

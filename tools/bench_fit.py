@@ -2,8 +2,8 @@
 
 ``python tools/bench_fit.py``            wall and CPU time of the fit on the bundled 3-rate sample
                                           videos, as a ratio to their duration, split by stage,
-                                          with 1 and 2 worker processes (``--jobs 1 2``) in one run;
-                                          also checks that both give the same profile.
+                                          in process and with 1 and 2 worker processes (``--jobs 0 1 2``)
+                                          in one run; also checks that they give the same profile.
 ``python tools/bench_fit.py --methods``  accuracy of the four identification methods of
                                           :mod:`lipcal.identify` at 30 and 60 fps (the numbers in
                                           its docstring).
@@ -75,7 +75,7 @@ def _children_cpu():
     return ru.ru_utime + ru.ru_stime
 
 
-def bench_videos(folder=ROOT / "sample_videos", jobs=(1, 2)):
+def bench_videos(folder=ROOT / "sample_videos", jobs=(0, 1, 2)):
     """``fit_videos`` on the three sample videos once per entry of ``jobs``, in this one run.
 
     Prints wall and CPU time per stage as ratios to the videos' duration. With
@@ -123,8 +123,12 @@ def bench_videos(folder=ROOT / "sample_videos", jobs=(1, 2)):
     print(line)
     print("  (stage wall times of the per-video stages are summed over the workers; total = whole call,")
     print("   total cpu includes the worker processes and their start-up)")
-    same = len(set(profiles.values())) == 1
-    print(f"profiles identical for jobs in {tuple(jobs)}: {same}")
+    pooled = [n for n in jobs if n >= 1]
+    same = len({profiles[n] for n in pooled}) <= 1
+    print(f"profiles identical for jobs in {tuple(pooled)} (worker processes): {same}")
+    if 0 in jobs and pooled:
+        print(f"in-process (jobs=0) profile identical to theirs: {profiles[0] == profiles[pooled[0]]} "
+              "(not guaranteed: BLAS loaded multi-threaded, see lipcal.fit.fit_videos)")
     return {n: rows[n][0] / duration for n in jobs}, same
 
 
@@ -133,8 +137,8 @@ def main(argv=None):
     parser.add_argument("--methods", action="store_true", help="compare the identification methods")
     parser.add_argument("--reps", type=int, default=20)
     parser.add_argument("--noise", type=float, default=0.05)
-    parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2],
-                        help="worker counts to time in this one run (default: 1 2)")
+    parser.add_argument("--jobs", type=int, nargs="+", default=[0, 1, 2],
+                        help="worker counts to time in this one run (default: 0 1 2; 0 = in process)")
     args = parser.parse_args(argv)
     if args.methods:
         bench_methods(reps=args.reps, noise=args.noise)
