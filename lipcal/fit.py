@@ -865,7 +865,11 @@ def _video_work(index, path, opts, report=None):
 
     track_cb = None if report is None else (lambda done, total: report("track", done, total))
     with threadpool_limits(limits=1, user_api="blas"):
-        tr = timed("track", track_video, path, progress=track_cb, backend=opts["backend"])
+        # Unsmoothed tracks: the step-response fit is the model-based smoother. The tracker's RTS
+        # smoother (made for display and CSV output) blunts fast gestures: on the sample videos it
+        # pulled the fast rate's wn 0.6-1.4% low and the slow upper lip's s 3% low, which put 4 of
+        # the 29 known parameters outside their 95% intervals; unsmoothed, none.
+        tr = timed("track", track_video, path, progress=track_cb, backend=opts["backend"], smooth=False)
         rep = timed("rate", measure_rate, path, text=opts["text"])
         if report is not None:
             report("rate", 1, 1)

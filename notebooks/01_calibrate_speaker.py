@@ -67,10 +67,12 @@ true_profile = load_profile(SAMPLES / "profile.json")
 # `track_video` finds the face (OpenCV's Haar cascade) and the lips in the first
 # frame, then follows six points with lipcal's optical flow. `Tracks.valid` flags the
 # frames where every point is confident. The displacements are head-compensated and
-# positive when the mouth opens.
+# positive when the mouth opens. As `lipcal fit` does, the tracks are taken unsmoothed
+# (`smooth=False`): the step-response fit below is the model-based smoother, and the
+# tracker's RTS smoother (for display) would blunt the fast gestures' dynamics.
 
 # %%
-tracks = {label: track_video(path) for label, path in zip(LABELS, videos)}
+tracks = {label: track_video(path, smooth=False) for label, path in zip(LABELS, videos)}
 for label, tr in tracks.items():
     print(f"{label:>8}: {tr.n_frames} frames at {tr.fps:g} fps, {tr.valid.mean():.0%} confident")
 
