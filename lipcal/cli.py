@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 
 from ._version import __version__
 from .errors import LipcalError, ParameterError
@@ -306,6 +307,17 @@ def _parse_pairs(text):
     return pairs
 
 
+def _check_output_folders(*paths):
+    """Refuse, before any long work, outputs whose folder does not exist (``None``: not asked for)."""
+    for path in paths:
+        if path is None:
+            continue
+        folder = Path(path).parent
+        if str(folder) and not folder.is_dir():
+            raise ParameterError(f"cannot write {path}: folder {folder} does not exist; create it first "
+                                 f"(mkdir -p {folder})")
+
+
 def _write_json(path, obj):
     from .profile import atomic_write_bytes
 
@@ -465,6 +477,7 @@ def _run_track(args):
 
     from .track import track_video, write_overlay
 
+    _check_output_folders(args.output, args.overlay)
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
                   TimeRemainingColumn(), console=_console(stderr=True), transient=True) as bar:
         task = bar.add_task("tracking", total=None)
@@ -630,6 +643,7 @@ def _run_fit(args):
     from .fit import fit_videos
     from .profile import atomic_write_bytes
 
+    _check_output_folders(args.output, args.report)
     names = {"track": "tracking", "rate": "speech rate", "gestures": "gestures", "identify": "identification",
              "posterior": "posterior (emcee)"}
     with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),

@@ -93,3 +93,29 @@ def test_closed_stdout_is_not_an_internal_error():
     _, err = proc.communicate(timeout=60)
     assert b"internal error" not in err and b"Traceback" not in err, err
     assert proc.returncode in (0, 141)
+
+
+@pytest.mark.parametrize("argv", [
+    ["fit", "{video}", "-o", "{missing}/profile.json"],
+    ["fit", "{video}", "-o", "{tmp}/p.json", "--report", "{missing}/report"],
+    ["track", "{video}", "-o", "{missing}/tracks.csv"],
+    ["track", "{video}", "-o", "{tmp}/t.csv", "--overlay", "{missing}/overlay.mp4"],
+])
+def test_missing_output_folder_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv):
+    # A fit takes tens of seconds: an output it cannot write must be refused before the video
+    # is even opened (found first at the end, it threw the whole computation away).
+    import lipcal.fit
+    import lipcal.track
+
+    def must_not_run(*a, **k):
+        raise AssertionError("the long work started before the output folder was checked")
+
+    monkeypatch.setattr(lipcal.fit, "fit_videos", must_not_run)
+    monkeypatch.setattr(lipcal.track, "track_video", must_not_run)
+    video = tmp_path / "v.mp4"
+    video.write_bytes(b"")
+    args = [a.format(video=video, missing=tmp_path / "nope", tmp=tmp_path) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "folder" in err and "nope" in err and "does not exist" in err and "mkdir -p" in err
+    assert len(err.strip().splitlines()) == 1
