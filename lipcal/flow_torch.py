@@ -400,18 +400,13 @@ def variational_refinement(I0, I1, Wu, Wv, *, alpha=20.0, delta=5.0, gamma=10.0,
         Wh[:, :, -1] = 0.0   # no link right of the last column
         Wv_ = W.clone()
         Wv_[:, -1, :] = 0.0  # no link below the last row
-        hu = Wh * (right(Wu) - Wu)
-        hv = Wh * (right(Wv) - Wv)
-        A11 = A11 + Wh + shift0(Wh, 2, 1)
-        A22 = A22 + Wh + shift0(Wh, 2, 1)
-        b1 = b1 + hu - shift0(hu, 2, 1)
-        b2 = b2 + hv - shift0(hv, 2, 1)
-        yu = Wv_ * (down(Wu) - Wu)
-        yv = Wv_ * (down(Wv) - Wv)
-        A11 = A11 + Wv_ + shift0(Wv_, 1, 1)
-        A22 = A22 + Wv_ + shift0(Wv_, 1, 1)
-        b1 = b1 + yu - shift0(yu, 1, 1)
-        b2 = b2 + yv - shift0(yv, 1, 1)
+        for Wd, nxt, dim in ((Wh, right, 2), (Wv_, down, 1)):  # links to the right, then below
+            du_ = Wd * (nxt(Wu) - Wu)
+            dv_ = Wd * (nxt(Wv) - Wv)
+            A11 = A11 + Wd + shift0(Wd, dim, 1)
+            A22 = A22 + Wd + shift0(Wd, dim, 1)
+            b1 = b1 + du_ - shift0(du_, dim, 1)
+            b2 = b2 + dv_ - shift0(dv_, dim, 1)
         Wl = shift0(W, 2, 1)   # weight of the left neighbour (0 at the border)
         Wu_ = shift0(W, 1, 1)  # weight of the row above
         for _ in range(sor_iter):
