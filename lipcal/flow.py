@@ -710,12 +710,18 @@ class LipFlow:
         slower on the sample videos, the same accuracy against the truth).
     n_dense_ : int
         Frames since :meth:`start` in which the dense step ran.
+    takes_level_matched_frames : bool
+        Class attribute: whether :func:`lipcal.track.track_video` may hand
+        :meth:`update` frames whose grey level it rescaled to the start frame's where
+        the light changed (:func:`lipcal.face.match_level`). True here.
 
     Notes
     -----
     Call :meth:`start` with the first frame and its six points, then :meth:`update`
     with each following frame. All images are 2-D uint8 gray.
     """
+
+    takes_level_matched_frames = True
 
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
                  edge_refine=True, dense=True, corner_refine=True):

@@ -526,7 +526,12 @@ class TorchLipFlow(LipFlow):
     ----------
     pairs_computed_, pairs_used_ : int
         Frame pairs computed and used so far (their ratio is the cost of the speculation).
+    takes_level_matched_frames : bool
+        False: each frame :meth:`update` gets is looked up in ``frames``, so it must come as read
+        (and so this backend agrees with the OpenCV one within 0.1 px).
     """
+
+    takes_level_matched_frames = False
 
     def __init__(self, frames, *, batch=32, device=None, **options):
         super().__init__(**options)

@@ -268,17 +268,10 @@ def _mean_finite(*values):
     return float(np.mean(v)) if v else np.nan
 
 
-def _matches_level(tracker):
-    """Whether ``tracker`` is fed level-matched frames: every tracker but the torch backend's.
-
-    (:class:`lipcal.flow_torch.TorchLipFlow` finds each frame it is given in the video's frames it
-    was built with, so it must get them unchanged. Without lipcal.flow_torch imported no tracker
-    can be one.)
-    """
-    import sys
-
-    torch_module = sys.modules.get("lipcal.flow_torch")
-    return torch_module is None or not isinstance(tracker, torch_module.TorchLipFlow)
+def _in_video(exc, path, frames):
+    """An :class:`ExposureError` of one picture, restated for the video ``path`` (frames: where measured)."""
+    return ExposureError(f"{path}: {exc}", measure=exc.measure, value=exc.value, limit=exc.limit,
+                         frames=tuple(frames))
 
 
 def _find_start(frames, search_frames, path):
@@ -300,8 +293,7 @@ def _find_start(frames, search_frames, path):
     if not searched:
         raise VideoError(f"{path}: no frames to track")
     if exposure is not None:
-        raise ExposureError(f"{path}: {exposure}", measure=exposure.measure, value=exposure.value,
-                            limit=exposure.limit, frames=tuple(searched))
+        raise _in_video(exposure, path, searched)
     why = f" ({last})" if last is not None else ""
     why = why.split("; give")[0] + (")" if "; give" in why else "")
     raise NoFaceFoundError(f"{path}: no face with clear lips in frames {searched[0]}-{searched[-1]}{why}; "
@@ -368,8 +360,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         try:  # too dark or clipped: the flow cannot follow the lips' edges even from given points
             check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)))
         except ExposureError as exc:
-            raise ExposureError(f"{path}: {exc}", measure=exc.measure, value=exc.value, limit=exc.limit,
-                                frames=(first.index,)) from None
+            raise _in_video(exc, path, [first.index]) from None
         start, buffered = 0, [first]
     else:
         start, start_points, buffered = _find_start(frames, search_frames, path)
@@ -382,10 +373,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         _require()
         flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
     tracker = flow if flow is not None else LipFlow()
-    # Frames whose light changed are rescaled to the reference's level (lipcal.face.match_level),
-    # whoever configured the tracker; only the torch backend gets them as read: it looks each frame
-    # up in its own frame list (and so agrees with the OpenCV backend within 0.1 px).
-    level_match = _matches_level(tracker)
+    # Frames whose light changed are rescaled to the reference's level (lipcal.face.match_level)
+    # for every tracker that takes them (LipFlow.takes_level_matched_frames; not the torch backend).
+    level_match = tracker.takes_level_matched_frames
 
     n_est = info.n_frames + 16
     ts, idxs = [], []
@@ -435,7 +425,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             started = True
             ref_contrast = _lip_contrast(fr, start_points)
             ref_exposure = mouth_exposure(fr.image, start_points)
-            span_ok = exposure_ok(ref_exposure)  # False: dark from the start (given points)
+            # False only where the start passed find_lips' check over its wider search region but
+            # the mouth's own region spans few grey levels: then only clipping is judged later.
+            span_ok = exposure_ok(ref_exposure)
             raw[k], conf[k], heads[k], head_conf[k] = start_points, 1.0, eye, 1.0
         else:
             exposure = mouth_exposure(fr.image, raw[k - 1])
