@@ -239,6 +239,16 @@ def _labels(n):
     return _LABELS.get(n, tuple(f"rate{i + 1}" for i in range(n)))
 
 
+@contextlib.contextmanager
+def _stopwatch(wall, cpu, stage):
+    """Time the block: its wall and CPU seconds go to ``wall[stage]`` and ``cpu[stage]``."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        yield
+    finally:
+        wall[stage], cpu[stage] = time.perf_counter() - t0, time.process_time() - c0
+
+
 # -------------------------------------------------------------- profile
 def _force_block(post, region):
     est = post.estimates
@@ -367,9 +377,9 @@ def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(
         groups = tuple(RateGroup(label=lab, utterances=(), rate=Estimate.exact(r), start=0.0, end=1.0,
                                  syllables=1, gestures={}) for lab, r in zip(labels, rates))
     cb = None if progress is None else (lambda done, total: progress("posterior", done, total))
-    t0, c0 = time.perf_counter(), time.process_time()
-    post = infer(obs, seed=seed, progress=cb, **infer_options)
-    t_post, c_post = time.perf_counter() - t0, time.process_time() - c0
+    wall, cpu = {}, {}
+    with _stopwatch(wall, cpu, "posterior"):
+        post = infer(obs, seed=seed, progress=cb, **infer_options)
     diag = {"posterior": _posterior_diagnostics(post),
             "observations": [{"region": o.region, "rate": o.rate, "s": o.s, "v": o.v, "s_se": o.s_se,
                               "v_se": o.v_se, "corr": o.corr, "n": o.n, "xi": o.xi, "xi_se": o.xi_se}
@@ -384,8 +394,7 @@ def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(
     profile = _build_profile(post, groups, scale=scale, diagnostics=diag, sources=list(sources), seed=seed,
                              rate_source=rate_source)
     return FitResult(profile=profile, posterior=post, groups=tuple(groups), observations=obs,
-                     warnings=tuple(warnings), timings={"posterior": t_post},
-                     cpu_timings={"posterior": c_post})
+                     warnings=tuple(warnings), timings=wall, cpu_timings=cpu)
 
 
 # ------------------------------------------------------------- gestures
@@ -700,28 +709,28 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
 
     fallback_gestures = fallback_gestures or {}
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    free = _identify(groups, trajectories)
-    if progress is not None:
-        progress("identify", 1, 2)
-    xi_pooled = {r: _pooled_xi(free, r) for r in REGIONS}
-    final = {}
-    for g in groups:
-        for r in REGIONS:
-            key = (g.label, r)
-            if key not in free:
-                continue
-            if hold_xi and xi_pooled[r] is not None:
-                try:
-                    final[key] = LipDynamicsIdentifier(refine_switches=True, max_shift=0.02,
-                                                       xi=xi_pooled[r]).fit(trajectories[key])
-                except LipcalError:
+    wall, cpu = {}, {}
+    with _stopwatch(wall, cpu, "identify"):
+        free = _identify(groups, trajectories)
+        if progress is not None:
+            progress("identify", 1, 2)
+        xi_pooled = {r: _pooled_xi(free, r) for r in REGIONS}
+        final = {}
+        for g in groups:
+            for r in REGIONS:
+                key = (g.label, r)
+                if key not in free:
+                    continue
+                if hold_xi and xi_pooled[r] is not None:
+                    try:
+                        final[key] = LipDynamicsIdentifier(refine_switches=True, max_shift=0.02,
+                                                           xi=xi_pooled[r]).fit(trajectories[key])
+                    except LipcalError:
+                        final[key] = free[key]
+                else:
                     final[key] = free[key]
-            else:
-                final[key] = free[key]
-    if progress is not None:
-        progress("identify", 2, 2)
-    t_ident, c_ident = time.perf_counter() - t0, time.process_time() - c0
+        if progress is not None:
+            progress("identify", 2, 2)
     kept, warnings, obs, counts = [], [], [], []
     from_gestures = set()
     for g in groups:
@@ -778,12 +787,8 @@ def fit_trajectories(trajectories, groups, *, seed=0, min_amplitude_mm=0.5, hold
             diag[k] = v
     res = fit_observations(obs, groups=kept, seed=seed, scale=scale, sources=sources, extra_diagnostics=diag,
                            rate_source=rate_source, progress=progress, **infer_options)
-    timings = dict(res.timings)
-    timings["identify"] = t_ident
-    cpu_timings = dict(res.cpu_timings)
-    cpu_timings["identify"] = c_ident
-    return _replace(res, identification=final, trajectories=dict(trajectories), timings=timings,
-                    cpu_timings=cpu_timings)
+    return _replace(res, identification=final, trajectories=dict(trajectories),
+                    timings={**res.timings, **wall}, cpu_timings={**res.cpu_timings, **cpu})
 
 
 # ---------------------------------------------------------------- video
@@ -856,36 +861,30 @@ def _video_work(index, path, opts, report=None):
     from .track import track_video
 
     wall, cpu = {}, {}
-
-    def timed(stage, func, *args, **kwargs):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = func(*args, **kwargs)
-        wall[stage], cpu[stage] = time.perf_counter() - t0, time.process_time() - c0
-        return out
-
     track_cb = None if report is None else (lambda done, total: report("track", done, total))
     with threadpool_limits(limits=1, user_api="blas"):
         # Unsmoothed tracks: the step-response fit is the model-based smoother. The tracker's RTS
         # smoother (made for display and CSV output) blunts fast gestures: on the sample videos it
         # pulled the fast rate's wn 0.6-1.4% low and the slow upper lip's s 3% low, which put 4 of
         # the 29 known parameters outside their 95% intervals; unsmoothed, none.
-        tr = timed("track", track_video, path, progress=track_cb, backend=opts["backend"], smooth=False)
-        rep = timed("rate", measure_rate, path, text=opts["text"])
+        with _stopwatch(wall, cpu, "track"):
+            tr = track_video(path, progress=track_cb, backend=opts["backend"], smooth=False)
+        with _stopwatch(wall, cpu, "rate"):
+            rep = measure_rate(path, text=opts["text"])
         if report is not None:
             report("rate", 1, 1)
-        t0, c0 = time.perf_counter(), time.process_time()
-        ap_px = tr.upper_lip_px + tr.lower_lip_px
-        if opts["mm_per_px"] is not None:
-            sc = G.pixel_scale(mm_per_px=opts["mm_per_px"])
-        else:
-            sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px),
-                               mouth_width_mm=opts["mouth_width_mm"])
-        xs = {r: np.where(tr.valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
-        contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
-        # Both lips together: the lower lip first, the upper lip with its change times (alone, the
-        # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
-        fits = G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=opts["contact_mm"])
-        wall["gestures"], cpu["gestures"] = time.perf_counter() - t0, time.process_time() - c0
+        with _stopwatch(wall, cpu, "gestures"):
+            ap_px = tr.upper_lip_px + tr.lower_lip_px
+            if opts["mm_per_px"] is not None:
+                sc = G.pixel_scale(mm_per_px=opts["mm_per_px"])
+            else:
+                sc = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, ap_px),
+                                   mouth_width_mm=opts["mouth_width_mm"])
+            xs = {r: np.where(tr.valid, G.px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
+            contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
+            # Both lips together: the lower lip first, the upper lip with its change times (alone, the
+            # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
+            fits = G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=opts["contact_mm"])
         if report is not None:
             report("gestures", 1, 1)
     return {"index": index, "tracks": tr, "utterances": tuple(rep.utterances),
@@ -1139,16 +1138,16 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                 trajs += _runs(t, np.where(sel, xs[r], np.nan), ~contact, onsets)
             trajectories[(g.label, r)] = trajs
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    libraries, sindy = {}, {}
-    for r in REGIONS:
-        pooled = [tr for (_, rr), trs in trajectories.items() if rr == r for tr in trs]
-        try:
-            libraries[r] = compare_libraries(pooled, folds=min(5, max(2, len(pooled))))
-            sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
-        except LipcalError as exc:
-            sindy[r] = f"not identified: {exc}"
-    t_sindy, c_sindy = time.perf_counter() - t0, time.process_time() - c0
+    sindy_wall, sindy_cpu = {}, {}
+    with _stopwatch(sindy_wall, sindy_cpu, "sindy"):
+        libraries, sindy = {}, {}
+        for r in REGIONS:
+            pooled = [tr for (_, rr), trs in trajectories.items() if rr == r for tr in trs]
+            try:
+                libraries[r] = compare_libraries(pooled, folds=min(5, max(2, len(pooled))))
+                sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
+            except LipcalError as exc:
+                sindy[r] = f"not identified: {exc}"
     rejected = {}
     for f in fits:
         for r in REGIONS:
@@ -1173,9 +1172,9 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
                            rate_source=rate_source, progress=progress, fallback_gestures=fallback,
                            **infer_options)
-    timings["identify"] = res.timings["identify"] + t_sindy
+    timings["identify"] = res.timings["identify"] + sindy_wall["sindy"]
     timings["posterior"] = res.timings["posterior"]
-    cpu["identify"] = res.cpu_timings["identify"] + c_sindy
+    cpu["identify"] = res.cpu_timings["identify"] + sindy_cpu["sindy"]
     cpu["posterior"] = res.cpu_timings["posterior"]
     return _replace(res, sindy=sindy, libraries=libraries, gesture_fits=tuple(fits), tracks=tuple(tracks),
                     rejected=rejected, timings=timings, cpu_timings=cpu)
