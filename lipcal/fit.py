@@ -59,6 +59,7 @@ import numpy as np
 from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
+from .textfile import read_text
 
 __all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "available_cores",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
@@ -1085,10 +1086,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     if text is not None and transcript is not None:
         raise ParameterError("give the transcript as text or as a file, not both")
     if transcript is not None:
-        try:
-            text = Path(transcript).read_text("utf-8").strip()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"cannot read the transcript {transcript}: {exc}") from None
+        text = read_text(transcript, what="transcript").strip()
     if mm_per_px is not None and mouth_width_mm is not None:
         raise ParameterError("give --mm-per-px or --mouth-width-mm, not both")
     timings = {k: 0.0 for k in ("track", "rate", "gestures", "identify", "posterior")}

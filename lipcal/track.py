@@ -51,6 +51,7 @@ from .errors import ExposureError, LipcalError, NoFaceFoundError, ParameterError
 from .face import (POINT_NAMES, check_exposure, exposure_ok, find_lips, load_points, match_level, measure_exposure,
                    mouth_exposure, mouth_roi, validate_points)
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
+from .textfile import read_text
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
 
@@ -127,13 +128,7 @@ class Tracks:
         ParameterError
             Missing file, missing columns or non-numeric values.
         """
-        p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ParameterError(f"{path}: no such tracks file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"{path}: cannot read tracks ({exc})") from None
+        text = read_text(path, what="tracks file", hint="give a CSV written by lipcal track")
         rows = list(csv.reader(io.StringIO(text)))
         if not rows:
             raise ParameterError(f"{path}: empty tracks file")

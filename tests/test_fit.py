@@ -331,3 +331,18 @@ def test_sample_videos_truth_inside_the_95_intervals(sample_fit):
     misses = [(name, value, (est.lo, est.hi)) for name, value, est in rows if not est.contains(value)]
     assert len(misses) <= 3, misses
     assert res.profile.strategy.label == true_profile.strategy.label
+
+
+def test_unreadable_transcript_is_named_before_any_work(tmp_path):
+    # The transcript goes through lipcal.textfile: a GBK-encoded one (a Chinese Windows default)
+    # is refused as not UTF-8, naming it, before the video is even tracked.
+    from lipcal.fit import fit_videos
+
+    video = tmp_path / "v.mp4"
+    video.write_bytes(b"")          # never opened: the transcript is checked first
+    gbk = tmp_path / "t.txt"
+    gbk.write_bytes("八百标兵奔北坡".encode("gbk"))
+    with pytest.raises(ParameterError, match=r"^transcript .*t\.txt is not UTF-8 text"):
+        fit_videos([video], transcript=gbk)
+    with pytest.raises(ParameterError, match=r"^transcript .*none\.txt does not exist"):
+        fit_videos([video], transcript=tmp_path / "none.txt")

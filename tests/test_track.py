@@ -321,3 +321,14 @@ def test_plausible_redetection_bounds():
     assert not ok(mouth(60.0, 20.0 * MIN_HEIGHT_RATIO - 0.1))  # one lip
     assert not ok(mouth(60.0 * WIDTH_RANGE[0] - 0.5, 20.0)) and not ok(mouth(60.0 * WIDTH_RANGE[1] + 0.5, 20.0))
     assert ok(mouth(60.0 * WIDTH_RANGE[0] + 0.5, 20.0)) and ok(mouth(60.0 * WIDTH_RANGE[1] - 0.5, 20.0))
+
+
+def test_tracks_csv_that_cannot_be_read_is_named(tmp_path):
+    from lipcal.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"^tracks file .*nope\.csv does not exist; give a CSV written by lipcal"):
+        Tracks.from_csv(tmp_path / "nope.csv")
+    bad = tmp_path / "latin1.csv"
+    bad.write_bytes("frame,t,é\n".encode("latin-1"))
+    with pytest.raises(ParameterError, match=r"^tracks file .*latin1\.csv is not UTF-8 text"):
+        Tracks.from_csv(bad)
