@@ -32,19 +32,29 @@ frame pairs in one batch on the current crop and uses each only if the tracker
 asks for that crop (the crop follows the lips: the batch doubles while it stays
 put and restarts at one when it moves).
 
+:func:`track_videos` tracks several videos at once, one thread each, and a
+:class:`DenseBatcher` computes the dense requests of all of them together: once
+every tracker is waiting on it (or done) it concatenates the requests of one crop
+size into one :func:`dense_flow` call. A pair's field does not depend on what else
+is in its batch, so every video's tracks are those it gets alone. How often
+requests can be merged depends on the crops: each follows its own lips, so two
+videos' crops share a size only by chance (``tools/bench_corpus.py`` counts it).
+
 torch is imported only here, and only when called.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
 from .errors import ParameterError
 from .flow import MIN_DENSE_CROP, LipFlow, _robust_groups
 
-__all__ = ["available", "default_device", "dense_flow", "TorchLipFlow", "track_video"]
+__all__ = ["available", "default_device", "dense_flow", "DenseBatcher", "TorchLipFlow", "track_video",
+           "track_videos"]
 
 
 def available():
@@ -507,6 +517,207 @@ def dense_flow(prev, nxt, *, finest_scale=1, device=None):
         torch.set_num_threads(threads)
 
 
+class _Cancelled(Exception):
+    """Raised in a tracker's thread when :func:`track_videos` stops the others after a failure."""
+
+
+class _Request:
+    __slots__ = ("prev", "nxt", "key", "out", "error", "done")
+
+    def __init__(self, prev, nxt, finest_scale):
+        self.prev, self.nxt = prev, nxt
+        self.key = (prev.shape[1], prev.shape[2], finest_scale)
+        self.out = self.error = None
+        self.done = False
+
+
+class DenseBatcher:
+    """The dense-flow requests of several trackers, each in its own thread, computed in shared :func:`dense_flow` calls.
+
+    A tracker (a :class:`TorchLipFlow` built with ``batcher=``) is a member from :meth:`enter` to :meth:`leave`.
+    :meth:`compute` queues its request (a stack of frame pairs of one size) and blocks. When every member is waiting
+    in :meth:`compute` or has left, the thread that made it so computes all pending requests: those of one crop size
+    ``(h, w)`` and finest scale are concatenated into one :func:`dense_flow` call (of at most ``max_pairs`` pairs;
+    requests are never split), then every caller gets its own rows. Whatever shares a shape is merged, so a crop rule
+    that makes shapes coincide more often is merged more often.
+
+    Parameters
+    ----------
+    device : str, optional
+        Of :func:`dense_flow` (default :func:`default_device`).
+    max_pairs : int, optional
+        Most frame pairs in one call, to bound memory (default: no limit; one request larger than it is one call).
+
+    Attributes
+    ----------
+    requests_ : int
+        Requests computed.
+    calls_ : int
+        :func:`dense_flow` calls made for them (each request alone would be ``requests_`` calls).
+    pairs_ : int
+        Frame pairs computed.
+    merged_ : int
+        Requests that shared their call with another request (of another tracker: a tracker has one request
+        pending at most); ``merged_ / requests_`` is the share merged.
+    rounds_ : int
+        Times the pending requests were computed.
+
+    Notes
+    -----
+    A member must call :meth:`leave` however it ends (``try: ... finally: batcher.leave()``), or the others wait for
+    it for ever. A request that is computed alone (no members) is computed at once. Where a merged call raises, each
+    of its requests is computed again alone, so an error reaches only the request that causes it (the others get
+    their fields). Calls are made one at a time, in the thread that completes the round.
+
+    Examples
+    --------
+    >>> import threading, numpy as np, cv2
+    >>> rng = np.random.default_rng(0)
+    >>> a = cv2.GaussianBlur((rng.random((40, 48)) * 255).astype(np.uint8), (0, 0), 2.0)
+    >>> b = np.roll(a, 2, axis=1)
+    >>> batcher = DenseBatcher(device="cpu")
+    >>> batcher.enter(2)
+    >>> def member(out):
+    ...     try:
+    ...         out.append(batcher.compute(a[None], b[None]))
+    ...     finally:
+    ...         batcher.leave()
+    >>> outs = [[], []]
+    >>> threads = [threading.Thread(target=member, args=(o,)) for o in outs]
+    >>> for t in threads: t.start()                    # doctest: +SKIP
+    >>> for t in threads: t.join()                     # doctest: +SKIP
+    >>> batcher.requests_, batcher.calls_, batcher.merged_   # doctest: +SKIP
+    (2, 1, 2)
+    """
+
+    def __init__(self, *, device=None, max_pairs=None):
+        if max_pairs is not None and (isinstance(max_pairs, bool) or not isinstance(max_pairs, (int, np.integer))
+                                      or max_pairs < 1):
+            raise ParameterError(f"max_pairs must be a positive integer or None, got {max_pairs!r}")
+        self.device = device
+        self.max_pairs = None if max_pairs is None else int(max_pairs)
+        self._cond = threading.Condition()
+        self._members = 0
+        self._pending = []
+        self._busy = False
+        self._cancelled = False
+        self.requests_ = self.calls_ = self.pairs_ = self.merged_ = self.rounds_ = 0
+
+    def enter(self, n=1):
+        """Count ``n`` more members (call before their threads start, so that no round starts without them)."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ParameterError(f"n must be a positive integer, got {n!r}")
+        with self._cond:
+            self._members += int(n)
+
+    def leave(self):
+        """One member is done (finished or failed): the round may go on without it."""
+        with self._cond:
+            if self._members <= 0:
+                raise ParameterError("DenseBatcher.leave without a member: call enter first")
+            self._members -= 1
+            self._cond.notify_all()
+
+    def _cancel(self):
+        """Every waiting and later :meth:`compute` raises ``_Cancelled`` (``track_videos`` after a failure)."""
+        with self._cond:
+            self._cancelled = True
+            for r in self._pending:
+                r.error, r.done = _Cancelled(), True
+            self._pending = []
+            self._cond.notify_all()
+
+    def compute(self, prev, nxt, *, finest_scale=1):
+        """:func:`dense_flow` of the pairs ``(prev[i], nxt[i])``, in a call shared with the other members' requests.
+
+        Parameters
+        ----------
+        prev, nxt : ndarray, shape (B, H, W) uint8
+        finest_scale : int
+
+        Returns
+        -------
+        ndarray, shape (B, H, W, 2) float32
+            What ``dense_flow(prev, nxt, finest_scale=finest_scale, device=device)`` returns.
+        """
+        a, b = np.asarray(prev), np.asarray(nxt)
+        if a.ndim != 3 or a.shape != b.shape:
+            raise ParameterError(f"prev and nxt must both be (B, H, W), got {a.shape} and {b.shape}")
+        req = _Request(a, b, int(finest_scale))
+        with self._cond:
+            if self._cancelled:
+                raise _Cancelled()
+            self._pending.append(req)
+            while not req.done:
+                if not self._busy and len(self._pending) >= self._members:
+                    batch, self._pending, self._busy = self._pending, [], True
+                    self._cond.release()
+                    try:
+                        self._run(batch)
+                    finally:
+                        self._cond.acquire()
+                        self._busy = False
+                        self._cond.notify_all()
+                else:
+                    self._cond.wait()
+        if req.error is not None:
+            raise req.error
+        return req.out
+
+    def _chunks(self, batch):
+        """The requests grouped by key (in order of arrival), each group cut into calls of at most max_pairs."""
+        groups = {}
+        for r in batch:
+            groups.setdefault(r.key, []).append(r)
+        for reqs in groups.values():
+            chunk, n = [], 0
+            for r in reqs:
+                m = r.prev.shape[0]
+                if chunk and self.max_pairs is not None and n + m > self.max_pairs:
+                    yield chunk
+                    chunk, n = [], 0
+                chunk.append(r)
+                n += m
+            yield chunk
+
+    def _call(self, reqs):
+        prev = reqs[0].prev if len(reqs) == 1 else np.concatenate([r.prev for r in reqs])
+        nxt = reqs[0].nxt if len(reqs) == 1 else np.concatenate([r.nxt for r in reqs])
+        out = dense_flow(prev, nxt, finest_scale=reqs[0].key[2], device=self.device)
+        self.calls_ += 1
+        self.pairs_ += prev.shape[0]
+        k = 0
+        for r in reqs:
+            m = r.prev.shape[0]
+            r.out = out[k:k + m]
+            k += m
+
+    def _run(self, batch):
+        """Compute a round's requests (outside the lock; every member is waiting or gone)."""
+        self.rounds_ += 1
+        try:
+            for reqs in self._chunks(batch):
+                try:
+                    self._call(reqs)
+                    if len(reqs) > 1:
+                        self.merged_ += len(reqs)
+                except Exception as exc:
+                    if len(reqs) == 1:
+                        reqs[0].error = exc
+                        continue
+                    for r in reqs:  # alone, so that the error reaches only the request that causes it
+                        try:
+                            self._call([r])
+                        except Exception as exc1:
+                            r.error = exc1
+        finally:
+            for r in batch:
+                if r.out is None and r.error is None:  # (an error that is no Exception, e.g. KeyboardInterrupt)
+                    r.error = _Cancelled()
+                r.done = True
+            self.requests_ += len(batch)
+
+
 class TorchLipFlow(LipFlow):
     """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` (torch) in batches.
 
@@ -519,6 +730,10 @@ class TorchLipFlow(LipFlow):
         tracker asks for that same crop, so the batch starts at 1 and doubles while the crop stays put.
     device : str, optional
         Default :func:`default_device`.
+    batcher : DenseBatcher, optional
+        Send the dense requests to this batcher (shared with other trackers, each in its own thread; it computes
+        them on its own device) instead of calling :func:`dense_flow` here. The tracker must be one of its members
+        while it runs (:meth:`DenseBatcher.enter`, :meth:`DenseBatcher.leave`); :func:`track_videos` does that.
     **options
         Of :class:`lipcal.flow.LipFlow`.
 
@@ -533,13 +748,18 @@ class TorchLipFlow(LipFlow):
 
     takes_level_matched_frames = False
 
-    def __init__(self, frames, *, batch=32, device=None, **options):
+    def __init__(self, frames, *, batch=32, device=None, batcher=None, **options):
         super().__init__(**options)
         if not isinstance(batch, int) or batch < 1:
             raise ParameterError(f"batch must be a positive integer, got {batch!r}")
+        if batcher is not None and not isinstance(batcher, DenseBatcher):
+            raise ParameterError(f"batcher must be a DenseBatcher, got {type(batcher).__name__}")
+        if batcher is not None and device is not None:
+            raise ParameterError("give device or batcher, not both (a batcher computes on its own device)")
         self.frames = list(frames)
         self.batch = batch
         self.device = device
+        self.batcher = batcher
         self.cursor_ = 0
         self.flows_ = {}
         self.run_ = 1
@@ -574,7 +794,10 @@ class TorchLipFlow(LipFlow):
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
             nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
             fs = 1 if self.dense_finest_scale is None else int(self.dense_finest_scale)
-            out = dense_flow(prev, nxt, finest_scale=fs, device=self.device)
+            if self.batcher is None:
+                out = dense_flow(prev, nxt, finest_scale=fs, device=self.device)
+            else:
+                out = self.batcher.compute(prev, nxt, finest_scale=fs)
             self.pairs_computed_ += j - i
             self.flows_ = {(i + n, crop): out[n] for n in range(1, j - i)}
             fl = out[0]
@@ -611,3 +834,144 @@ def track_video(path, *, batch=32, device=None, **options):
         raise ParameterError("track_video of the torch backend builds its own flow; do not pass flow= or backend=")
     frames = [fr.image for fr in iter_frames(path, gray=True)]
     return T.track_video(path, flow=TorchLipFlow(frames, batch=batch, device=device), **options)
+
+
+def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", progress=None, batcher=None,
+                 **options):
+    """Track several videos together with the torch dense backend, their dense requests computed in shared batches.
+
+    Each video is tracked by :func:`lipcal.track.track_video` in its own thread (OpenCV, PyAV and torch release the
+    GIL while they compute), with a :class:`TorchLipFlow` whose dense requests go to one :class:`DenseBatcher`:
+    once every tracker is waiting on it or done, the requests of one crop size are computed in one
+    :func:`dense_flow` call. Each tracker keeps its own speculation (the next frame pairs on its current crop, the
+    batch doubling while the crop stays put), so every video's tracks are the ones :func:`track_video` gives it
+    alone (a pair's field does not depend on what else is in its batch: tested equal). The trackers go in lock
+    step: the dense requests wait for the slowest tracker to make its own.
+
+    Parameters
+    ----------
+    paths : sequence of str or Path
+        The videos (at least one).
+    batch : int
+        Most frame pairs per video in one request (:class:`TorchLipFlow`'s ``batch``).
+    device : str, optional
+        ``cuda`` or ``cpu`` (default: the GPU when there is one).
+    init : sequence, optional
+        One entry per video: its frame-0 points (as :func:`lipcal.track.track_video`'s ``init``) or None to find
+        the lips. Default: found in every video.
+    errors : {"raise", "return"}
+        ``"raise"`` (default): the first video to fail stops the others (at their next frame) and its exception is
+        raised once every thread has ended. ``"return"``: the others are tracked to the end and a failed video's
+        exception takes its place in the list.
+    progress : callable, optional
+        ``progress(index, done, total)`` after each frame of video ``index``; the calls come from the trackers'
+        threads, one at a time.
+    batcher : DenseBatcher, optional
+        The batcher to use (to read its counters afterwards); default a new one on ``device``.
+    **options
+        Of :func:`lipcal.track.track_video`, for every video (``flow``, ``backend`` and ``progress`` excepted).
+
+    Returns
+    -------
+    list of lipcal.track.Tracks
+        In the order of ``paths`` (with ``errors="return"``: an exception where a video failed).
+
+    Raises
+    ------
+    ParameterError
+        No videos, a bad ``batch``, ``init`` or ``errors``.
+    LipcalError
+        With ``errors="raise"``: the first video's failure (e.g. :class:`~lipcal.errors.VideoError`).
+
+    Examples
+    --------
+    >>> from lipcal.flow_torch import DenseBatcher, track_videos
+    >>> b = DenseBatcher(device="cpu")
+    >>> tracks = track_videos(["slow.mp4", "fast.mp4"], batcher=b)      # doctest: +SKIP
+    >>> b.calls_ <= b.requests_, b.merged_ / b.requests_                # doctest: +SKIP
+    (True, 0.04)
+    """
+    _require()
+    from . import track as T
+    from .video import iter_frames
+
+    if isinstance(paths, (str, bytes)) or not hasattr(paths, "__len__"):
+        raise ParameterError(f"paths must be a list of videos, got {paths!r} (one video: track_video)")
+    paths = list(paths)
+    if not paths:
+        raise ParameterError("track_videos needs at least one video, got an empty list")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ParameterError(f"batch must be a positive integer, got {batch!r}")
+    if errors not in ("raise", "return"):
+        raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
+    if init is None:
+        init = [None] * len(paths)
+    elif not isinstance(init, (list, tuple)) or len(init) != len(paths):
+        raise ParameterError(f"init must be a list with one entry per video ({len(paths)}), or None")
+    bad = {"flow", "backend"} & set(options)
+    if bad:
+        raise ParameterError(f"track_videos builds its own flows; do not pass {' or '.join(sorted(bad))}=")
+    if batcher is None:
+        batcher = DenseBatcher(device=device)
+    elif not isinstance(batcher, DenseBatcher):
+        raise ParameterError(f"batcher must be a DenseBatcher, got {type(batcher).__name__}")
+    elif device is not None:
+        raise ParameterError("give device or batcher, not both (a batcher computes on its own device)")
+
+    n = len(paths)
+    results = [None] * n
+    first = []          # (with errors="raise") the failure that stopped the others
+    stop = threading.Event()
+    lock = threading.Lock()
+
+    def check():
+        if stop.is_set():
+            raise _Cancelled()
+
+    def work(i):
+        try:
+            frames = [fr.image for fr in iter_frames(paths[i], gray=True)]
+            check()
+
+            def cb(done, total):
+                check()
+                if progress is not None:
+                    with lock:
+                        progress(i, done, total)
+
+            flow = TorchLipFlow(frames, batch=batch, batcher=batcher)
+            results[i] = T.track_video(paths[i], init=init[i], flow=flow, progress=cb, **options)
+        except _Cancelled:
+            results[i] = None
+        except BaseException as exc:  # noqa: BLE001 -- handed to the caller below
+            results[i] = exc
+            if errors == "raise":
+                with lock:
+                    if not first:
+                        first.append(exc)
+                stop.set()
+                batcher._cancel()
+        finally:
+            batcher.leave()
+
+    batcher.enter(n)
+    threads = [threading.Thread(target=work, args=(i,), name=f"track_videos-{i}", daemon=True) for i in range(n)]
+    started = 0
+    try:
+        for th in threads:
+            th.start()
+            started += 1
+        for th in threads:
+            while th.is_alive():
+                th.join(0.1)
+    except BaseException:   # Ctrl-C: stop every tracker at its next frame, then let it go up
+        stop.set()
+        batcher._cancel()
+        for _ in range(n - started):   # threads that never started never leave
+            batcher.leave()
+        for th in threads[:started]:
+            th.join()
+        raise
+    if first:
+        raise first[0]
+    return results

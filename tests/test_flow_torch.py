@@ -141,3 +141,144 @@ def test_track_video_backend_switch():
 
     with pytest.raises(ParameterError, match="backend"):
         track_video(FAST, backend="cuda")
+
+
+# ------------------------------------------------------------------ several videos at once
+@pytest.fixture(scope="module")
+def small_videos(tmp_path_factory):
+    """Three 10-frame synthetic talking mouths at 160x120 (their DIS crops are under LipFlow.fallback_min_crop, so
+    the dense step runs every frame) and their true frame-0 points."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from synthface import make_clip
+
+    from lipcal.video import write_video
+
+    folder = tmp_path_factory.mktemp("torch_videos")
+    paths, inits = [], []
+    for seed in (1, 2, 3):
+        _, frames, truth, _ = make_clip(10, size=(160, 120), noise=2.0, seed=seed)
+        paths.append(folder / f"s{seed}.mp4")
+        write_video(paths[-1], frames, fps=30.0, crf=18)
+        inits.append(truth[0])
+    return paths, inits
+
+
+@pytest.fixture(scope="module")
+def alone(small_videos):
+    """Each video tracked alone with TorchLipFlow (the torch backend of lipcal.track.track_video)."""
+    from lipcal.track import track_video
+    from lipcal.video import iter_frames
+
+    out = []
+    for p, init in zip(*small_videos):
+        flow = TorchLipFlow([fr.image for fr in iter_frames(p, gray=True)], device="cpu")
+        out.append(track_video(p, init=init, flow=flow))
+    return out
+
+
+def test_videos_together_give_the_tracks_of_each_alone(small_videos, alone):
+    # Each tracker asks for the same pairs as alone and a pair's field does not depend on what else is in its batch
+    # (the same float32 operations on its own rows), so the tracks are equal to the last bit (measured: equal).
+    paths, inits = small_videos
+    batcher = FT.DenseBatcher(device="cpu")
+    seen = []
+    together = FT.track_videos(paths, init=inits, batcher=batcher, progress=lambda i, d, t: seen.append(i))
+    for a, b in zip(alone, together):
+        assert np.array_equal(a.points, b.points) and np.array_equal(a.conf, b.conf)
+        assert np.array_equal(a.lower_lip_px, b.lower_lip_px)
+    # the three synthetic faces share their geometry, so their crops often share a size and are merged
+    assert 0 < batcher.merged_ <= batcher.requests_ and batcher.calls_ < batcher.requests_
+    assert batcher.pairs_ >= 3 * 9 and sorted(set(seen)) == [0, 1, 2]
+
+
+def test_a_failing_video_does_not_hang_the_others(small_videos, alone, tmp_path):
+    from lipcal.errors import VideoError
+
+    paths, inits = small_videos
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video")
+    # errors="return": a video that cannot be read, and one that fails mid-way (after some shared rounds, while
+    # the others wait on the batcher), each leave the batch; the others are tracked to the end, unchanged
+    def progress(i, done, total):
+        if i == 0 and done == 5:
+            raise RuntimeError("stopped at frame 5")
+
+    out = FT.track_videos([paths[0], bad, paths[1], paths[2]], init=[inits[0], None, inits[1], inits[2]],
+                          device="cpu", errors="return", progress=progress)
+    assert isinstance(out[0], RuntimeError) and isinstance(out[1], VideoError)
+    for a, b in zip(alone[1:], out[2:]):
+        assert np.array_equal(a.points, b.points)
+    # errors="raise" (default): the first failure stops the others and is raised
+    with pytest.raises(VideoError, match="bad.mp4"):
+        FT.track_videos([paths[0], bad], init=[inits[0], None], device="cpu")
+
+
+def test_the_batcher_merges_requests_of_one_shape(rng, monkeypatch):
+    import threading
+
+    imgs = {(40, 48): texture(rng, (40, 48)), (36, 48): texture(rng, (36, 48))}
+    reqs = [((40, 48), 1), ((40, 48), 2), ((36, 48), 1), ((40, 48), 1)]   # (crop shape, pairs) per member
+    stacks = [(np.stack([imgs[s]] * m), np.stack([shift(imgs[s], 1.5 + k, -0.5)] * m)) for k, (s, m) in
+              enumerate(reqs)]
+    calls = []
+    real = FT.dense_flow
+    monkeypatch.setattr(FT, "dense_flow", lambda a, b, **kw: calls.append(a.shape) or real(a, b, **kw))
+
+    def run(batcher, work=stacks):
+        out = [None] * len(work)
+
+        def member(k):
+            try:
+                out[k] = batcher.compute(*work[k])
+            except Exception as exc:
+                out[k] = exc
+            finally:
+                batcher.leave()
+
+        batcher.enter(len(work))
+        threads = [threading.Thread(target=member, args=(k,)) for k in range(len(work))]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join(60)
+        assert not any(th.is_alive() for th in threads)
+        return out
+
+    b = FT.DenseBatcher(device="cpu")
+    out = run(b)
+    # one round: the three 40x48 requests in one call of 4 pairs, the 36x48 one alone
+    assert sorted(calls) == [(1, 36, 48), (4, 40, 48)]
+    assert (b.requests_, b.calls_, b.pairs_, b.merged_, b.rounds_) == (4, 2, 5, 3, 1)
+    for (p, n), o in zip(stacks, out):
+        assert np.array_equal(o, real(p, n, device="cpu"))
+    # at most 3 pairs a call: the 40x48 ones in two calls (requests are never split)
+    calls.clear()
+    b = FT.DenseBatcher(device="cpu", max_pairs=3)
+    run(b)
+    assert sorted(calls) == [(1, 36, 48), (1, 40, 48), (3, 40, 48)] and b.merged_ == 2
+    # a request that makes its merged call fail (float frames) fails alone: the others get their fields
+    calls.clear()
+    b = FT.DenseBatcher(device="cpu")
+    work = stacks[:2] + [(stacks[0][0].astype(np.float32), stacks[0][1])]
+    out = run(b, work)
+    assert isinstance(out[2], ParameterError) and np.array_equal(out[1], real(*stacks[1], device="cpu"))
+
+
+def test_track_videos_bad_arguments(small_videos):
+    paths, _ = small_videos
+    for kw, msg in [(dict(paths=[]), "at least one video"), (dict(paths=str(paths[0])), "list of videos"),
+                    (dict(paths=paths, batch=0), "batch must be a positive integer"),
+                    (dict(paths=paths, errors="ignore"), "errors must be"),
+                    (dict(paths=paths, init=[None]), "one entry per video"),
+                    (dict(paths=paths, flow=LipFlow()), "do not pass flow="),
+                    (dict(paths=paths, device="cpu", batcher=FT.DenseBatcher()), "not both")]:
+        with pytest.raises(ParameterError, match=msg):
+            FT.track_videos(**kw)
+    with pytest.raises(ParameterError, match="max_pairs"):
+        FT.DenseBatcher(max_pairs=0)
+    with pytest.raises(ParameterError, match="enter first"):
+        FT.DenseBatcher().leave()
+    with pytest.raises(ParameterError, match="DenseBatcher"):
+        TorchLipFlow([], batcher=object())
