@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 
@@ -561,6 +562,8 @@ class DenseBatcher:
         pending at most); ``merged_ / requests_`` is the share merged.
     rounds_ : int
         Times the pending requests were computed.
+    seconds_ : float
+        Wall time spent in :func:`dense_flow` (s).
 
     Notes
     -----
@@ -568,6 +571,15 @@ class DenseBatcher:
     it for ever. A request that is computed alone (no members) is computed at once. Where a merged call raises, each
     of its requests is computed again alone, so an error reaches only the request that causes it (the others get
     their fields). Calls are made one at a time, in the thread that completes the round.
+
+    Members may also take turns (:func:`track_videos`' trackers do): a thread that holds the turn
+    (``_take_turn``) runs while the other turn-takers wait, and gives it up while it waits in :meth:`compute` and
+    when it is done (``_give_turn``). Between two rounds the trackers then run one after the other instead of side
+    by side. That is needed because the trackers share state that is not thread-safe: :func:`lipcal.face.find_lips`
+    uses one OpenCV Haar cascade for the whole process, and two threads finding faces with it at once get other
+    faces (measured on the sample videos: lip points up to 1.5 px off, and tracks up to 2.7 px apart). It costs
+    little while the dense step dominates: on the CPU, three sample clips of 30 frames spent 3.0 s outside
+    :func:`dense_flow` side by side and 3.1 s taking turns (of 39-50 s in all).
 
     Examples
     --------
@@ -601,7 +613,10 @@ class DenseBatcher:
         self._pending = []
         self._busy = False
         self._cancelled = False
+        self._turn = threading.Lock()     # held by the turn-taking member that runs now
+        self._local = threading.local()   # .turn: whether this thread holds it
         self.requests_ = self.calls_ = self.pairs_ = self.merged_ = self.rounds_ = 0
+        self.seconds_ = 0.0
 
     def enter(self, n=1):
         """Count ``n`` more members (call before their threads start, so that no round starts without them)."""
@@ -617,6 +632,17 @@ class DenseBatcher:
                 raise ParameterError("DenseBatcher.leave without a member: call enter first")
             self._members -= 1
             self._cond.notify_all()
+
+    def _take_turn(self):
+        """Wait until no other turn-taking member runs, then run (hold the turn)."""
+        self._turn.acquire()
+        self._local.turn = True
+
+    def _give_turn(self):
+        """Let the next turn-taking member run (a no-op in a thread that does not hold the turn)."""
+        if getattr(self._local, "turn", False):
+            self._local.turn = False
+            self._turn.release()
 
     def _cancel(self):
         """Every waiting and later :meth:`compute` raises ``_Cancelled`` (``track_videos`` after a failure)."""
@@ -644,22 +670,28 @@ class DenseBatcher:
         if a.ndim != 3 or a.shape != b.shape:
             raise ParameterError(f"prev and nxt must both be (B, H, W), got {a.shape} and {b.shape}")
         req = _Request(a, b, int(finest_scale))
-        with self._cond:
-            if self._cancelled:
-                raise _Cancelled()
-            self._pending.append(req)
-            while not req.done:
-                if not self._busy and len(self._pending) >= self._members:
-                    batch, self._pending, self._busy = self._pending, [], True
-                    self._cond.release()
-                    try:
-                        self._run(batch)
-                    finally:
-                        self._cond.acquire()
-                        self._busy = False
-                        self._cond.notify_all()
-                else:
-                    self._cond.wait()
+        turn = getattr(self._local, "turn", False)
+        self._give_turn()   # (never held while waiting for the condition's lock: no lock-order deadlock)
+        try:
+            with self._cond:
+                if self._cancelled:
+                    raise _Cancelled()
+                self._pending.append(req)
+                while not req.done:
+                    if not self._busy and len(self._pending) >= self._members:
+                        batch, self._pending, self._busy = self._pending, [], True
+                        self._cond.release()
+                        try:
+                            self._run(batch)
+                        finally:
+                            self._cond.acquire()
+                            self._busy = False
+                            self._cond.notify_all()
+                    else:
+                        self._cond.wait()
+        finally:
+            if turn:
+                self._take_turn()
         if req.error is not None:
             raise req.error
         return req.out
@@ -683,7 +715,9 @@ class DenseBatcher:
     def _call(self, reqs):
         prev = reqs[0].prev if len(reqs) == 1 else np.concatenate([r.prev for r in reqs])
         nxt = reqs[0].nxt if len(reqs) == 1 else np.concatenate([r.nxt for r in reqs])
+        t0 = time.perf_counter()
         out = dense_flow(prev, nxt, finest_scale=reqs[0].key[2], device=self.device)
+        self.seconds_ += time.perf_counter() - t0
         self.calls_ += 1
         self.pairs_ += prev.shape[0]
         k = 0
@@ -840,13 +874,13 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
                  **options):
     """Track several videos together with the torch dense backend, their dense requests computed in shared batches.
 
-    Each video is tracked by :func:`lipcal.track.track_video` in its own thread (OpenCV, PyAV and torch release the
-    GIL while they compute), with a :class:`TorchLipFlow` whose dense requests go to one :class:`DenseBatcher`:
-    once every tracker is waiting on it or done, the requests of one crop size are computed in one
-    :func:`dense_flow` call. Each tracker keeps its own speculation (the next frame pairs on its current crop, the
+    Each video is tracked by :func:`lipcal.track.track_video` in its own thread, with a :class:`TorchLipFlow`
+    whose dense requests go to one :class:`DenseBatcher`: once every tracker is waiting on it or done, the
+    requests of one crop size are computed in one :func:`dense_flow` call. Each tracker keeps its own speculation (the next frame pairs on its current crop, the
     batch doubling while the crop stays put), so every video's tracks are the ones :func:`track_video` gives it
     alone (a pair's field does not depend on what else is in its batch: tested equal). The trackers go in lock
-    step: the dense requests wait for the slowest tracker to make its own.
+    step: the dense requests wait for the slowest tracker to make its own; between two rounds of dense requests
+    the trackers run one at a time (they share OpenCV state that is not thread-safe: see :class:`DenseBatcher`).
 
     Parameters
     ----------
@@ -929,6 +963,7 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
             raise _Cancelled()
 
     def work(i):
+        batcher._take_turn()
         try:
             frames = [fr.image for fr in iter_frames(paths[i], gray=True)]
             check()
@@ -952,6 +987,7 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
                 stop.set()
                 batcher._cancel()
         finally:
+            batcher._give_turn()
             batcher.leave()
 
     batcher.enter(n)

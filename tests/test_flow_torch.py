@@ -193,6 +193,20 @@ def test_videos_together_give_the_tracks_of_each_alone(small_videos, alone):
     assert batcher.pairs_ >= 3 * 9 and sorted(set(seen)) == [0, 1, 2]
 
 
+def test_videos_together_find_the_lips_as_each_alone(small_videos):
+    # Without init every tracker first finds the lips (lipcal.face.find_lips, OpenCV's Haar cascade, one for the
+    # process and not thread-safe: found side by side in threads, the sample videos' lip points moved by up to
+    # 1.5 px). The trackers take turns outside the shared dense calls, so the tracks are still those found alone.
+    from lipcal.track import track_video
+    from lipcal.video import iter_frames
+
+    paths, _ = small_videos
+    alone = [track_video(p, flow=TorchLipFlow([fr.image for fr in iter_frames(p, gray=True)], device="cpu"))
+             for p in paths]
+    for a, b in zip(alone, FT.track_videos(paths, device="cpu")):
+        assert np.array_equal(a.points, b.points) and np.array_equal(a.conf, b.conf)
+
+
 def test_a_failing_video_does_not_hang_the_others(small_videos, alone, tmp_path):
     from lipcal.errors import VideoError
 
