@@ -13,6 +13,7 @@ from lipcal.synth.render import (
     demo_animation,
     face_layout,
     head_motion,
+    polygon_coverage,
     render_frames,
     render_video,
     write_gif,
@@ -73,6 +74,72 @@ def test_lip_edges_are_where_the_points_say(clean):
             else:
                 yc = y0 + j + (seg[j] - 61) / (seg[j] - seg[j + 1])
             assert yc == pytest.approx(fr.points[k, 1], abs=1.0)
+
+
+@pytest.mark.parametrize("y0, x0", [(10.0, 5.0), (10.25, 5.5), (10.4, 4.8), (10.5, 5.3), (10.9, 6.1)])
+def test_polygon_coverage_is_the_area_inside(y0, x0):
+    # A rectangle 20.5 px wide, 7.75 px tall at sub-pixel offsets: each pixel's value is the
+    # share of its area inside, to the fine grid's 1/16 px (OpenCV's LINE_AA fill was off by
+    # up to 0.7 px and in 0.5 px steps).
+    w, h = 20.5, 7.75
+    m = polygon_coverage((30, 40), [[x0, y0], [x0 + w, y0], [x0 + w, y0 + h], [x0, y0 + h]])
+    ys = np.arange(30)[:, None]
+    xs = np.arange(40)[None, :]
+    exact = (np.clip(np.minimum(ys + 0.5, y0 + h) - np.maximum(ys - 0.5, y0), 0, 1)
+             * np.clip(np.minimum(xs + 0.5, x0 + w) - np.maximum(xs - 0.5, x0), 0, 1))
+    # each edge to 1/16 px; a pixel two edges cross, to 1/8; plus the uint8 fine mask's 1/255
+    assert np.abs(m - exact)[:, 12:20].max() <= 1 / 16 + 1 / 255
+    assert np.abs(m - exact).max() <= 1 / 8 + 1 / 255
+    assert m.sum() == pytest.approx(w * h, abs=2 * (w + h) / 16)
+
+
+def test_polygon_coverage_of_a_slanted_edge():
+    # A half-plane below the line y = 10 + 0.3 (x - 20): along each column, the coverage's
+    # 50% crossing is the line, to 1/16 px.
+    m = polygon_coverage((30, 40), [[0.0, 4.0], [40.0, 16.0], [40.0, 30.0], [0.0, 30.0]])
+    for x in range(5, 35, 3):
+        col = m[:, x]
+        y_line = 4.0 + 0.3 * x
+        covered = col.sum()                      # rows y_line .. 29.5 covered
+        assert 29.5 - covered == pytest.approx(y_line, abs=1 / 16 + 2 / 255)
+    assert polygon_coverage((10, 10), [[30, 30], [40, 30], [40, 40]]).sum() == 0.0
+
+
+def test_oral_cavity_edges_are_where_the_inner_points_say(anim, monkeypatch):
+    # The cavity is blended with the coverage of the polygon between the inner contours. On
+    # the middle column that coverage spans exactly the inner points (the sample videos'
+    # truth): to the fine grid's 1/16 px, plus the contours' sag across one pixel's width
+    # at their middle vertex (under 0.01 px). OpenCV's LINE_AA fill, used before, put the
+    # lower edge 0.5-0.9 px low.
+    import lipcal.synth.render as R
+
+    seen = []
+    original = R.polygon_coverage
+
+    def spy(shape, polygon, **kw):
+        a = original(shape, polygon, **kw)
+        seen.append((a, np.asarray(polygon, float)))
+        return a
+
+    monkeypatch.setattr(R, "polygon_coverage", spy)
+    checked = 0
+    for fr in render_frames(anim, size=SIZE):
+        if fr.points[4, 1] - fr.points[3, 1] < 3.0:
+            continue
+        a, poly = seen[-1]
+        m = len(poly) // 2                       # upper inner contour left to right, then the lower right to left
+        off = fr.points[3] - poly[m // 2]        # the mask's origin in the image (whole px)
+        np.testing.assert_allclose(off, np.round(off), atol=1e-9)
+        np.testing.assert_allclose(fr.points[4] - off, poly[m + m // 2], atol=1e-9)
+        col = a[:, int(round(fr.points[3, 0] - off[0]))]
+        rows = np.nonzero(col > 0)[0]
+        top, bot = rows[0], rows[-1]
+        y_upper = top + 0.5 - col[top] + off[1]
+        y_lower = bot - 0.5 + col[bot] + off[1]
+        assert y_upper == pytest.approx(fr.points[3, 1], abs=1 / 16 + 0.01)
+        assert y_lower == pytest.approx(fr.points[4, 1], abs=1 / 16 + 0.01)
+        checked += 1
+    assert checked >= 6
 
 
 def test_oral_cavity_only_when_lips_part(anim, clean):

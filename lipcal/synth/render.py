@@ -14,7 +14,8 @@ shape of the :mod:`~lipcal.synth.muscles` mesh are painted in. Each frame:
    along the deformed mouth line, and the displacement fades to zero over the
    last 8 mm of the region (skin bound to the skull);
 3. where the lips part, the oral cavity is drawn between the deformed inner
-   contours, with the upper teeth (fixed to the skull, incisal edge 2 mm below
+   contours (anti-aliased by area, :func:`polygon_coverage`, so that its edges
+   lie where the inner points say to 1/16 px), with the upper teeth (fixed to the skull, incisal edge 2 mm below
    the rest mouth line) and the lower teeth (2 mm lower, moving with the jaw:
    :data:`~lipcal.synth.muscles.JAW_SHARE` of the lower lip's opening);
 4. the head is translated by a smooth random offset of a few pixels and
@@ -57,7 +58,7 @@ from .animation import Animation
 from .muscles import POINT_NAMES, FaceGeometry, MuscleModel
 
 __all__ = ["POINT_NAMES", "RenderResult", "Frame", "render_frames", "render_video", "face_layout",
-           "head_motion", "demo_animation", "write_gif", "write_png_frames"]
+           "head_motion", "demo_animation", "write_gif", "write_png_frames", "polygon_coverage"]
 
 # The astronaut photograph: her mouth centre and corner-to-corner width (source px)
 _SRC_MOUTH = (224.5, 145.0)
@@ -282,15 +283,8 @@ class _Face:
         shift = 4
         scale = float(1 << shift)
 
-        def poly(a, b):
-            p = np.vstack([layout.to_px(a), layout.to_px(b[::-1])])
-            return np.round(p * scale).astype(np.int32)
-
-        masks = []
-        for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner")):
-            m = np.zeros((h, w), np.uint8)
-            cv2.fillPoly(m, [poly(ct[outer], ct[inner])], 255, cv2.LINE_AA, shift)
-            masks.append(m)
+        masks = [polygon_coverage((h, w), np.vstack([layout.to_px(ct[outer]), layout.to_px(ct[inner][::-1])]))
+                 for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner"))]
         Y, X = np.mgrid[0:h, 0:w].astype(np.float32)
         xmm = (X - layout.origin[0]) / k
         ymm = (Y - layout.origin[1]) / k
@@ -303,7 +297,7 @@ class _Face:
         shade = shade * (1.0 - 0.35 * np.exp(-(ymm / 1.3) ** 2))            # darker at the contact line
         shade = shade * (1.0 - 0.10 * wrinkles)
         lips = _LIP_RGB[None, None, :] * shade[..., None] + tex[..., None]
-        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]).astype(np.float32) / 255.0, (0, 0), 0.35 * k)
+        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]), (0, 0), 0.35 * k)
         out = base.astype(np.float32) * (1 - alpha[..., None]) + lips * alpha[..., None]
         # the contact line of the closed lips
         line = np.zeros((h, w), np.uint8)
@@ -409,12 +403,7 @@ class _Face:
         by1 = min(roi.shape[0], int(np.ceil(pts[:, 1].max())) + 2)
         if bx1 <= bx0 or by1 <= by0:
             return
-        shift = 4
-        mask = np.zeros((by1 - by0, bx1 - bx0), np.uint8)
-        poly = np.round((pts - np.array([bx0, by0])) * (1 << shift)).astype(np.int32)
-        cv2.fillPoly(mask, [poly], 255, cv2.LINE_AA, shift)
-        a = mask.astype(np.float32)[..., None] / 255.0
-        a = mask.astype(np.float32) * np.float32(1.0 / 255.0)
+        a = polygon_coverage((by1 - by0, bx1 - bx0), pts - np.array([bx0, by0]))
         sl = (slice(by0, by1), slice(bx0, bx1))
         k = np.float32(0.8 * lay.px_per_mm)
         lo_t = np.clip(self.lower_teeth0[sl] - np.float32(jaw_mm) * k, 0.0, 1.0)
@@ -422,6 +411,63 @@ class _Face:
         col = self.cavity_rgb[sl] + self.teeth_delta[sl] * teeth[..., None]
         patch = roi[sl]
         roi[sl] = cv2.blendLinear(patch.astype(np.float32), col, 1.0 - a, a).astype(np.uint8)
+
+
+# Supersampling of :func:`polygon_coverage`: edges placed to 1/16 px.
+COVERAGE_SUPERSAMPLE = 16
+
+
+def polygon_coverage(shape, polygon, *, supersample=COVERAGE_SUPERSAMPLE):
+    """Share of each pixel's area inside a polygon (anti-aliasing by area), float32 in [0, 1].
+
+    The polygon is filled on a grid ``supersample`` times finer than the image and
+    averaged back over each pixel (``cv2.INTER_AREA``), so an edge lands where its
+    vertices say to ``1 / supersample`` px (OpenCV's fill takes the fine pixels
+    whose centres round onto an edge, so the right and bottom edges lie up to one
+    fine pixel, on average half of one, outward). (OpenCV's own anti-aliased fill,
+    ``cv2.fillPoly(..., cv2.LINE_AA)``, moves an edge by up to about 0.7 px and in
+    0.5 px steps: a polygon spanning rows 10.0-20.0 covers row 9 by 21% and row
+    21 by 23%, the same for 10.0-20.25; drawn with it, the oral cavity's edges
+    were up to 1 px from the inner points the sample videos give as truth.)
+
+    Parameters
+    ----------
+    shape : (int, int)
+        ``(height, width)`` of the mask.
+    polygon : array_like (n, 2)
+        Vertices ``(x, y)`` in px, pixel centres at integers (OpenCV's convention).
+    supersample : int
+        Fine grid factor (1/supersample px precision).
+
+    Returns
+    -------
+    ndarray (height, width) float32
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = polygon_coverage((8, 8), [[1.5, 2.0], [5.5, 2.0], [5.5, 4.25], [1.5, 4.25]])
+    >>> np.round(m[1:6, 3], 2).tolist()     # rows 2.0-4.25: half of row 2, three quarters of row 4 (+1/16)
+    [0.0, 0.5, 1.0, 0.81, 0.0]
+    >>> round(float(m.sum()), 2)            # 4 x 2.25 = 9 px; the right and bottom edges 1/16 px outward
+    9.4
+    """
+    import cv2
+
+    h, w = int(shape[0]), int(shape[1])
+    ss = int(supersample)
+    p = np.asarray(polygon, np.float64).reshape(-1, 2)
+    out = np.zeros((h, w), np.float32)
+    # only the polygon's bounding box is filled finely
+    x0, y0 = max(0, int(np.floor(p[:, 0].min())) - 1), max(0, int(np.floor(p[:, 1].min())) - 1)
+    x1, y1 = min(w, int(np.ceil(p[:, 0].max())) + 2), min(h, int(np.ceil(p[:, 1].max())) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    fine = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
+    q = (p - [x0, y0] + 0.5) * ss - 0.5
+    cv2.fillPoly(fine, [np.round(q * 16).astype(np.int32)], 255, cv2.LINE_8, 4)
+    out[y0:y1, x0:x1] = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA) * np.float32(1.0 / 255.0)
+    return out
 
 
 @lru_cache(maxsize=4)
