@@ -630,10 +630,12 @@ def _add_fit(sub):
                        help="the speaker's mouth width at rest (mm) to scale pixels (default: adult mean 52 mm)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sampler (same seed, same profile)")
     p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
-                   help="tracker's dense-flow backend (torch needs the [torch] extra; see lipcal track --backend)")
+                   help=("tracker's dense-flow backend (torch needs the [torch] extra; it tracks the videos "
+                         "together in this process, their dense steps batched across videos)"))
     p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help=("worker processes for tracking and gesture fitting, one video each (default: the "
-                         "available cores; 0: in this process); the profile does not depend on N >= 1"))
+                   help=("worker processes for tracking (not with --backend torch) and gesture fitting, one video "
+                         "each (default: the available cores; 0: in this process); the profile does not depend "
+                         "on N >= 1"))
 
 
 def _run_fit(args):

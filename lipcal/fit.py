@@ -848,12 +848,14 @@ def _jobs(jobs, n_videos):
     return int(min(jobs, n_videos))
 
 
-def _video_work(index, path, opts, report=None):
+def _video_work(index, path, opts, report=None, tracked=None):
     """Stages 1-3 of one video: tracks, utterances, scale, gesture fits (a worker's task).
 
     BLAS is held to one thread so that the gesture fits' local optima do not depend
     on how many threads a process happens to get (the same numbers in a worker and
     in the calling process). ``report(stage, done, total)`` gets the progress.
+    ``tracked``: ``(tracks, wall, cpu)`` of a video tracked already (the torch backend
+    tracks all videos together, :func:`_track_together`); then stage 1 is skipped.
     """
     from threadpoolctl import threadpool_limits
 
@@ -868,8 +870,11 @@ def _video_work(index, path, opts, report=None):
         # smoother (made for display and CSV output) blunts fast gestures: on the sample videos it
         # pulled the fast rate's wn 0.6-1.4% low and the slow upper lip's s 3% low, which put 4 of
         # the 29 known parameters outside their 95% intervals; unsmoothed, none.
-        with _stopwatch(wall, cpu, "track"):
-            tr = track_video(path, progress=track_cb, backend=opts["backend"], smooth=False)
+        if tracked is not None:
+            tr, wall["track"], cpu["track"] = tracked
+        else:
+            with _stopwatch(wall, cpu, "track"):
+                tr = track_video(path, progress=track_cb, backend=opts["backend"], smooth=False)
         with _stopwatch(wall, cpu, "rate"):
             rep = measure_rate(path, text=opts["text"])
         if report is not None:
@@ -925,12 +930,12 @@ def _worker_init(queue):
     _QUEUE = queue
 
 
-def _worker_task(index, path, opts):
+def _worker_task(index, path, opts, tracked=None):
     def report(stage, done, total):
         _QUEUE.put((index, stage, done, total))
 
     try:
-        return _video_work(index, path, opts, report)
+        return _video_work(index, path, opts, report, tracked)
     except LipcalError as exc:
         # some errors take keyword-only arguments that unpickling would not pass: sent as parts
         return {"index": index, "error": (type(exc), exc.args, dict(vars(exc)))}
@@ -972,11 +977,36 @@ def _duration(path):
         return 0.0
 
 
+def _track_together(paths, bar):
+    """The torch backend: every video tracked in this process at once (:func:`lipcal.flow_torch.track_videos`).
+
+    Their dense requests share :func:`lipcal.flow_torch.dense_flow` calls (one model of the GPU, batched
+    over the videos) instead of one torch per worker process. The first video to fail stops the others and
+    its error is raised. Returns ``(tracks, wall, cpu)`` per video: the wall and CPU time of the shared
+    tracking split evenly, so that their sums are the stage's.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from .flow_torch import track_videos
+
+    wall, cpu = {}, {}
+    with threadpool_limits(limits=1, user_api="blas"), _stopwatch(wall, cpu, "track"):
+        tracks = track_videos(paths, smooth=False, progress=lambda i, done, total: bar(i, "track", done, total))
+    n = len(paths)
+    return [(tr, wall["track"] / n, cpu["track"] / n) for tr in tracks]
+
+
 def _run_videos(paths, opts, *, jobs, progress=None):
-    """:func:`_video_work` for every video, in this process or in ``jobs`` worker processes."""
+    """:func:`_video_work` for every video, in this process or in ``jobs`` worker processes.
+
+    With the torch backend the videos are first tracked together in this process
+    (:func:`_track_together`); the rest of each video's work goes on as with OpenCV's.
+    """
     bar = _Progress(progress, len(paths))
+    tracked = _track_together(paths, bar) if opts["backend"] == "torch" else [None] * len(paths)
     if jobs == 0:
-        return [_video_work(i, p, opts, (lambda s, d, t, i=i: bar(i, s, d, t))) for i, p in enumerate(paths)]
+        return [_video_work(i, p, opts, (lambda s, d, t, i=i: bar(i, s, d, t)), tracked[i])
+                for i, p in enumerate(paths)]
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
     from queue import Empty
@@ -992,7 +1022,7 @@ def _run_videos(paths, opts, *, jobs, progress=None):
         with _single_threaded_blas_env():  # the workers start (and load BLAS) during submit
             # longest first, so that no long video is left to start last on one worker
             order = sorted(range(len(paths)), key=lambda i: -_duration(paths[i]))
-            pending = {pool.submit(_worker_task, i, str(paths[i]), opts) for i in order}
+            pending = {pool.submit(_worker_task, i, str(paths[i]), opts, tracked[i]) for i in order}
         while pending:
             finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
             while True:
@@ -1046,7 +1076,12 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     contact_mm : float
         Aperture (mm) below which the lips touch: those frames are not fitted.
     backend : {"opencv", "torch"}
-        The tracker's dense-flow backend (:func:`lipcal.track.track_video`).
+        The tracker's dense-flow backend (:func:`lipcal.track.track_video`). With
+        ``"torch"`` the videos are tracked together in this process, their dense
+        requests batched across videos (:func:`lipcal.flow_torch.track_videos`: one
+        torch model, on the GPU when there is one, instead of one per worker); the
+        rest of the per-video stages go to the ``jobs`` workers as with ``"opencv"``.
+        All the videos' gray frames are then held in memory at once.
     jobs : int, optional
         Worker processes for the per-video stages (tracking, rate, gesture fits),
         at most one per video: default the available cores (:func:`available_cores`);
@@ -1096,6 +1131,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
     infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
 
+    if backend not in ("opencv", "torch"):
+        raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
     opts = {"text": text, "backend": backend, "mm_per_px": mm_per_px, "mouth_width_mm": mouth_width_mm,
             "contact_mm": contact_mm}
     t_videos = time.perf_counter()

@@ -296,3 +296,27 @@ def test_track_videos_bad_arguments(small_videos):
         FT.DenseBatcher().leave()
     with pytest.raises(ParameterError, match="DenseBatcher"):
         TorchLipFlow([], batcher=object())
+
+
+def test_fit_tracks_the_videos_together_with_the_torch_backend(small_videos, monkeypatch, tmp_path):
+    # lipcal fit --backend torch: one track_videos call in this process for all the videos (unsmoothed, as the
+    # gesture fits take them), its time split over the videos, progress per video; then the other stages
+    from lipcal import fit
+    from lipcal.errors import VideoError
+    from lipcal.track import track_video
+
+    paths, _ = small_videos
+    seen, calls = [], []
+    real = FT.track_videos
+    monkeypatch.setattr(FT, "track_videos", lambda p, **kw: seen.append(kw) or real(p, **kw))
+    out = fit._track_together(paths, fit._Progress(lambda *c: calls.append(c), len(paths)))
+    assert len(seen) == 1 and seen[0]["smooth"] is False
+    for p, (tr, wall, cpu) in zip(paths, out):
+        assert np.array_equal(tr.points, track_video(p, smooth=False, backend="torch").points) and wall > 0
+    assert calls[-1] == ("track", 1000, 1000)
+    # the first video that fails stops the others; its error comes out as it is, in process or with workers
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video")
+    for jobs in (0, 2):
+        with pytest.raises(VideoError, match="bad.mp4"):
+            fit.fit_videos([paths[0], bad], backend="torch", jobs=jobs)
