@@ -171,6 +171,7 @@ class FitResult:
         Wall time per stage (s). With several worker processes (``fit_videos``'s
         ``jobs``) ``track``, ``rate`` and ``gestures`` are summed over the
         workers, and ``videos`` is the elapsed time of those three stages together.
+        With the torch backend ``track`` is the videos' shared tracking in this process.
     cpu_timings : dict of str to float
         CPU time per stage (s), summed over the processes that ran it.
     """

@@ -644,6 +644,15 @@ class DenseBatcher:
             self._local.turn = False
             self._turn.release()
 
+    def _open(self, n):
+        """A new set of ``n`` members (``track_videos``): refused while other members are in; clears a cancel."""
+        with self._cond:
+            if self._members:
+                raise ParameterError("this DenseBatcher is in use by other trackers; give each track_videos "
+                                     "call its own")
+            self._cancelled = False
+            self._members = int(n)
+
     def _cancel(self):
         """Every waiting and later :meth:`compute` raises ``_Cancelled`` (``track_videos`` after a failure)."""
         with self._cond:
@@ -990,7 +999,7 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
             batcher._give_turn()
             batcher.leave()
 
-    batcher.enter(n)
+    batcher._open(n)
     threads = [threading.Thread(target=work, args=(i,), name=f"track_videos-{i}", daemon=True) for i in range(n)]
     started = 0
     try:

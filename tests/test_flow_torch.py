@@ -224,9 +224,12 @@ def test_a_failing_video_does_not_hang_the_others(small_videos, alone, tmp_path)
     assert isinstance(out[0], RuntimeError) and isinstance(out[1], VideoError)
     for a, b in zip(alone[1:], out[2:]):
         assert np.array_equal(a.points, b.points)
-    # errors="raise" (default): the first failure stops the others and is raised
+    # errors="raise" (default): the first failure stops the others and is raised; the batcher serves again after
+    batcher = FT.DenseBatcher(device="cpu")
     with pytest.raises(VideoError, match="bad.mp4"):
-        FT.track_videos([paths[0], bad], init=[inits[0], None], device="cpu")
+        FT.track_videos([paths[0], bad], init=[inits[0], None], batcher=batcher)
+    again = FT.track_videos(paths[1:2], init=inits[1:2], batcher=batcher)
+    assert np.array_equal(again[0].points, alone[1].points)
 
 
 def test_the_batcher_merges_requests_of_one_shape(rng, monkeypatch):
