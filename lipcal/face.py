@@ -54,6 +54,7 @@ Examples
 from __future__ import annotations
 
 import json
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -194,12 +195,18 @@ def save_points(points, path):
 
 
 # -------------------------------------------------------------------- face
-_CASCADE = None
+_CASCADES = threading.local()
+"""This thread's face cascade (``.cascade``). OpenCV's ``CascadeClassifier`` keeps its working
+buffers in the object, so two threads detecting with one classifier at once get each other's
+faces and lips (measured on the sample videos' faces at half size: 3 threads at once got other
+boxes in 10 of 10 rounds, lip points up to 1 px off, 7 px with 4 threads). So each thread loads
+its own from the bundled file (~40 ms, once per thread)."""
 
 
 def _cascade():
-    global _CASCADE
-    if _CASCADE is None:
+    """The calling thread's Haar frontal-face cascade, loaded from OpenCV's bundled file on first use."""
+    cascade = getattr(_CASCADES, "cascade", None)
+    if cascade is None:
         import cv2
 
         path = Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"
@@ -207,8 +214,8 @@ def _cascade():
         if cascade.empty():  # pragma: no cover - a broken OpenCV install
             raise NoFaceFoundError(f"OpenCV's face cascade {path} could not be loaded; reinstall "
                                    "opencv-contrib-python-headless or give --init points.json")
-        _CASCADE = cascade
-    return _CASCADE
+        _CASCADES.cascade = cascade
+    return cascade
 
 
 def detect_faces(image, *, min_size=24):

@@ -8,7 +8,8 @@ import pytest
 
 from lipcal.errors import ExposureError, NoFaceFoundError, ParameterError
 from lipcal.face import (LEVEL_TOLERANCE, MAX_CLIPPED, MIN_GREY_SPAN, POINT_NAMES, Exposure, check_exposure,
-                         exposure_ok, find_lips, load_points, match_level, measure_exposure, mouth_exposure, save_points)
+                         detect_faces, exposure_ok, find_lips, load_points, match_level, measure_exposure,
+                         mouth_exposure, save_points)
 from synthface import SynthFace
 
 
@@ -197,3 +198,44 @@ def test_find_lips_corners_not_inside_the_mouth(open_mouth):
     det = find_lips(img)
     width, true_width = det.points[1, 0] - det.points[0, 0], truth[1, 0] - truth[0, 0]
     assert abs(width / true_width - 1.0) < 0.02, (width, true_width)
+
+
+@pytest.fixture(scope="module")
+def sample_faces():
+    """Frame 40 of each sample video at half size (320x240 BGR): three faces, found in ~0.1 s each."""
+    from pathlib import Path
+
+    from lipcal.video import iter_frames
+
+    root = Path(__file__).resolve().parents[1] / "sample_videos"
+    return [cv2.resize(next(f.image for f in iter_frames(root / name / "video.mp4") if f.index == 40), (320, 240),
+                       interpolation=cv2.INTER_AREA) for name in ("slow", "fast", "habitual")]
+
+
+def test_faces_found_in_threads_side_by_side_are_those_found_alone(sample_faces):
+    # OpenCV's CascadeClassifier keeps its working buffers in the object: with one classifier for
+    # the process, three threads finding these faces at once got other boxes and lip points in 10
+    # of 10 rounds (up to 1 px off here, 7 px with 4 threads). With one classifier per thread the
+    # detection is the same computation as alone, so the results are equal to the last bit.
+    import threading
+
+    alone = [(detect_faces(img), find_lips(img)) for img in sample_faces]
+    n = len(sample_faces)
+    for _ in range(3):
+        got, start = {}, threading.Barrier(n)
+
+        def work(t):
+            start.wait()  # all at once
+            for k in range(n):
+                i = (k + t) % n  # each thread on another face at any moment
+                got[t, i] = (detect_faces(sample_faces[i]), find_lips(sample_faces[i]))
+
+        threads = [threading.Thread(target=work, args=(t,)) for t in range(n)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join(60)
+        assert len(got) == n * n
+        for (t, i), (boxes, det) in got.items():
+            assert boxes == alone[i][0] and det.face == alone[i][1].face, (t, i)
+            assert np.array_equal(det.points, alone[i][1].points), (t, i, det.points - alone[i][1].points)
