@@ -572,14 +572,12 @@ class DenseBatcher:
     of its requests is computed again alone, so an error reaches only the request that causes it (the others get
     their fields). Calls are made one at a time, in the thread that completes the round.
 
-    Members may also take turns (:func:`track_videos`' trackers do): a thread that holds the turn
-    (``_take_turn``) runs while the other turn-takers wait, and gives it up while it waits in :meth:`compute` and
-    when it is done (``_give_turn``). Between two rounds the trackers then run one after the other instead of side
-    by side. That is needed because the trackers share state that is not thread-safe: :func:`lipcal.face.find_lips`
-    uses one OpenCV Haar cascade for the whole process, and two threads finding faces with it at once get other
-    faces (measured on the sample videos: lip points up to 1.5 px off, and tracks up to 2.7 px apart). It costs
-    little while the dense step dominates: on the CPU, three sample clips of 30 frames spent 3.0 s outside
-    :func:`dense_flow` side by side and 3.1 s taking turns (of 39-50 s in all).
+    Between two rounds the members run side by side. (They used to take turns there because
+    :func:`lipcal.face.find_lips` shared one OpenCV Haar cascade, which is not thread-safe, among all threads; it
+    now has one per thread, and nothing else a tracker touches is shared between trackers. Measured without the
+    turns, lips found by each tracker: three synthetic 10-frame videos together gave the tracks of each alone in
+    20 of 20 runs (0 of 5 with the shared cascade), the three sample clips of 30 frames in 2 of 2; the time
+    outside :func:`dense_flow` fell from 1.04 s to 0.77 s, of 3.2 s and 2.8 s in all, on 2 cores.)
 
     Examples
     --------
@@ -613,8 +611,6 @@ class DenseBatcher:
         self._pending = []
         self._busy = False
         self._cancelled = False
-        self._turn = threading.Lock()     # held by the turn-taking member that runs now
-        self._local = threading.local()   # .turn: whether this thread holds it
         self.requests_ = self.calls_ = self.pairs_ = self.merged_ = self.rounds_ = 0
         self.seconds_ = 0.0
 
@@ -632,17 +628,6 @@ class DenseBatcher:
                 raise ParameterError("DenseBatcher.leave without a member: call enter first")
             self._members -= 1
             self._cond.notify_all()
-
-    def _take_turn(self):
-        """Wait until no other turn-taking member runs, then run (hold the turn)."""
-        self._turn.acquire()
-        self._local.turn = True
-
-    def _give_turn(self):
-        """Let the next turn-taking member run (a no-op in a thread that does not hold the turn)."""
-        if getattr(self._local, "turn", False):
-            self._local.turn = False
-            self._turn.release()
 
     def _open(self, n):
         """A new set of ``n`` members (``track_videos``): refused while other members are in; clears a cancel."""
@@ -679,28 +664,22 @@ class DenseBatcher:
         if a.ndim != 3 or a.shape != b.shape:
             raise ParameterError(f"prev and nxt must both be (B, H, W), got {a.shape} and {b.shape}")
         req = _Request(a, b, int(finest_scale))
-        turn = getattr(self._local, "turn", False)
-        self._give_turn()   # (never held while waiting for the condition's lock: no lock-order deadlock)
-        try:
-            with self._cond:
-                if self._cancelled:
-                    raise _Cancelled()
-                self._pending.append(req)
-                while not req.done:
-                    if not self._busy and len(self._pending) >= self._members:
-                        batch, self._pending, self._busy = self._pending, [], True
-                        self._cond.release()
-                        try:
-                            self._run(batch)
-                        finally:
-                            self._cond.acquire()
-                            self._busy = False
-                            self._cond.notify_all()
-                    else:
-                        self._cond.wait()
-        finally:
-            if turn:
-                self._take_turn()
+        with self._cond:
+            if self._cancelled:
+                raise _Cancelled()
+            self._pending.append(req)
+            while not req.done:
+                if not self._busy and len(self._pending) >= self._members:
+                    batch, self._pending, self._busy = self._pending, [], True
+                    self._cond.release()
+                    try:
+                        self._run(batch)
+                    finally:
+                        self._cond.acquire()
+                        self._busy = False
+                        self._cond.notify_all()
+                else:
+                    self._cond.wait()
         if req.error is not None:
             raise req.error
         return req.out
@@ -889,7 +868,8 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
     batch doubling while the crop stays put), so every video's tracks are the ones :func:`track_video` gives it
     alone (a pair's field does not depend on what else is in its batch: tested equal). The trackers go in lock
     step: the dense requests wait for the slowest tracker to make its own; between two rounds of dense requests
-    the trackers run one at a time (they share OpenCV state that is not thread-safe: see :class:`DenseBatcher`).
+    the trackers run side by side (each finds its lips with its own thread's face cascade: see
+    :class:`DenseBatcher`).
 
     Parameters
     ----------
@@ -972,7 +952,6 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
             raise _Cancelled()
 
     def work(i):
-        batcher._take_turn()
         try:
             frames = [fr.image for fr in iter_frames(paths[i], gray=True)]
             check()
@@ -996,7 +975,6 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
                 stop.set()
                 batcher._cancel()
         finally:
-            batcher._give_turn()
             batcher.leave()
 
     batcher._open(n)

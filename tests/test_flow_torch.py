@@ -194,9 +194,10 @@ def test_videos_together_give_the_tracks_of_each_alone(small_videos, alone):
 
 
 def test_videos_together_find_the_lips_as_each_alone(small_videos):
-    # Without init every tracker first finds the lips (lipcal.face.find_lips, OpenCV's Haar cascade, one for the
-    # process and not thread-safe: found side by side in threads, the sample videos' lip points moved by up to
-    # 1.5 px). The trackers take turns outside the shared dense calls, so the tracks are still those found alone.
+    # Without init every tracker first finds the lips (lipcal.face.find_lips with OpenCV's Haar cascade, which is
+    # not thread-safe). With one cascade for the process and the trackers side by side, the lips moved by up to
+    # 1 px and this failed 5 of 5 runs. lipcal.face now gives each thread its own cascade (the trackers no longer
+    # take turns outside the shared dense calls, the earlier workaround), and the tracks are those found alone.
     from lipcal.track import track_video
     from lipcal.video import iter_frames
 
