@@ -13,8 +13,10 @@ OpenCV's own DIS run on a crop 2 px off moved the tracker's points by more than
 with the default one must compute the same field on the same crop.
 
 :func:`dense_flow` is DIS written in torch, step for step as OpenCV 5 computes
-it (Kroeger et al. 2016): an INTER_AREA pyramid (coarsest scale from the image
-size, finest scale 1), per scale the patch inverse search (8x8 patches, stride
+it (Kroeger et al. 2016): an INTER_AREA pyramid (coarsest and finest scale from
+the image size as OpenCV picks them, :func:`dis_scales`: on an image under 46 px
+on its longer side the finest scale 1 becomes 0, and OpenCV's DIS object keeps
+that), per scale the patch inverse search (8x8 patches, stride
 3, mean-normalised, 12 + 12 Gauss-Newton steps in a forward and a backward pass
 over OpenCV's 8 fixed stripes with spatial propagation, here as a wavefront over
 the stripes' anti-diagonals), the densification (photometric weights), and the
@@ -48,14 +50,15 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import ParameterError
-from .flow import MIN_DENSE_CROP, LipFlow, _robust_groups
+from .flow import LipFlow, _robust_groups
 
-__all__ = ["available", "default_device", "dense_flow", "DenseBatcher", "TorchLipFlow", "track_video",
-           "track_videos"]
+__all__ = ["available", "default_device", "dense_flow", "dis_scales", "DISScales", "DenseBatcher", "TorchLipFlow",
+           "track_video", "track_videos"]
 
 
 def available():
@@ -149,10 +152,10 @@ def sobel3(img):
     gy = (p[:, 2:, :-2] - p[:, :-2, :-2]) + 2 * (p[:, 2:, 1:-1] - p[:, :-2, 1:-1]) + (p[:, 2:, 2:] - p[:, :-2, 2:])
     return gx, gy
 
-def _ssd_setup(I1e, i, j, ux, uy, h, w):
-    """Bilinear weights and the 9x9 I1 window of patches at top-left (i, j) shifted by (ux, uy). Shapes (n,)."""
-    iI = torch.clamp(i + uy + BSZ, BSZ - PSZ + 1.0, BSZ + h - 1.0)
-    jI = torch.clamp(j + ux + BSZ, BSZ - PSZ + 1.0, BSZ + w - 1.0)
+def _ssd_setup(I1e, i, j, ux, uy, h, w, psz=PSZ):
+    """Bilinear weights and the (psz+1)^2 I1 window of patches at top-left (i, j) shifted by (ux, uy). Shapes (n,)."""
+    iI = torch.clamp(i + uy + BSZ, BSZ - psz + 1.0, BSZ + h - 1.0)
+    jI = torch.clamp(j + ux + BSZ, BSZ - psz + 1.0, BSZ + w - 1.0)
     fi, fj = torch.floor(iI), torch.floor(jI)
     w11 = (iI - fi) * (jI - fj)
     w10 = (iI - fi) * (fj + 1 - jI)
@@ -162,10 +165,11 @@ def _ssd_setup(I1e, i, j, ux, uy, h, w):
 
 
 def _patch_diff(I1e, b, P0, i, j, ux, uy, h, w):
-    """diff (n, 8, 8) between I1 (bilinear at the shifted patch) and the I0 patch P0 (n, 8, 8)."""
-    fi, fj, w00, w01, w10, w11 = _ssd_setup(I1e, i, j, ux, uy, h, w)
+    """diff (n, psz, psz) between I1 (bilinear at the shifted patch) and the I0 patch P0 (n, psz, psz)."""
+    psz = P0.shape[1]
+    fi, fj, w00, w01, w10, w11 = _ssd_setup(I1e, i, j, ux, uy, h, w, psz)
     we = I1e.shape[2]
-    r9 = torch.arange(PSZ + 1, device=fi.device)
+    r9 = torch.arange(psz + 1, device=fi.device)
     off = r9[:, None] * we + r9[None, :]                                   # (9, 9) offsets in a row-major image
     base = (b * I1e.shape[1] + fi) * we + fj
     win = I1e.reshape(-1)[base[:, None, None] + off]                       # (n, 9, 9)
@@ -175,7 +179,7 @@ def _patch_diff(I1e, b, P0, i, j, ux, uy, h, w):
 
 
 def _ssd(d):
-    n = float(PSZ * PSZ)
+    n = float(d.shape[1] * d.shape[2])
     s = d.sum(dim=(1, 2))
     return (d * d).sum(dim=(1, 2)) - s * s / n, s
 
@@ -199,13 +203,13 @@ def _cells_order(hs, ws, nstripes=8):
     return passes
 
 
-def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
+def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12, psz=PSZ):
     """Sparse flow Sx, Sy (B, hs, ws) by DIS patch inverse search with spatial propagation (8 stripes)."""
     B, h, w = I0.shape
     dev = I0.device
-    ws, hs = 1 + (w - PSZ) // PSTR, 1 + (h - PSZ) // PSTR
+    ws, hs = 1 + (w - psz) // PSTR, 1 + (h - psz) // PSTR
     I1e = F.pad(I1[:, None], (BSZ, BSZ, BSZ, BSZ), mode="replicate")[:, 0]
-    unf = lambda x: F.unfold(x[:, None], PSZ, stride=PSTR).view(B, PSZ, PSZ, hs, ws).permute(0, 3, 4, 1, 2)
+    unf = lambda x: F.unfold(x[:, None], psz, stride=PSTR).view(B, psz, psz, hs, ws).permute(0, 3, 4, 1, 2)
     P0, Px, Py = unf(I0), unf(I0x), unf(I0y)      # (B, hs, ws, 8, 8)
     xx = (Px.double() ** 2).sum(dim=(3, 4)).float()
     yy = (Py.double() ** 2).sum(dim=(3, 4)).float()
@@ -215,7 +219,7 @@ def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
     det = xx * yy - xy * xy
     det = torch.where(det.abs() < EPS, torch.full_like(det, EPS), det)
     iH11, iH12, iH22 = yy / det, -xy / det, xx / det
-    c = PSZ // 2
+    c = psz // 2
     Sx = Ux[:, c::PSTR, c::PSTR][:, :hs, :ws].clone()
     Sy = Uy[:, c::PSTR, c::PSTR][:, :hs, :ws].clone()
     for steps in _cells_order(hs, ws):
@@ -252,8 +256,8 @@ def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
             for _ in range(n_iter):
                 d = _patch_diff(I1e, bi, p0, pi, pj, ux, uy, h, w)
                 ssd, sd = _ssd(d)
-                dUx = (d * px).sum(dim=(1, 2)) - sd * gx / (PSZ * PSZ)
-                dUy = (d * py).sum(dim=(1, 2)) - sd * gy / (PSZ * PSZ)
+                dUx = (d * px).sum(dim=(1, 2)) - sd * gx / (psz * psz)
+                dUy = (d * py).sum(dim=(1, 2)) - sd * gy / (psz * psz)
                 dx = h11 * dUx + h12 * dUy
                 dy = h12 * dUx + h22 * dUy
                 ux = torch.where(active, ux - dx, ux)
@@ -262,21 +266,22 @@ def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12):
                 prev = ssd
                 if not bool(active.any()):
                     break
-            keep = torch.sqrt((ux - sx) ** 2 + (uy - sy) ** 2) <= PSZ
+            keep = torch.sqrt((ux - sx) ** 2 + (uy - sy) ** 2) <= psz
             Sx[bi, ci, cj] = torch.where(keep, ux, sx)
             Sy[bi, ci, cj] = torch.where(keep, uy, sy)
     return Sx, Sy
 
 
-def _overlaps(n, ns):
-    """For each pixel row (or column) 0..n-1: the sparse rows overlapping it (n, 3) and a validity mask."""
+def _overlaps(n, psz=PSZ):
+    """For each pixel row (or column) 0..n-1: the sparse rows overlapping it (n, K) and a validity mask."""
     start, end = 0, -1
-    idx = np.zeros((n, 3), np.int64)
-    ok = np.zeros((n, 3), bool)
+    k_max = -(-psz // PSTR)
+    idx = np.zeros((n, k_max), np.int64)
+    ok = np.zeros((n, k_max), bool)
     for i in range(n):
-        if i % PSTR == 0 and i + PSZ <= n:
+        if i % PSTR == 0 and i + psz <= n:
             end += 1
-        if i - PSZ >= 0 and (i - PSZ) % PSTR == 0 and start < end:
+        if i - psz >= 0 and (i - psz) % PSTR == 0 and start < end:
             start += 1
         k = np.arange(start, end + 1)
         idx[i, :k.size] = k
@@ -284,11 +289,11 @@ def _overlaps(n, ns):
     return idx, ok
 
 
-def densify(Sx, Sy, I0, I1):
+def densify(Sx, Sy, I0, I1, psz=PSZ):
     B, h, w = I0.shape
     dev = I0.device
-    iy, oky = (torch.as_tensor(v, device=dev) for v in _overlaps(h, Sx.shape[1]))
-    ix, okx = (torch.as_tensor(v, device=dev) for v in _overlaps(w, Sx.shape[2]))
+    iy, oky = (torch.as_tensor(v, device=dev) for v in _overlaps(h, psz))
+    ix, okx = (torch.as_tensor(v, device=dev) for v in _overlaps(w, psz))
     ii = torch.arange(h, device=dev, dtype=torch.float32)[:, None]
     jj = torch.arange(w, device=dev, dtype=torch.float32)[None, :]
     bidx = torch.arange(B, device=dev)[:, None, None]
@@ -296,8 +301,8 @@ def densify(Sx, Sy, I0, I1):
     sum_v = torch.zeros(B, h, w, device=dev)
     sum_c = torch.zeros(B, h, w, device=dev)
     I1f = I1.reshape(B, -1)
-    for a in range(3):
-        for b in range(3):
+    for a in range(iy.shape[1]):
+        for b in range(ix.shape[1]):
             m = (oky[:, a, None] & okx[None, :, b])
             sx = Sx[:, iy[:, a, None], ix[None, :, b]]
             sy = Sy[:, iy[:, a, None], ix[None, :, b]]
@@ -432,11 +437,106 @@ def variational_refinement(I0, I1, Wu, Wv, *, alpha=20.0, delta=5.0, gamma=10.0,
     return tu, tv
 
 
-def _dis(prev, nxt, *, finest=1):
-    """DIS (OpenCV's PRESET_MEDIUM) of (B, H, W) float tensors of uint8 values -> (B, H, W, 2)."""
+@dataclass(frozen=True)
+class DISScales:
+    """The pyramid OpenCV's DIS computes a field on, and the settings it keeps for its next call.
+
+    Attributes
+    ----------
+    coarsest, finest : int
+        The coarsest and the finest scale (scale ``k`` is the image at ``1 / 2**k`` of its size); the search starts
+        at ``coarsest`` and the field is taken from ``finest``.
+    patch_size : int
+        The patch side at every scale.
+
+    Notes
+    -----
+    OpenCV keeps ``finest`` and ``patch_size`` in the DIS object (they are its ``FinestScale`` and ``PatchSize``
+    from then on), so a small image changes what every later call on that object computes.
+    """
+
+    coarsest: int
+    finest: int
+    patch_size: int
+
+
+# autoSelectPatchSizeAndScales: the finest scale asked for -> (patch size, scales between coarsest and finest)
+_AUTO_PATCH = {1: (8, 2), 3: (12, 4), 4: (12, 5)}
+
+
+def dis_scales(shape, *, finest_scale=1, patch_size=PSZ):
+    """The scales OpenCV 5's ``DISOpticalFlow.calc`` takes for an image of ``shape``, as ``dis_flow.cpp`` picks them.
+
+    The coarsest scale is where a search of a quarter of the longer side has shrunk to a patch, but no coarser than
+    the scale where the shorter side still holds a patch (``min(side) // patch_size``, an integer division)::
+
+        coarsest = min(int(log(max(w, h) / (4.0 * patch_size)) / log(2) + 0.5),
+                       int(log(min(w, h) // patch_size) / log(2)))
+
+    Below 0 (the longer side under 12 px, or the shorter one under a patch) OpenCV refuses the image. Where that is
+    coarser than ``finest_scale``, the field is taken from the coarsest scale; but where it is finer
+    (``autoSelectPatchSizeAndScales``, after Kroeger's ``run_dense.cpp``, e.g. PRESET_MEDIUM's finest scale 1 on an
+    image whose longer side is under 46 px) the patch size and both scales are chosen again from the image's
+    *width*: the patch 8 px (12 for a finest scale of 3 or 4), ``coarsest = max(0, floor(log2(2 w / (5 patch))))``
+    in float32, and the finest that minus 2 (4 for 3, 5 for 4), at least 0. OpenCV keeps the new finest scale and
+    patch size in the object (see :class:`DISScales`).
+
+    Parameters
+    ----------
+    shape : tuple
+        ``(h, w)`` of the image (more leading axes are ignored: ``(B, h, w)``).
+    finest_scale, patch_size : int
+        The DIS object's ``FinestScale`` and ``PatchSize`` before the call (PRESET_MEDIUM: 1 and 8).
+
+    Returns
+    -------
+    DISScales
+
+    Raises
+    ------
+    ParameterError
+        An image OpenCV refuses (``StsBadSize``), or one whose coarsest scale would be smaller than a patch, on
+        which OpenCV reads outside its buffers (it crashes or returns garbage).
+
+    Examples
+    --------
+    >>> dis_scales((171, 181))            # the fast sample's mouth crop: scales 2 and 1
+    DISScales(coarsest=2, finest=1, patch_size=8)
+    >>> dis_scales((40, 45))              # too small for scale 1 (longer side under 46 px): chosen again
+    DISScales(coarsest=1, finest=0, patch_size=8)
+    >>> dis_scales((40, 45), finest_scale=0)   # as OpenCV's DIS computes it from its second call on
+    DISScales(coarsest=0, finest=0, patch_size=8)
+    """
+    h, w = (int(v) for v in tuple(shape)[-2:])
+    psz, finest = int(patch_size), int(finest_scale)
+    if psz < 1 or finest < 0:
+        raise ParameterError(f"finest_scale must be >= 0 and patch_size >= 1, got {finest_scale!r} and "
+                             f"{patch_size!r}")
+    small = min(w, h) // psz
+    coarsest = -1 if small == 0 else min(int(math.log(max(w, h) / (4.0 * psz)) / math.log(2.0) + 0.5),
+                                         int(math.log(small) / math.log(2.0)))
+    if coarsest < 0:
+        raise ParameterError(f"frames of {w}x{h} px are too small for DIS (OpenCV refuses them too): they must be "
+                             f"at least {psz} px on their shorter side and 12 px on their longer one")
+    if coarsest < finest:
+        psz, back = _AUTO_PATCH.get(finest, (8, 2))
+        ratio = np.float32(np.float32(2.0) * np.float32(w)) / np.float32(np.float32(5.0) * np.float32(psz))
+        coarsest = max(0, int(math.floor(np.log2(ratio))))
+        finest = max(coarsest - back, 0)
+    rows, cols = h >> finest, w >> finest
+    for _ in range(finest, coarsest):
+        rows, cols = rows // 2, cols // 2
+    if rows < psz or cols < psz:
+        raise ParameterError(f"frames of {w}x{h} px give DIS a coarsest scale of {cols}x{rows} px, under its "
+                             f"{psz} px patch (OpenCV reads outside its buffers there); give frames at least "
+                             f"{psz * 2 ** coarsest} px high and wide or wider frames")
+    return DISScales(coarsest, finest, psz)
+
+
+def _dis(prev, nxt, scales):
+    """DIS (OpenCV's PRESET_MEDIUM) of (B, H, W) float tensors of uint8 values on ``scales`` -> (B, H, W, 2)."""
     B, H, W = prev.shape
-    coarsest = min(int(math.log(max(W, H) / (4.0 * PSZ)) / math.log(2.0) + 0.5),
-                   int(math.log(min(W, H) / PSZ) / math.log(2.0)))
+    coarsest, finest, psz = scales.coarsest, scales.finest, scales.patch_size
     I0s, I1s = {}, {}
     frac = 1
     rows = cols = 0
@@ -453,8 +553,8 @@ def _dis(prev, nxt, *, finest=1):
     for i in range(coarsest, finest - 1, -1):
         I0, I1 = I0s[i], I1s[i]
         gx, gy = sobel3(I0)
-        Sx, Sy = inverse_search(I0, I1, gx, gy, Ux, Uy)
-        Ux, Uy = densify(Sx, Sy, I0, I1)
+        Sx, Sy = inverse_search(I0, I1, gx, gy, Ux, Uy, psz=psz)
+        Ux, Uy = densify(Sx, Sy, I0, I1, psz=psz)
         Ux, Uy = variational_refinement(I0, I1, Ux, Uy, epsilon=DIS_VR_EPSILON)
         if i > finest:
             size = I0s[i - 1].shape[1:]
@@ -465,15 +565,17 @@ def _dis(prev, nxt, *, finest=1):
     return U.permute(0, 2, 3, 1)
 
 
-def dense_flow(prev, nxt, *, finest_scale=1, device=None):
+def dense_flow(prev, nxt, *, finest_scale=1, patch_size=PSZ, device=None):
     """Dense optical flow from ``prev`` to ``nxt`` for a batch of frame pairs: OpenCV's DIS (PRESET_MEDIUM) in torch.
 
     Parameters
     ----------
     prev, nxt : ndarray, shape (B, H, W) uint8
-        Gray frames; pair ``i`` is ``(prev[i], nxt[i])``. At least 16 px on a side.
-    finest_scale : int
-        DIS's finest pyramid scale (PRESET_MEDIUM: 1, i.e. half resolution; ``LipFlow.dense_finest_scale``).
+        Gray frames; pair ``i`` is ``(prev[i], nxt[i])``. As small as OpenCV's DIS takes (:func:`dis_scales`: e.g.
+        12x12 px).
+    finest_scale, patch_size : int
+        DIS's finest pyramid scale and patch size (PRESET_MEDIUM: 1, i.e. half resolution, and 8;
+        ``LipFlow.dense_finest_scale``). On a small image OpenCV chooses other ones (:func:`dis_scales`), as here.
     device : str, optional
         Default :func:`default_device`.
 
@@ -481,7 +583,19 @@ def dense_flow(prev, nxt, *, finest_scale=1, device=None):
     -------
     ndarray, shape (B, H, W, 2) float32
         ``(dx, dy)`` px: the content at ``(x, y)`` of ``prev`` is at ``(x + dx, y + dy)`` in ``nxt``; the
-        same field as ``cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc`` to float rounding.
+        same field as a new ``cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)`` (given these
+        ``setFinestScale``, ``setPatchSize``) computes for each pair, to float rounding.
+
+    Raises
+    ------
+    ParameterError
+        Not uint8 stacks of one shape, an empty batch, or frames too small for DIS (:func:`dis_scales`).
+
+    Notes
+    -----
+    OpenCV's DIS object keeps the finest scale and patch size it chose for a small image (:class:`DISScales`), so
+    a second call on the same object can compute another field on the same pair. To follow one object, pass the
+    ``finest`` and ``patch_size`` of ``dis_scales(shape, ...)`` of the previous call (:class:`TorchLipFlow` does).
 
     Examples
     --------
@@ -498,11 +612,13 @@ def dense_flow(prev, nxt, *, finest_scale=1, device=None):
     if a.ndim != 3 or a.shape != b.shape or a.dtype != np.uint8 or b.dtype != np.uint8:
         raise ParameterError(f"prev and nxt must both be (B, H, W) uint8, got {a.shape} {a.dtype} and "
                              f"{b.shape} {b.dtype}")
-    if min(a.shape[1:]) < MIN_DENSE_CROP or a.shape[0] == 0:
-        raise ParameterError(f"frames must be at least {MIN_DENSE_CROP} px on a side and the batch non-empty, "
-                             f"got {a.shape}")
-    if not isinstance(finest_scale, (int, np.integer)) or finest_scale < 0:
-        raise ParameterError(f"finest_scale must be a non-negative integer, got {finest_scale!r}")
+    if a.shape[0] == 0:
+        raise ParameterError(f"the batch must hold at least one pair, got {a.shape}")
+    for name, v in (("finest_scale", finest_scale), ("patch_size", patch_size)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "finest_scale" else 1):
+            raise ParameterError(f"{name} must be a {'non-negative' if name == 'finest_scale' else 'positive'} "
+                                 f"integer, got {v!r}")
+    scales = dis_scales(a.shape, finest_scale=int(finest_scale), patch_size=int(patch_size))
     dev = default_device() if device is None else device
     # On the CPU the work is thousands of small operations: torch's intra-op threads only contend (measured on 2
     # cores: 0.6 s per pair with 1 thread, 2.5 s with 2), so it runs on one thread and batches instead.
@@ -513,7 +629,7 @@ def dense_flow(prev, nxt, *, finest_scale=1, device=None):
         with torch.no_grad():
             ta = torch.as_tensor(a, device=dev).float()
             tb = torch.as_tensor(b, device=dev).float()
-            return _dis(ta, tb, finest=int(finest_scale)).cpu().numpy().astype(np.float32)
+            return _dis(ta, tb, scales).cpu().numpy().astype(np.float32)
     finally:
         torch.set_num_threads(threads)
 
@@ -525,9 +641,9 @@ class _Cancelled(Exception):
 class _Request:
     __slots__ = ("prev", "nxt", "key", "out", "error", "done")
 
-    def __init__(self, prev, nxt, finest_scale):
+    def __init__(self, prev, nxt, finest_scale, patch_size):
         self.prev, self.nxt = prev, nxt
-        self.key = (prev.shape[1], prev.shape[2], finest_scale)
+        self.key = (prev.shape[1], prev.shape[2], finest_scale, patch_size)
         self.out = self.error = None
         self.done = False
 
@@ -538,7 +654,7 @@ class DenseBatcher:
     A tracker (a :class:`TorchLipFlow` built with ``batcher=``) is a member from :meth:`enter` to :meth:`leave`.
     :meth:`compute` queues its request (a stack of frame pairs of one size) and blocks. When every member is waiting
     in :meth:`compute` or has left, the thread that made it so computes all pending requests: those of one crop size
-    ``(h, w)`` and finest scale are concatenated into one :func:`dense_flow` call (of at most ``max_pairs`` pairs;
+    ``(h, w)``, finest scale and patch size are concatenated into one :func:`dense_flow` call (of at most ``max_pairs`` pairs;
     requests are never split), then every caller gets its own rows. Whatever shares a shape is merged, so a crop rule
     that makes shapes coincide more often is merged more often.
 
@@ -647,23 +763,24 @@ class DenseBatcher:
             self._pending = []
             self._cond.notify_all()
 
-    def compute(self, prev, nxt, *, finest_scale=1):
+    def compute(self, prev, nxt, *, finest_scale=1, patch_size=PSZ):
         """:func:`dense_flow` of the pairs ``(prev[i], nxt[i])``, in a call shared with the other members' requests.
 
         Parameters
         ----------
         prev, nxt : ndarray, shape (B, H, W) uint8
-        finest_scale : int
+        finest_scale, patch_size : int
 
         Returns
         -------
         ndarray, shape (B, H, W, 2) float32
-            What ``dense_flow(prev, nxt, finest_scale=finest_scale, device=device)`` returns.
+            What ``dense_flow(prev, nxt, finest_scale=finest_scale, patch_size=patch_size, device=device)``
+            returns.
         """
         a, b = np.asarray(prev), np.asarray(nxt)
         if a.ndim != 3 or a.shape != b.shape:
             raise ParameterError(f"prev and nxt must both be (B, H, W), got {a.shape} and {b.shape}")
-        req = _Request(a, b, int(finest_scale))
+        req = _Request(a, b, int(finest_scale), int(patch_size))
         with self._cond:
             if self._cancelled:
                 raise _Cancelled()
@@ -704,7 +821,7 @@ class DenseBatcher:
         prev = reqs[0].prev if len(reqs) == 1 else np.concatenate([r.prev for r in reqs])
         nxt = reqs[0].nxt if len(reqs) == 1 else np.concatenate([r.nxt for r in reqs])
         t0 = time.perf_counter()
-        out = dense_flow(prev, nxt, finest_scale=reqs[0].key[2], device=self.device)
+        out = dense_flow(prev, nxt, finest_scale=reqs[0].key[2], patch_size=reqs[0].key[3], device=self.device)
         self.seconds_ += time.perf_counter() - t0
         self.calls_ += 1
         self.pairs_ += prev.shape[0]
@@ -763,6 +880,11 @@ class TorchLipFlow(LipFlow):
     ----------
     pairs_computed_, pairs_used_ : int
         Frame pairs computed and used so far (their ratio is the cost of the speculation).
+    dis_settings_ : tuple of int or None
+        ``(finest_scale, patch_size)`` of the DIS object the OpenCV backend holds at this point: made at the first
+        dense step (``dense_finest_scale``, PRESET_MEDIUM's patch of 8) and kept for the tracker's life, it takes
+        another finest scale (and patch size) on a crop too small for its own (:func:`dis_scales`), and keeps it
+        for every later crop. Each field is computed with the settings that object would have.
     takes_level_matched_frames : bool
         False: each frame :meth:`update` gets is looked up in ``frames``, so it must come as read
         (and so this backend agrees with the OpenCV one within 0.1 px).
@@ -787,6 +909,19 @@ class TorchLipFlow(LipFlow):
         self.run_ = 1
         self.pairs_computed_ = 0
         self.pairs_used_ = 0
+        self.dis_settings_ = None   # (not reset by start: nor is LipFlow's DIS object)
+
+    @staticmethod
+    def _kept(shape, settings):
+        """The (finest_scale, patch_size) a DIS object with ``settings`` keeps after a call on an image of ``shape``."""
+        sc = dis_scales(shape, finest_scale=settings[0], patch_size=settings[1])
+        return sc.finest, sc.patch_size
+
+    def _dense(self, prev, nxt, settings):
+        fs, psz = settings
+        if self.batcher is None:
+            return dense_flow(prev, nxt, finest_scale=fs, patch_size=psz, device=self.device)
+        return self.batcher.compute(prev, nxt, finest_scale=fs, patch_size=psz)
 
     def _locate(self, img, start):
         for i in range(start, len(self.frames)):
@@ -808,21 +943,28 @@ class TorchLipFlow(LipFlow):
         i = self._locate(b, self.cursor_) - 1
         self.cursor_ = i + 1
         crop = self._dense_crop(helpers, a.shape)
-        fl = self.flows_.pop((i, crop), None)
+        x0, y0, x1, y1 = crop
+        if self.dis_settings_ is None:
+            self.dis_settings_ = (1 if self.dense_finest_scale is None else int(self.dense_finest_scale), PSZ)
+        settings = self.dis_settings_
+        after = self._kept((y1 - y0, x1 - x0), settings)
+        fl = self.flows_.pop((i, crop, settings), None)
         if fl is None:
             self.run_ = 1 if self.flows_ else min(self.batch, 2 * self.run_)  # a miss restarts the doubling
-            x0, y0, x1, y1 = crop
             j = min(len(self.frames) - 1, i + self.run_)
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
             nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
-            fs = 1 if self.dense_finest_scale is None else int(self.dense_finest_scale)
-            if self.batcher is None:
-                out = dense_flow(prev, nxt, finest_scale=fs, device=self.device)
+            # The next pairs are computed as the DIS object will be after this one: on the same crop, with the
+            # settings it keeps from this call (the same ones unless this crop is too small for them).
+            if after == settings:
+                out = self._dense(prev, nxt, settings)
             else:
-                out = self.batcher.compute(prev, nxt, finest_scale=fs)
+                out = np.concatenate([self._dense(prev[:1], nxt[:1], settings)]
+                                     + ([self._dense(prev[1:], nxt[1:], after)] if j - i > 1 else []))
             self.pairs_computed_ += j - i
-            self.flows_ = {(i + n, crop): out[n] for n in range(1, j - i)}
+            self.flows_ = {(i + n, crop, after): out[n] for n in range(1, j - i)}
             fl = out[0]
+        self.dis_settings_ = after
         self.pairs_used_ += 1
         x0, y0 = crop[0], crop[1]
         q = (helpers - [x0, y0]).astype(np.float32)

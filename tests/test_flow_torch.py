@@ -88,6 +88,107 @@ def test_dense_flow_is_opencvs_dis_over_scales():
     assert np.quantile(err, 0.99) < 1e-3 and err.max() < 0.01, (np.quantile(err, 0.99), err.max())
 
 
+SMALL_CROPS = [(12, 12), (20, 30), (30, 20), (40, 45), (46, 60), (16, 200)]
+
+
+def test_dis_scales_are_opencvs():
+    # OpenCV keeps the finest scale and patch size it chose in the DIS object: read back after one call, they are
+    # the ones dis_scales gives, for every size and finest scale it accepts (under 46 px on the longer side,
+    # PRESET_MEDIUM's finest scale 1 becomes 0; a finest scale of 3 or 4 takes 12 px patches).
+    a = np.random.default_rng(1).integers(0, 256, (200, 200), dtype=np.uint8)
+    n = 0
+    for fs in (0, 1, 2, 3, 4):
+        for h in (12, 16, 19, 23, 31, 40, 46, 64, 100):
+            for w in (12, 16, 23, 40, 45, 46, 60, 100, 200):
+                try:
+                    sc = FT.dis_scales((h, w), finest_scale=fs)
+                except ParameterError:
+                    continue   # refused (below): OpenCV crashes on some of these, so it is not called on them
+                dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+                dis.setFinestScale(fs)
+                dis.calc(a[:h, :w].copy(), a[1:h + 1, :w].copy(), None)
+                assert (dis.getFinestScale(), dis.getPatchSize()) == (sc.finest, sc.patch_size), (fs, h, w, sc)
+                assert 0 <= sc.finest <= sc.coarsest
+                n += 1
+    assert n > 350
+    assert FT.dis_scales((40, 45)) == FT.DISScales(coarsest=1, finest=0, patch_size=8)
+    assert FT.dis_scales((46, 60)) == FT.DISScales(coarsest=1, finest=1, patch_size=8)
+    assert FT.dis_scales((100, 120), finest_scale=3) == FT.DISScales(coarsest=2, finest=0, patch_size=12)
+    # what OpenCV refuses (its longer side under 12 px, or its shorter one under a patch) is refused
+    for h, w in [(8, 8), (11, 11), (7, 40), (40, 7)]:
+        with pytest.raises(cv2.error):
+            cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a[:h, :w].copy(), a[:h, :w].copy(), None)
+        with pytest.raises(ParameterError, match="too small"):
+            FT.dis_scales((h, w))
+    # where OpenCV's coarsest scale would be under a patch (10 px high, chosen again from a 44 px width: 5 px at
+    # scale 1), OpenCV reads outside its buffers (measured: it crashes, or returns NaN): refused
+    with pytest.raises(ParameterError, match="patch"):
+        FT.dis_scales((10, 44))
+
+
+@pytest.mark.parametrize("shape", SMALL_CROPS)
+def test_dense_flow_is_opencvs_dis_on_small_crops(rng, shape):
+    # Crops under 46 px on the longer side are too small for PRESET_MEDIUM's finest scale (this used to raise
+    # KeyError): OpenCV chooses the scales again from the width (dis_scales), and the field is the same
+    # computation, so equal to float rounding (1e-3 px, as on larger crops). The DIS object keeps what it chose, so
+    # its second call on the same pair can differ (here up to 0.01 px): that one is dense_flow with the kept
+    # settings. The known shift is recovered too: median of the interior within 0.1 px (measured 0.003-0.06).
+    a = texture(rng, shape)
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    sc = FT.dis_scales(shape)
+    for dx, dy in [(1.3, -0.6), (2.5, 1.5)]:
+        b = shift(a, dx, dy)
+        first = dis.calc(a, b, None)
+        ours = dense_flow(a[None], b[None], device="cpu")[0]
+        assert np.linalg.norm(ours - cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None),
+                              axis=2).max() < 1e-3
+        again = dense_flow(a[None], b[None], finest_scale=sc.finest, patch_size=sc.patch_size, device="cpu")[0]
+        assert np.linalg.norm(again - dis.calc(a, b, None), axis=2).max() < 1e-3
+        if (dx, dy) == (1.3, -0.6):
+            assert np.linalg.norm(ours - first, axis=2).max() < 1e-3
+        if min(shape) > 12:   # (on 12 px the 2.5 px shift is a fifth of the crop: its median is 0.22 px off)
+            med = np.median(ours[3:-3, 3:-3].reshape(-1, 2), axis=0)
+            assert np.linalg.norm(med - [dx, dy]) < 0.1, med
+
+
+def test_dense_flow_is_opencvs_dis_on_small_real_crops():
+    # The fast sample's moving mouth (frames 30-31) at a quarter, a sixth and an eighth of its size (a mouth of
+    # ~34, 23 and 17 px, like carphone's 16): crops of 43x45, 28x30 and 21x22 px, OpenCV's field to float rounding
+    # (as on the full-size crop: 99% of the pixels within 1e-3 px, all within 0.01 px).
+    from lipcal.video import iter_frames
+
+    fr = [np.ascontiguousarray(f.image) for f in iter_frames(FAST, gray=True) if f.index in (30, 31)]
+    for k in (4, 6, 8):
+        small = [cv2.resize(f, (f.shape[1] // k, f.shape[0] // k), interpolation=cv2.INTER_AREA) for f in fr]
+        y0, y1, x0, x1 = 230 // k, 401 // k, 230 // k, 411 // k
+        a, b = (np.ascontiguousarray(f[y0:y1, x0:x1]) for f in small)
+        assert max(a.shape) < 46
+        ref = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
+        assert np.linalg.norm(ref, axis=2).max() > 0.5   # it moves
+        err = np.linalg.norm(dense_flow(a[None], b[None], device="cpu")[0] - ref, axis=2)
+        assert np.quantile(err, 0.99) < 1e-3 and err.max() < 0.01, (k, np.quantile(err, 0.99), err.max())
+
+
+def test_backends_agree_on_a_small_mouth(clip):
+    # The moving mouth at a sixth of its size (~23 px, its dense crop 42x31 px): the first dense step makes
+    # OpenCV's DIS object take finest scale 0 and keep it, so from then on it computes another field than a new
+    # object would (without following that, the torch tracker's points were 0.22 px from OpenCV's within 11
+    # frames). TorchLipFlow follows the object's settings: the points agree within 0.1 px (measured 0.0008).
+    frames, pts = clip
+    small = [cv2.resize(g, (g.shape[1] // 6, g.shape[0] // 6), interpolation=cv2.INTER_AREA) for g in frames]
+    p0 = (pts + 0.5) / 6 - 0.5
+    cv_, th = LipFlow(), TorchLipFlow(small, batch=4, device="cpu")
+    cv_.start(small[0], p0)
+    th.start(small[0], p0)
+    worst = 0.0
+    for f in small[1:]:
+        a, b = cv_.update(f), th.update(f)
+        worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
+        assert th.dis_settings_ == (cv_.dis_.getFinestScale(), cv_.dis_.getPatchSize()) == (0, 8)
+    assert worst < 0.1, worst
+    assert th.n_dense_ == cv_.n_dense_ == len(small) - 1
+
+
 def test_same_answer_alone_or_in_a_batch(rng):
     a, b = texture(rng, (48, 64)), texture(rng, (48, 64))
     pair = [shift(a, 2.0, 1.0), shift(b, -1.0, 3.0)]
