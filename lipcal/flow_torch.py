@@ -29,10 +29,12 @@ of one video or of several), on the GPU when torch sees one, else on the CPU
 equal to float rounding (<= 0.002 px on sample crops).
 
 :class:`TorchLipFlow` is a LipFlow whose dense step is :func:`dense_flow` on the
-exact crop the default backend uses (``LipFlow._dense_crop``); it computes the next
-frame pairs in one batch on the current crop and uses each only if the tracker
-asks for that crop (the crop follows the lips: the batch doubles while it stays
-put and restarts at one when it moves).
+exact crop the default backend uses (``LipFlow._dense_crop``), with the settings
+the default backend's DIS object has by then; it computes the next frame pairs in
+one batch on the current crop and uses each only if the tracker asks for that crop
+of those frames (the crop follows the lips: the batch doubles while it stays put
+and restarts at one when it moves; a frame rescaled to the reference's light is
+computed alone from the frame given).
 
 :func:`track_videos` tracks several videos at once, one thread each, and a
 :class:`DenseBatcher` computes the dense requests of all of them together: once
@@ -654,9 +656,9 @@ class DenseBatcher:
     A tracker (a :class:`TorchLipFlow` built with ``batcher=``) is a member from :meth:`enter` to :meth:`leave`.
     :meth:`compute` queues its request (a stack of frame pairs of one size) and blocks. When every member is waiting
     in :meth:`compute` or has left, the thread that made it so computes all pending requests: those of one crop size
-    ``(h, w)``, finest scale and patch size are concatenated into one :func:`dense_flow` call (of at most ``max_pairs`` pairs;
-    requests are never split), then every caller gets its own rows. Whatever shares a shape is merged, so a crop rule
-    that makes shapes coincide more often is merged more often.
+    ``(h, w)``, finest scale and patch size are concatenated into one :func:`dense_flow` call (of at most
+    ``max_pairs`` pairs; requests are never split), then every caller gets its own rows. Whatever shares a shape
+    is merged, so a crop rule that makes shapes coincide more often is merged more often.
 
     Parameters
     ----------
@@ -886,11 +888,14 @@ class TorchLipFlow(LipFlow):
         another finest scale (and patch size) on a crop too small for its own (:func:`dis_scales`), and keeps it
         for every later crop. Each field is computed with the settings that object would have.
     takes_level_matched_frames : bool
-        False: each frame :meth:`update` gets is looked up in ``frames``, so it must come as read
-        (and so this backend agrees with the OpenCV one within 0.1 px).
+        True, as :class:`~lipcal.flow.LipFlow`: :meth:`update` takes the frames of ``frames`` in order, each as
+        read or rescaled to the reference's light by :func:`lipcal.track.track_video`
+        (:func:`lipcal.face.match_level`). A pair computed ahead is used only where the frames given are the
+        ones it was computed on (their crops compared); a rescaled pair is computed alone from the frames given.
+        So this backend computes the fields the OpenCV one does (within 0.1 px of its tracks).
     """
 
-    takes_level_matched_frames = False
+    takes_level_matched_frames = True
 
     def __init__(self, frames, *, batch=32, device=None, batcher=None, **options):
         super().__init__(**options)
@@ -937,19 +942,34 @@ class TorchLipFlow(LipFlow):
         self.run_ = 1
         return out
 
+    def update(self, gray):
+        # the frame after the last one (as read, or rescaled to the reference's level by lipcal.track)
+        if self.cursor_ + 1 >= len(self.frames):
+            raise ParameterError(f"TorchLipFlow was given more frames than its frame list holds "
+                                 f"({len(self.frames)}); build it with the video's frames")
+        self.cursor_ += 1
+        return super().update(gray)
+
     def _dense_displacements(self, a, b, helpers, cuts):
         import cv2
 
-        i = self._locate(b, self.cursor_) - 1
-        self.cursor_ = i + 1
+        i = self.cursor_ - 1   # a is frame i, b frame i + 1 (as read or level-matched)
         crop = self._dense_crop(helpers, a.shape)
         x0, y0, x1, y1 = crop
         if self.dis_settings_ is None:
             self.dis_settings_ = (1 if self.dense_finest_scale is None else int(self.dense_finest_scale), PSZ)
         settings = self.dis_settings_
         after = self._kept((y1 - y0, x1 - x0), settings)
-        fl = self.flows_.pop((i, crop, settings), None)
-        if fl is None:
+        pa, pb = np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1])
+        as_read = (np.array_equal(pa, self.frames[i][y0:y1, x0:x1])
+                   and np.array_equal(pb, self.frames[i + 1][y0:y1, x0:x1]))
+        fl = self.flows_.pop((i, crop, settings), None) if as_read else None
+        if fl is None and not as_read:
+            # a frame rescaled to the reference's light (lipcal.face.match_level): this pair alone, from the
+            # frames given (the pairs computed ahead stay for frames that come as read)
+            fl = self._dense(pa[None], pb[None], settings)[0]
+            self.pairs_computed_ += 1
+        elif fl is None:
             self.run_ = 1 if self.flows_ else min(self.batch, 2 * self.run_)  # a miss restarts the doubling
             j = min(len(self.frames) - 1, i + self.run_)
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])

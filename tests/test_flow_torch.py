@@ -189,6 +189,29 @@ def test_backends_agree_on_a_small_mouth(clip):
     assert th.n_dense_ == cv_.n_dense_ == len(small) - 1
 
 
+def test_backends_agree_on_frames_whose_light_changed(clip):
+    # lipcal.track rescales the frames whose light changed to the reference's level (lipcal.face.match_level) for
+    # both backends: TorchLipFlow computes a rescaled pair from the frames it is given, not from its own copies
+    # (before, it took only frames as read, and on carphone, whose light changes from frame 59, the backends' tracks
+    # went up to 6.8 px apart). Here frames 5-7 come 15% brighter, as match_level would give them: the points still
+    # agree within 0.1 px, and the pairs computed ahead are used again once the frames come as read.
+    frames, pts = clip
+    small = [cv2.resize(g, (g.shape[1] // 6, g.shape[0] // 6), interpolation=cv2.INTER_AREA) for g in frames]
+    given = [cv2.convertScaleAbs(g, alpha=1.15) if 5 <= k <= 7 else g for k, g in enumerate(small)]
+    p0 = (pts + 0.5) / 6 - 0.5
+    cv_, th = LipFlow(), TorchLipFlow(small, batch=4, device="cpu")
+    cv_.start(small[0], p0)
+    th.start(small[0], p0)
+    worst = 0.0
+    for f in given[1:]:
+        a, b = cv_.update(f), th.update(f)
+        worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
+    assert worst < 0.1, worst
+    assert th.pairs_used_ == cv_.n_dense_ == len(small) - 1 and th.pairs_computed_ > th.pairs_used_
+    with pytest.raises(ParameterError, match="frame list"):
+        th.update(small[-1])
+
+
 def test_same_answer_alone_or_in_a_batch(rng):
     a, b = texture(rng, (48, 64)), texture(rng, (48, 64))
     pair = [shift(a, 2.0, 1.0), shift(b, -1.0, 3.0)]
