@@ -283,8 +283,20 @@ class _Face:
         shift = 4
         scale = float(1 << shift)
 
-        masks = [polygon_coverage((h, w), np.vstack([layout.to_px(ct[outer]), layout.to_px(ct[inner][::-1])]))
-                 for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner"))]
+        def poly(a, b):
+            p = np.vstack([layout.to_px(a), layout.to_px(b[::-1])])
+            return np.round(p * scale).astype(np.int32)
+
+        # The painted lips of the rest face keep OpenCV's anti-aliased fill (about half a pixel
+        # fuller than their contours; blurred below). Filled by area (polygon_coverage), their
+        # outer edges lay 0.4-0.5 px nearer the truth for the lip finder, but the lips' tips
+        # at the corners thinned to below half contrast 1.3-1.5 px inside the mesh's corner
+        # points (the finder's corners, and with them the mouth-width mm scale, 2% short).
+        masks = []
+        for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner")):
+            m = np.zeros((h, w), np.uint8)
+            cv2.fillPoly(m, [poly(ct[outer], ct[inner])], 255, cv2.LINE_AA, shift)
+            masks.append(m.astype(np.float32) / 255.0)
         Y, X = np.mgrid[0:h, 0:w].astype(np.float32)
         xmm = (X - layout.origin[0]) / k
         ymm = (Y - layout.origin[1]) / k

@@ -24,14 +24,18 @@ def test_fit_same_seed_same_profile(corpus, tmp_path):
     assert lipcal("profile", "check", a).rc == 0
 
 
-def _frames_digest(path):
+def _frames_digest(folder):
+    h = hashlib.sha256()
+    for png in sorted(folder.glob("frame_*.png")):
+        h.update(png.read_bytes())
+    return h.hexdigest()
+
+
+def _decoded(path):
     import av
 
-    h = hashlib.sha256()
     with av.open(str(path)) as c:
-        for frame in c.decode(video=0):
-            h.update(frame.to_ndarray(format="rgb24").tobytes())
-    return h.hexdigest()
+        return np.stack([f.to_ndarray(format="rgb24").astype(np.int16) for f in c.decode(video=0)])
 
 
 def _synth_three(tmp_path, size, runs=(("a", "5"), ("b", "5"), ("c", "6"))):
@@ -42,7 +46,7 @@ def _synth_three(tmp_path, size, runs=(("a", "5"), ("b", "5"), ("c", "6"))):
         d = tmp_path / f"{size}_{name}"
         d.mkdir()
         run = lipcal(*args, "--seed", seed, "-o", d / "v.mp4", "--curves", d / "c.csv", "--arkit", d / "k.csv",
-                     "--cues", d / "q.json")
+                     "--cues", d / "q.json", "--png", d / "png")
         assert run.rc == 0, run.stderr
         outs[name] = d
     return outs
@@ -54,8 +58,23 @@ def test_synth_same_seed_same_output(tmp_path):
         assert (outs["a"] / f).read_bytes() == (outs["b"] / f).read_bytes()
     # Curves do not depend on the render seed; the pictures (noise, head motion) do.
     assert (outs["a"] / "c.csv").read_bytes() == (outs["c"] / "c.csv").read_bytes()
-    da, db, dc = (_frames_digest(outs[n] / "v.mp4") for n in "abc")
+    # The rendered frames are the same to the bit for the same seed ...
+    da, db, dc = (_frames_digest(outs[n] / "png") for n in "abc")
     assert da == db and da != dc
+    # ... and each video is those frames to within the H.264 encoder's error. libx264 here is
+    # not bit-reproducible from process to process (the same frames decoded 0.9 levels apart
+    # on average, about half the runs, at 320x240), so the videos of one seed are compared
+    # through their frames: each within 5 levels on average (crf 23 smooths away most of the
+    # sensor noise, sd 3, whose mean absolute value is 2.4 levels; measured 3.45), while
+    # another seed's video is about 10.7 levels from them.
+    import cv2
+
+    frames = np.stack([cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB).astype(np.int16)
+                       for p in sorted((outs["a"] / "png").glob("frame_*.png"))])
+    va, vb, vc = (_decoded(outs[n] / "v.mp4") for n in "abc")
+    assert va.shape == vb.shape == vc.shape == frames.shape
+    err_a, err_b, other = (np.abs(v - frames).mean() for v in (va, vb, vc))
+    assert err_a < 5 and err_b < 5 and other > 2 * max(err_a, err_b), (err_a, err_b, other)
 
 
 # --------------------------------------------------------------- fit's bad input
