@@ -10,7 +10,8 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   point is tracked back to the previous frame; points that do not come back to
   within ``fb_max`` pixels are rejected (:func:`track_points`);
 * **median flow**: each lip point carries a dense grid of helper points on the
-  lip tissue beside it; its motion is the median of the helpers' motions that
+  lip tissue beside it (a corner, a row of them along the corner-to-corner line,
+  so that the opening lower lip cannot drag it down); its motion is the median of the helpers' motions that
   pass the check (:func:`robust_displacement`), and the share that passed and
   their spread give the point's confidence;
 * **drift correction**: every frame the helpers are also registered directly to
@@ -40,8 +41,10 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   closed lips) on the middle column where that moves them by little
   (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
   biases the opening outward by 0.1-0.5 px, see ``edge_refine``), the four
-  middle points keep their rest place along the corner-to-corner line, and the
-  vertical order (outer above inner, inner points never crossed) is enforced.
+  middle points stay on the face's midline (their reference place moved by the
+  head's motion, along the corner-to-corner line; a lagging corner no longer
+  pulls them sideways), and the vertical order (outer above inner, inner points
+  never crossed) is enforced.
 
 Measured before choosing (``tools/bench_track.py``, one core, 640x480, RMS px over
 the six points from the true frame-0 points; sample videos at 117/190/286
@@ -585,13 +588,21 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, 
 
 # ---------------------------------------------------------------- tracker
 # Which side of each lip point its helper grid lies on (vertical offsets allowed):
-# +1 only below, -1 only above, 0 both. The inner points take helpers on their own
-# lip only, so the mouth opening never drags them.
-_SIDES = (0, 0, 0, -1, 1, 0)
+# +1 only below, -1 only above, 0 both; None: a row along the corner-to-corner line
+# (the corners). The inner points take helpers on their own lip only, so the mouth
+# opening never drags them. A corner's helpers lie on the line through both corners
+# only: a square of helpers around a corner has half of them on the lower lip, which
+# on the wide, fast openings of the slow sample dragged the corner down by 5-13 px
+# (RMS over three renderings of the sample videos, ``tools/bench_track_renderings.py``,
+# the left/right corner: 1.17/0.67 px with the square, 0.70/0.68 with the row).
+_SIDES = (None, None, 0, -1, 1, 0)
 
 
-def _helper_offsets(radius, step, side, narrow):
+def _helper_offsets(radius, step, side, narrow, line=None):
     r = float(radius)
+    if side is None:
+        t = np.arange(-r, r + 1e-9, step / 2.0)
+        return t[:, None] * np.asarray(line, np.float64)[None, :]
     xs = np.arange(-r, r + 1e-9, step)
     if narrow:
         xs = xs[np.abs(xs) <= r / 2 + 1e-9]
@@ -708,6 +719,18 @@ class LipFlow:
         (2500 px: on smaller crops, e.g. carphone's 16 px mouth, DIS costs about what
         the first LK pass does); False: DIS every frame (the earlier design, 15-25%
         slower on the sample videos, the same accuracy against the truth).
+    midline : str
+        ``"head"`` (default): the four middle points are placed, along the
+        corner-to-corner line, where the head's motion takes their reference place
+        (the face's midline), in frames whose head estimate has at least
+        ``midline_head_conf`` (0.8) of the skin points as inliers (on the sample videos
+        nearly every frame; on carphone's small, compressed, tilting face the median share
+        is 0.43-0.5, and the head there moved the lower lip's track); otherwise, and with
+        ``"fraction"``, at their rest fraction of the corner-to-corner line (the earlier
+        design: a corner 4 px off moved them 2 px). Over three renderings of the sample
+        videos (``tools/bench_track_renderings.py``) the middle points' RMS error (upper
+        outer, upper inner, lower inner, lower outer) is 0.37 0.56 0.56 0.28 px against
+        0.41 0.64 0.68 0.44 with ``"fraction"``.
     n_dense_ : int
         Frames since :meth:`start` in which the dense step ran.
     takes_level_matched_frames : bool
@@ -741,11 +764,23 @@ class LipFlow:
         # stays in its frame (on the slow sample, feeding them back let one wrong match
         # hold the left corner 9-16 px off for 100 frames under small setting changes).
         self.corner_feedback = False
-        self.edge_radius = 0.04
+        # Edge search radius (mouth widths). The wider the search, the more often it takes
+        # another edge (the teeth's): upper inner point RMS over three renderings of the
+        # sample videos (tools/bench_track_renderings.py) 0.56 px at 0.025, 0.72 at 0.04
+        # (the slow sample's 0.56 -> 1.36 px in one rendering).
+        self.edge_radius = 0.025
         self.edge_gate = 0.011
         self.edge_refine_open = True
         self.seam_gap = None
         self.dense_margin = 0.3
+        self.midline = "head"
+        self.midline_head_conf = 0.8
+        # Corner helpers in a row along the corner line only on mouths at least this wide
+        # (px). On carphone's 16 px mouth the corner's square of helpers spans +-2 px, all on
+        # the corner itself (no lower-lip majority to drag it), and the row made the pristine
+        # and the compressed clip's lower-lip tracks agree less (median 1.7 px apart, 1.3
+        # with the square).
+        self.corner_row_min_width = 40.0
         self.dense_finest_scale = None
         self.dense_conf = 0.5
         self.dense_fallback = True
@@ -778,8 +813,10 @@ class LipFlow:
         self.win_ = int(win)
         radius = max(2.0, width / 12.0)
         step = max(1.0, radius / 2.0)
-        self.offsets_ = [_helper_offsets(radius, step, side, narrow=k in (2, 3, 4, 5))
-                         for k, side in enumerate(_SIDES)]
+        line = (p[1] - p[0]) / max(width, 1e-9)
+        sides = _SIDES if width >= self.corner_row_min_width else (0,) * 2 + _SIDES[2:]
+        self.offsets_ = [_helper_offsets(radius, step, side, narrow=k in (2, 3, 4, 5), line=line)
+                         for k, side in enumerate(sides)]
         # All helpers in one array: helper j belongs to point owner_[j]; point k's are cuts_[k]:cuts_[k + 1].
         self.offsets_all_ = np.vstack(self.offsets_)
         self.owner_ = np.repeat(np.arange(6), [len(o) for o in self.offsets_])
@@ -986,14 +1023,20 @@ class LipFlow:
                                 | (confs >= self.reregister_conf)))
             new[corrected] = pos[corrected]
             conf[corrected] = np.maximum(confs, chain_conf)[corrected]
-        # The four middle points stay at their rest place along the corner-to-corner line
-        # (LK has little horizontal texture to hold on the lips' middle, and drifts there).
+        # The four middle points stay on the face's midline: along the corner-to-corner line,
+        # where the head's motion takes their reference place (LK has little horizontal
+        # texture to hold on the lips' middle, and drifts there). Without a head estimate,
+        # at their rest fraction of the corner-to-corner line.
         axis = new[1] - new[0]
         length = float(np.linalg.norm(axis))
         if length > 1e-6:
             u = axis / length
             along = (new[2:6] - new[0]) @ u
-            new[2:6] += ((self.mid_frac_[2:6] * length - along)[:, None]) * u
+            if self.midline == "head" and self.skin0_.shape[0] >= 3 and head_conf >= self.midline_head_conf:
+                target = (apply_similarity(self.head_, self.ref_points_[2:6]) - new[0]) @ u
+            else:
+                target = self.mid_frac_[2:6] * length
+            new[2:6] += ((target - along)[:, None]) * u
         if self.edge_refine:
             ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, self.edge_radius * self.mouth_width_),
                                             closed_gap=max(2.5, 0.04 * self.mouth_width_))

@@ -196,6 +196,46 @@ def test_corner_refinement_brings_a_slid_corner_back(clip):
             assert np.all(err > 2.0), err
 
 
+def test_corner_helpers_lie_on_the_corner_line():
+    # A corner's helpers are a row along the line through both corners (here tilted by
+    # 20 degrees), so that the lower lip's opening, which carries half of a square of
+    # helpers around the corner with it, cannot drag the corner down (on mouths at least
+    # corner_row_min_width, 40 px, wide; this one is 80 px).
+    rng = np.random.default_rng(3)
+    img = cv2.GaussianBlur((rng.random((200, 240)) * 255).astype(np.uint8), (0, 0), 1.5)
+    a = np.deg2rad(20.0)
+    u = np.array([np.cos(a), np.sin(a)])
+    c = np.array([120.0, 100.0])
+    n = np.array([-u[1], u[0]])
+    pts = np.array([c - 40 * u, c + 40 * u, c - 12 * n, c - 1 * n, c + 1 * n, c + 14 * n])
+    lf = LipFlow(head_compensation=False).start(img, pts)
+    for k in (0, 1):
+        off = lf.offsets_[k]
+        assert off.shape[0] >= 5
+        np.testing.assert_allclose(off @ n, 0.0, atol=1e-9)          # on the line
+        assert np.ptp(off @ u) == pytest.approx(2 * max(2.0, 80.0 / 12.0))
+    for k in (2, 5):                                                  # outer points: a square
+        assert np.ptp(lf.offsets_[k][:, 1]) > 0
+
+
+def test_middle_points_stay_on_the_face_midline_when_a_corner_is_off(clip):
+    # One corner 4 px off along the corner line (a lagging corner when the lips spread
+    # fast): placed at their rest fraction of the corner-to-corner line, the middle points
+    # would move 2 px sideways with it; on the face's midline (where the head's motion
+    # takes their reference place) they stay within the flow's precision (0.3 px).
+    _, grays, truth, _ = clip
+    for midline, moved in (("head", False), ("fraction", True)):
+        lf = LipFlow(drift_correction=False, corner_refine=False, edge_refine=False).start(grays[0], truth[0])
+        lf.midline = midline
+        lf.points_ = truth[0] + np.array([[-4.0, 0], [0, 0], [0, 0], [0, 0], [0, 0], [0, 0]])
+        step = lf.update(grays[0])
+        dx = np.abs(step.points[2:6, 0] - truth[0][2:6, 0])
+        if moved:
+            assert np.all(dx > 1.5), dx
+        else:
+            assert np.all(dx < 0.3), dx
+
+
 def test_closed_lips_bring_a_stray_inner_point_back_to_the_seam(clip):
     # Lips closed as at rest (frame 0; the outer points as far apart as then), the lower
     # inner point on the seam and the upper one left 2.2 px up inside its lip (what the flow

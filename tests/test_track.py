@@ -167,12 +167,26 @@ def test_sample_video_outer_points_and_displacements(sample_tracks):
 
 
 @pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
-@pytest.mark.xfail(strict=True, reason="known limitation: on the rendered sample videos the inner points miss the "
-                   "0.5 px goal (RMS px upper/lower inner: slow 1.83/0.98, habitual 1.23/0.90, fast 0.58/0.62; "
-                   "corners now 0.24-0.50 px except slow's left corner, 1.42 px); see the report")
 def test_sample_video_rms_goal_all_points(sample_tracks):
+    # The issue's goal, on the first 3 s of the habitual sample: every point under 0.5 px RMS
+    # (met since the corners' helpers lie along the corner line, the middle points on the
+    # face's midline, and the renderer's cavity edges where its truth says).
     tr, truth, _ = sample_tracks
     rms = np.sqrt(np.mean(np.sum((tr.points - truth) ** 2, axis=2), axis=0))
+    assert np.all(rms < 0.5), rms
+
+
+@pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
+@pytest.mark.xfail(strict=True, reason="known limitation: over the whole slow sample (mouth opening 50 px in 2 "
+                   "frames, corners spreading 8 px a frame) the corners miss the 0.5 px goal (RMS 1.0/0.85 px) and "
+                   "the inner points too (0.56/0.58 px); tools/bench_track_renderings.py, see the report")
+def test_whole_slow_sample_rms_goal_all_points():
+    from lipcal.track import track_video
+
+    folder = sample_videos / "slow"
+    truth = _sample_truth(folder)
+    tr = track_video(folder / "video.mp4", init=truth[0])
+    rms = np.sqrt(np.mean(np.sum((tr.points - truth[:tr.n_frames]) ** 2, axis=2), axis=0))
     assert np.all(rms < 0.5), rms
 
 
