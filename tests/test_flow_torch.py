@@ -169,22 +169,39 @@ def test_dense_flow_is_opencvs_dis_on_small_real_crops():
         assert np.quantile(err, 0.99) < 1e-3 and err.max() < 0.01, (k, np.quantile(err, 0.99), err.max())
 
 
-def test_backends_agree_on_a_small_mouth(clip):
-    # The moving mouth at a sixth of its size (~23 px, its dense crop 42x31 px): the first dense step makes
-    # OpenCV's DIS object take finest scale 0 and keep it, so from then on it computes another field than a new
-    # object would (without following that, the torch tracker's points were 0.22 px from OpenCV's within 11
-    # frames). TorchLipFlow follows the object's settings: the points agree within 0.1 px (measured 0.0008).
+def _small_mouth_backends(clip):
+    """The clip at a sixth of its size, and both backends started on its first frame."""
     frames, pts = clip
     small = [cv2.resize(g, (g.shape[1] // 6, g.shape[0] // 6), interpolation=cv2.INTER_AREA) for g in frames]
     p0 = (pts + 0.5) / 6 - 0.5
     cv_, th = LipFlow(), TorchLipFlow(small, batch=4, device="cpu")
     cv_.start(small[0], p0)
     th.start(small[0], p0)
+    return small, cv_, th
+
+
+def _worst_gap(cv_, th, frames, after_each=None):
+    """Largest distance (px) between the two backends' points over ``frames``."""
     worst = 0.0
-    for f in small[1:]:
+    for f in frames:
         a, b = cv_.update(f), th.update(f)
         worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
+        if after_each is not None:
+            after_each()
+    return worst
+
+
+def test_backends_agree_on_a_small_mouth(clip):
+    # The moving mouth at a sixth of its size (~23 px, its dense crop 42x31 px): the first dense step makes
+    # OpenCV's DIS object take finest scale 0 and keep it, so from then on it computes another field than a new
+    # object would (without following that, the torch tracker's points were 0.22 px from OpenCV's within 11
+    # frames). TorchLipFlow follows the object's settings: the points agree within 0.1 px (measured 0.0008).
+    small, cv_, th = _small_mouth_backends(clip)
+
+    def settings_followed():
         assert th.dis_settings_ == (cv_.dis_.getFinestScale(), cv_.dis_.getPatchSize()) == (0, 8)
+
+    worst = _worst_gap(cv_, th, small[1:], after_each=settings_followed)
     assert worst < 0.1, worst
     assert th.n_dense_ == cv_.n_dense_ == len(small) - 1
 
@@ -195,17 +212,9 @@ def test_backends_agree_on_frames_whose_light_changed(clip):
     # (before, it took only frames as read, and on carphone, whose light changes from frame 59, the backends' tracks
     # went up to 6.8 px apart). Here frames 5-7 come 15% brighter, as match_level would give them: the points still
     # agree within 0.1 px, and the pairs computed ahead are used again once the frames come as read.
-    frames, pts = clip
-    small = [cv2.resize(g, (g.shape[1] // 6, g.shape[0] // 6), interpolation=cv2.INTER_AREA) for g in frames]
+    small, cv_, th = _small_mouth_backends(clip)
     given = [cv2.convertScaleAbs(g, alpha=1.15) if 5 <= k <= 7 else g for k, g in enumerate(small)]
-    p0 = (pts + 0.5) / 6 - 0.5
-    cv_, th = LipFlow(), TorchLipFlow(small, batch=4, device="cpu")
-    cv_.start(small[0], p0)
-    th.start(small[0], p0)
-    worst = 0.0
-    for f in given[1:]:
-        a, b = cv_.update(f), th.update(f)
-        worst = max(worst, float(np.linalg.norm(a.points - b.points, axis=1).max()))
+    worst = _worst_gap(cv_, th, given[1:])
     assert worst < 0.1, worst
     assert th.pairs_used_ == cv_.n_dense_ == len(small) - 1 and th.pairs_computed_ > th.pairs_used_
     with pytest.raises(ParameterError, match="frame list"):
