@@ -30,12 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-NAMES = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
-
-
-def load_truth(folder):
-    d = np.genfromtxt(Path(folder) / "points.csv", delimiter=",", names=True)
-    return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in NAMES], 1)
+from bench_track import NAMES, load_truth, rms  # noqa: E402  (tools/ is on the path)
 
 
 def render_set(k, out):
@@ -56,9 +51,7 @@ def rms_per_point(folder):
     from lipcal.track import track_video
 
     truth = load_truth(folder)
-    tr = track_video(Path(folder) / "video.mp4", init=truth[0])
-    n = min(len(truth), tr.n_frames)
-    return np.sqrt(np.mean(np.sum((tr.points[:n] - truth[:n]) ** 2, axis=2), axis=0))
+    return rms(track_video(folder / "video.mp4", init=truth[0]).points, truth)
 
 
 def main(argv=None):
