@@ -296,7 +296,7 @@ class _Face:
         for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner")):
             m = np.zeros((h, w), np.uint8)
             cv2.fillPoly(m, [poly(ct[outer], ct[inner])], 255, cv2.LINE_AA, shift)
-            masks.append(m.astype(np.float32) / 255.0)
+            masks.append(m)
         Y, X = np.mgrid[0:h, 0:w].astype(np.float32)
         xmm = (X - layout.origin[0]) / k
         ymm = (Y - layout.origin[1]) / k
@@ -309,7 +309,7 @@ class _Face:
         shade = shade * (1.0 - 0.35 * np.exp(-(ymm / 1.3) ** 2))            # darker at the contact line
         shade = shade * (1.0 - 0.10 * wrinkles)
         lips = _LIP_RGB[None, None, :] * shade[..., None] + tex[..., None]
-        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]), (0, 0), 0.35 * k)
+        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]).astype(np.float32) / 255.0, (0, 0), 0.35 * k)
         out = base.astype(np.float32) * (1 - alpha[..., None]) + lips * alpha[..., None]
         # the contact line of the closed lips
         line = np.zeros((h, w), np.uint8)
