@@ -859,6 +859,16 @@ class DenseBatcher:
             self.requests_ += len(batch)
 
 
+def _check_batch_options(batch, batcher, device):
+    """The checks :class:`TorchLipFlow` and :func:`track_videos` make of their ``batch``, ``batcher`` and ``device``."""
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ParameterError(f"batch must be a positive integer, got {batch!r}")
+    if batcher is not None and not isinstance(batcher, DenseBatcher):
+        raise ParameterError(f"batcher must be a DenseBatcher, got {type(batcher).__name__}")
+    if batcher is not None and device is not None:
+        raise ParameterError("give device or batcher, not both (a batcher computes on its own device)")
+
+
 class TorchLipFlow(LipFlow):
     """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` (torch) in batches.
 
@@ -899,12 +909,7 @@ class TorchLipFlow(LipFlow):
 
     def __init__(self, frames, *, batch=32, device=None, batcher=None, **options):
         super().__init__(**options)
-        if not isinstance(batch, int) or batch < 1:
-            raise ParameterError(f"batch must be a positive integer, got {batch!r}")
-        if batcher is not None and not isinstance(batcher, DenseBatcher):
-            raise ParameterError(f"batcher must be a DenseBatcher, got {type(batcher).__name__}")
-        if batcher is not None and device is not None:
-            raise ParameterError("give device or batcher, not both (a batcher computes on its own device)")
+        _check_batch_options(batch, batcher, device)
         self.frames = list(frames)
         self.batch = batch
         self.device = device
@@ -1085,8 +1090,7 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
     paths = list(paths)
     if not paths:
         raise ParameterError("track_videos needs at least one video, got an empty list")
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise ParameterError(f"batch must be a positive integer, got {batch!r}")
+    _check_batch_options(batch, batcher, device)
     if errors not in ("raise", "return"):
         raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
     if init is None:
@@ -1098,10 +1102,6 @@ def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", pro
         raise ParameterError(f"track_videos builds its own flows; do not pass {' or '.join(sorted(bad))}=")
     if batcher is None:
         batcher = DenseBatcher(device=device)
-    elif not isinstance(batcher, DenseBatcher):
-        raise ParameterError(f"batcher must be a DenseBatcher, got {type(batcher).__name__}")
-    elif device is not None:
-        raise ParameterError("give device or batcher, not both (a batcher computes on its own device)")
 
     n = len(paths)
     results = [None] * n
