@@ -216,6 +216,11 @@ def test_corner_helpers_lie_on_the_corner_line():
         assert np.ptp(off @ u) == pytest.approx(2 * max(2.0, 80.0 / 12.0))
     for k in (2, 5):                                                  # outer points: a square
         assert np.ptp(lf.offsets_[k][:, 1]) > 0
+    # A mouth narrower than corner_row_min_width (here 30 px) keeps the square around each corner.
+    narrow = np.array([c - 15 * u, c + 15 * u, c - 6 * n, c - 1 * n, c + 1 * n, c + 7 * n])
+    lf = LipFlow(head_compensation=False).start(img, narrow)
+    for k in (0, 1):
+        assert np.ptp(lf.offsets_[k] @ n) > 0
 
 
 def test_middle_points_stay_on_the_face_midline_when_a_corner_is_off(clip):
@@ -223,9 +228,11 @@ def test_middle_points_stay_on_the_face_midline_when_a_corner_is_off(clip):
     # fast): placed at their rest fraction of the corner-to-corner line, the middle points
     # would move 2 px sideways with it; on the face's midline (where the head's motion
     # takes their reference place) they stay within the flow's precision (0.3 px).
+    # Without a head estimate (no skin points tracked) the rest fraction is all there is.
     _, grays, truth, _ = clip
-    for midline, moved in (("head", False), ("fraction", True)):
-        lf = LipFlow(drift_correction=False, corner_refine=False, edge_refine=False).start(grays[0], truth[0])
+    for midline, head, moved in (("head", True, False), ("fraction", True, True), ("head", False, True)):
+        lf = LipFlow(drift_correction=False, corner_refine=False, edge_refine=False,
+                     head_compensation=head).start(grays[0], truth[0])
         lf.midline = midline
         lf.points_ = truth[0] + np.array([[-4.0, 0], [0, 0], [0, 0], [0, 0], [0, 0], [0, 0]])
         step = lf.update(grays[0])
