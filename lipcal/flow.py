@@ -756,7 +756,13 @@ class LipFlow:
         # Corner profiles: half-length, largest move along and across the corner line per
         # frame (mouth widths), sampling step (px), least correlation accepted.
         self.corner_radius = 0.08
-        self.corner_gate = 0.05
+        # The gate along the line is 0.1 mouth widths: on the slow sample the corners spread by
+        # up to 8 px a frame as the lips close, DIS then follows the closing lips' tissue
+        # inward, and with a 0.05 gate the match could not reach the corner (11-15 px off for
+        # two frames in every rendering). RMS over five renderings of the sample videos,
+        # left/right corner: 0.61/0.65 px at 0.05, 0.36/0.49 at 0.08-0.12 (the same numbers);
+        # 0.15 let one rendering's corner match 32 px off.
+        self.corner_gate = 0.1
         self.corner_perp_gate = 0.02
         self.corner_step = 0.25
         self.corner_min_ncc = 0.8

@@ -158,6 +158,33 @@ def test_dense_crop_is_grown_to_what_dis_accepts(span, limit, expected):
     assert 0 <= lo < hi <= limit and (hi - lo >= MIN_DENSE_CROP or (lo, hi) == (0, limit))
 
 
+def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
+    # On the slow sample the corners spread up to 8 px a frame as the lips close and the flow
+    # can lag by 0.07-0.1 mouth widths; the corners' profile match searches 0.1 mouth widths
+    # along the corner line, so a corner the flow left 0.07 widths inward is found again (to
+    # LK-like precision; 0.5 px as above). Re-registration is off (never confident enough),
+    # so the match alone brings them back; it does not feed the flow (corner_feedback off).
+    _, grays, truth, _ = clip
+    lf = LipFlow(edge_refine=False).start(grays[0], truth[0])
+    lf.reregister_conf = 2.0
+    w = lf.mouth_width_
+    u = (truth[0][1] - truth[0][0]) / w
+    shift = 0.07 * w
+    lf.points_ = truth[0].copy()
+    lf.points_[0] += shift * u          # both corners moved inward along the line
+    lf.points_[1] -= shift * u
+    assert shift > 0.05 * w + 1.0       # beyond the reach of the former 0.05-width gate
+    step = lf.update(grays[0])
+    err = np.linalg.norm(step.points[:2] - truth[0][:2], axis=1)
+    assert np.all(err < 0.5), err
+    lf.corner_gate = 0.05               # the former gate: the match cannot reach them
+    lf.points_ = truth[0].copy()
+    lf.points_[0] += shift * u
+    lf.points_[1] -= shift * u
+    err = np.linalg.norm(lf.update(grays[0]).points[:2] - truth[0][:2], axis=1)
+    assert np.all(err > 1.0), err
+
+
 def test_confident_reregistration_undoes_a_drifted_chain(clip):
     # A chain that has drifted (here: every point moved 5 px to the right, beyond the
     # few-px gate of re-registration) is pulled back by a confident registration to the
@@ -165,8 +192,9 @@ def test_confident_reregistration_undoes_a_drifted_chain(clip):
     # reference points; corners (textured skin and lip, not an edge the snapping moves)
     # come back to LK precision (~0.1 px; 0.5 px allows the noise-free texture's bias).
     _, grays, truth, _ = clip
+    # (corner_refine off: the corners' own re-location would bring them back too, see below.)
     for conf, back in ((0.8, True), (2.0, False)):   # 2.0: never confident enough (the old rule)
-        lf = LipFlow(edge_refine=False).start(grays[0], truth[0])
+        lf = LipFlow(edge_refine=False, corner_refine=False).start(grays[0], truth[0])
         lf.reregister_conf = conf
         lf.points_ = truth[0] + [5.0, 0.0]
         step = lf.update(grays[0])
