@@ -37,6 +37,10 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   frame's intensity profiles along and across the corner line (normalised
   cross-correlation, a few px of search around the flow's estimate; the flow
   itself goes on from its own estimate, so a wrong match cannot accumulate);
+* **outer points**: the same profile match, across the corner line through each
+  outer point (skin to vermilion border), re-locates the outer points each frame
+  (output only): after a fast closure their chained flow can be confidently wrong
+  by 2-3 px for many frames;
 * **shape**: the inner points are snapped to the inner lip edges (or the seam of
   closed lips) on the middle column where that moves them by little
   (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
@@ -697,6 +701,13 @@ class LipFlow:
         profiles along and across the corner line (default True). A mouth corner is
         where the lip contours meet, not a point of tissue: when the lips spread or
         part, the tissue the flow follows slides away from it.
+    outer_refine : bool, optional
+        Re-locate the two outer points every frame by matching the reference frame's
+        intensity profile across the corner line through each (skin to vermilion
+        border; default True; output only, like the corners). The chained flow of a
+        border is confidently wrong after a fast closure (on the slow sample the upper
+        outer point stayed 2-3 px high for 15 frames); over five renderings of the
+        sample videos the outer points' RMS is 0.20/0.16 px with it, 0.34/0.26 without.
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges (or the seam of closed lips)
         on the mouth's middle column (default True); see :func:`refine_inner_edges`.
@@ -747,12 +758,13 @@ class LipFlow:
     takes_level_matched_frames = True
 
     def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
-                 edge_refine=True, dense=True, corner_refine=True):
+                 edge_refine=True, dense=True, corner_refine=True, outer_refine=True):
         self.win = win
         self.dense = bool(dense)
         self.dis_ = None
         self.edge_refine = bool(edge_refine)
         self.corner_refine = bool(corner_refine)
+        self.outer_refine = bool(outer_refine)
         # Corner profiles: half-length, largest move along and across the corner line per
         # frame (mouth widths), sampling step (px), least correlation accepted.
         self.corner_radius = 0.08
@@ -770,6 +782,15 @@ class LipFlow:
         # stays in its frame (on the slow sample, feeding them back let one wrong match
         # hold the left corner 9-16 px off for 100 frames under small setting changes).
         self.corner_feedback = False
+        # Outer points' profiles (across the corner line, through each outer point): half-length
+        # outward (mouth widths), the share of it taken inward (the lip; further in the opening
+        # would change the profile), and the largest move per frame. The pooled RMS over five
+        # renderings is 0.19-0.22/0.16-0.17 px for half-lengths 0.05-0.12, inward shares
+        # 0.3-0.8 and gates 0.02-0.05 (0.20/0.16 here). Output only, as for the corners: fed
+        # back, the inner points were 0.01-0.05 px worse.
+        self.outer_radius = 0.08
+        self.outer_inside = 0.5
+        self.outer_gate = 0.03
         # Edge search radius (mouth widths). The wider the search, the more often it takes
         # another edge (the teeth's): upper inner point RMS over three renderings of the
         # sample videos (tools/bench_track_renderings.py) 0.56 px at 0.025, 0.72 at 0.04
@@ -853,7 +874,29 @@ class LipFlow:
         # Reference profiles: left corner outward (-u) and across (n), right corner outward (+u) and across.
         self.corner_prof_ = [(_line_profile(gray, p[0], -u, self.corner_s_), _line_profile(gray, p[0], n, self.corner_s_)),
                              (_line_profile(gray, p[1], u, self.corner_s_), _line_profile(gray, p[1], n, self.corner_s_))]
+        # Outer points: profiles across the corner line, mostly outward (skin to vermilion border):
+        # upper outer from -Ro (above) to outer_inside * Ro, lower outer the mirror image.
+        Ro = max(4.0, self.outer_radius * width)
+        self.outer_s_ = (np.arange(-Ro, self.outer_inside * Ro + 1e-9, self.corner_step),
+                         np.arange(-self.outer_inside * Ro, Ro + 1e-9, self.corner_step))
+        self.outer_prof_ = (_line_profile(gray, p[2], n, self.outer_s_[0]), _line_profile(gray, p[5], n, self.outer_s_[1]))
         return self
+
+    def _refine_outer(self, gray, p):
+        """Move the outer points of ``p`` (in place) across the corner line to where the reference profiles match best."""
+        length = float(np.linalg.norm(p[1] - p[0]))
+        if length <= 1e-6:
+            return
+        u = (p[1] - p[0]) / length
+        n = np.array([-u[1], u[0]])
+        st = self.corner_step
+        m = int(round(max(1.0, self.outer_gate * self.mouth_width_) / st))
+        for j, k in enumerate((2, 5)):
+            s0 = self.outer_s_[j]
+            s = np.arange(s0[0] - m * st, s0[-1] + m * st + 1e-9, st)
+            d, ok = _profile_shift(_line_profile(gray, p[k], n, s), self.outer_prof_[j], st, self.corner_min_ncc)
+            if ok:
+                p[k] = p[k] + d * n
 
     def _refine_corners(self, gray, p):
         """Move the corners of ``p`` (in place) to where the reference corner profiles match best."""
@@ -1074,6 +1117,8 @@ class LipFlow:
         new[2, 1] = min(new[2, 1], new[3, 1])
         new[5, 1] = max(new[5, 1], new[4, 1])
         out = new.copy()
+        if self.outer_refine:
+            self._refine_outer(gray, out)
         if self.corner_refine:
             self._refine_corners(gray, out)
             if self.corner_feedback:

@@ -185,6 +185,26 @@ def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
     assert np.all(err > 1.0), err
 
 
+def test_outer_relocation_finds_a_border_the_flow_missed(clip):
+    # After a fast closure the chained flow of a lip's outer border can be confidently wrong
+    # by 2-3 px (the slow sample's upper outer point, 15 frames): the profile match across the
+    # corner line (reach outer_gate = 0.03 mouth widths) puts both outer points back on their
+    # borders. Re-registration (it would take back a chain this near) and the inner edges are
+    # off, so only the match can do it.
+    _, grays, truth, _ = clip
+    for refine in (True, False):
+        lf = LipFlow(edge_refine=False, drift_correction=False, outer_refine=refine).start(grays[0], truth[0])
+        off = min(2.5, 0.8 * lf.outer_gate * lf.mouth_width_)
+        assert off > 1.5
+        lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, -off], [0, 0], [0, 0], [0, off]])
+        step = lf.update(grays[0])
+        err = np.abs(step.points[[2, 5], 1] - truth[0][[2, 5], 1])
+        if refine:
+            assert np.all(err < 0.5), err
+        else:
+            assert np.all(err > 1.0), err
+
+
 def test_confident_reregistration_undoes_a_drifted_chain(clip):
     # A chain that has drifted (here: every point moved 5 px to the right, beyond the
     # few-px gate of re-registration) is pulled back by a confident registration to the
