@@ -762,6 +762,7 @@ class LipFlow:
         self.win = win
         self.dense = bool(dense)
         self.dis_ = None
+        self.dis_settings_ = None
         self.edge_refine = bool(edge_refine)
         self.corner_refine = bool(corner_refine)
         self.outer_refine = bool(outer_refine)
@@ -945,8 +946,16 @@ class LipFlow:
             self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
             if self.dense_finest_scale is not None:
                 self.dis_.setFinestScale(int(self.dense_finest_scale))
+            self.dis_settings_ = (self.dis_.getFinestScale(), self.dis_.getPatchSize())
         x0, y0, x1, y1 = self._dense_crop(helpers, a.shape)
         fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
+        # On a crop too small for its finest scale (longer side under ~46 px at scale 1) OpenCV
+        # chooses the scales and patch again and keeps them in the object: every later field,
+        # on any crop, would be computed at finest scale 0 (about 4x slower, and another field
+        # than the settings give). Set back, each field depends on its own crop only.
+        if (self.dis_.getFinestScale(), self.dis_.getPatchSize()) != self.dis_settings_:
+            self.dis_.setFinestScale(self.dis_settings_[0])
+            self.dis_.setPatchSize(self.dis_settings_[1])
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)

@@ -893,10 +893,11 @@ class TorchLipFlow(LipFlow):
     pairs_computed_, pairs_used_ : int
         Frame pairs computed and used so far (their ratio is the cost of the speculation).
     dis_settings_ : tuple of int or None
-        ``(finest_scale, patch_size)`` of the DIS object the OpenCV backend holds at this point: made at the first
-        dense step (``dense_finest_scale``, PRESET_MEDIUM's patch of 8) and kept for the tracker's life, it takes
-        another finest scale (and patch size) on a crop too small for its own (:func:`dis_scales`), and keeps it
-        for every later crop. Each field is computed with the settings that object would have.
+        ``(finest_scale, patch_size)`` every field is computed with, set at the first dense step
+        (``dense_finest_scale``, PRESET_MEDIUM's patch of 8), as the OpenCV backend's DIS object has them before
+        each call: on a crop too small for them OpenCV chooses others for that call (:func:`dis_scales`) and keeps
+        them in the object, and :class:`~lipcal.flow.LipFlow` sets them back after the call, so each field
+        depends on its own crop only.
     takes_level_matched_frames : bool
         True, as :class:`~lipcal.flow.LipFlow`: :meth:`update` takes the frames of ``frames`` in order, each as
         read or rescaled to the reference's light by :func:`lipcal.track.track_video`
@@ -920,12 +921,6 @@ class TorchLipFlow(LipFlow):
         self.pairs_computed_ = 0
         self.pairs_used_ = 0
         self.dis_settings_ = None   # (not reset by start: nor is LipFlow's DIS object)
-
-    @staticmethod
-    def _kept(shape, settings):
-        """The (finest_scale, patch_size) a DIS object with ``settings`` keeps after a call on an image of ``shape``."""
-        sc = dis_scales(shape, finest_scale=settings[0], patch_size=settings[1])
-        return sc.finest, sc.patch_size
 
     def _dense(self, prev, nxt, settings):
         fs, psz = settings
@@ -964,7 +959,6 @@ class TorchLipFlow(LipFlow):
         if self.dis_settings_ is None:
             self.dis_settings_ = (1 if self.dense_finest_scale is None else int(self.dense_finest_scale), PSZ)
         settings = self.dis_settings_
-        after = self._kept((y1 - y0, x1 - x0), settings)
         pa, pb = np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1])
         as_read = (np.array_equal(pa, self.frames[i][y0:y1, x0:x1])
                    and np.array_equal(pb, self.frames[i + 1][y0:y1, x0:x1]))
@@ -979,17 +973,11 @@ class TorchLipFlow(LipFlow):
             j = min(len(self.frames) - 1, i + self.run_)
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
             nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
-            # The next pairs are computed as the DIS object will be after this one: on the same crop, with the
-            # settings it keeps from this call (the same ones unless this crop is too small for them).
-            if after == settings:
-                out = self._dense(prev, nxt, settings)
-            else:
-                out = np.concatenate([self._dense(prev[:1], nxt[:1], settings)]
-                                     + ([self._dense(prev[1:], nxt[1:], after)] if j - i > 1 else []))
+            # The next pairs on the same crop, with the same settings (LipFlow sets its DIS object back after each call).
+            out = self._dense(prev, nxt, settings)
             self.pairs_computed_ += j - i
-            self.flows_ = {(i + n, crop, after): out[n] for n in range(1, j - i)}
+            self.flows_ = {(i + n, crop, settings): out[n] for n in range(1, j - i)}
             fl = out[0]
-        self.dis_settings_ = after
         self.pairs_used_ += 1
         x0, y0 = crop[0], crop[1]
         q = (helpers - [x0, y0]).astype(np.float32)

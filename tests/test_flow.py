@@ -338,3 +338,23 @@ def test_small_mouths_run_the_dense_step_every_frame(clip):
     for g in small[1:]:
         lf.update(g)
     assert lf.n_dense_ == len(small) - 1
+
+
+def test_dense_field_does_not_depend_on_an_earlier_small_crop(clip):
+    # OpenCV's DIS object chooses other scales for a crop too small for its finest scale (longer side under
+    # ~46 px at scale 1) and keeps them: every later field, on any crop, would come at finest scale 0 (about 4x
+    # slower, another field). LipFlow sets the object back after each call, so a field depends on its own crop:
+    # after a small crop, a large one gives exactly what a fresh tracker gives.
+    _, grays, truth, _ = clip
+    a, b = grays[10], grays[11]
+    helpers = truth[10][[0, 1, 2, 5]]
+    cuts = np.array([0, 1, 2, 3, 4])
+    fresh = LipFlow().start(grays[0], truth[0])
+    want = fresh._dense_displacements(a, b, helpers, cuts)
+    lf = LipFlow().start(grays[0], truth[0])
+    tiny = np.array([[60.0, 60.0], [62.0, 60.0], [61.0, 59.0], [61.0, 61.0]])
+    lf.mouth_width_ = 2.0                  # a collapsed mouth: DIS's crop grown to 16x16 px
+    lf._dense_displacements(a, b, tiny, cuts)
+    lf.mouth_width_ = fresh.mouth_width_
+    assert (lf.dis_.getFinestScale(), lf.dis_.getPatchSize()) == lf.dis_settings_ == (1, 8)
+    np.testing.assert_array_equal(lf._dense_displacements(a, b, helpers, cuts), want)

@@ -192,14 +192,14 @@ def _worst_gap(cv_, th, frames, after_each=None):
 
 
 def test_backends_agree_on_a_small_mouth(clip):
-    # The moving mouth at a sixth of its size (~23 px, its dense crop 42x31 px): the first dense step makes
-    # OpenCV's DIS object take finest scale 0 and keep it, so from then on it computes another field than a new
-    # object would (without following that, the torch tracker's points were 0.22 px from OpenCV's within 11
-    # frames). TorchLipFlow follows the object's settings: the points agree within 0.1 px (measured 0.0008).
+    # The moving mouth at a sixth of its size (~23 px, its dense crop 42x31 px): on each dense step OpenCV's DIS
+    # object chooses finest scale 0 for the crop and keeps it; LipFlow sets it back to the preset's (1, 8) after the
+    # call, so every field depends on its own crop only, and TorchLipFlow computes each with the same settings:
+    # the points agree within 0.1 px.
     small, cv_, th = _small_mouth_backends(clip)
 
     def settings_followed():
-        assert th.dis_settings_ == (cv_.dis_.getFinestScale(), cv_.dis_.getPatchSize()) == (0, 8)
+        assert th.dis_settings_ == (cv_.dis_.getFinestScale(), cv_.dis_.getPatchSize()) == (1, 8)
 
     worst = _worst_gap(cv_, th, small[1:], after_each=settings_followed)
     assert worst < 0.1, worst
