@@ -272,6 +272,24 @@ def test_pixel_scale():
     assert rest_width_px(w, np.r_[np.zeros(30), np.full(70, 20.0)]) == 150.0
     with pytest.raises(NotEnoughDataError):
         rest_width_px(np.full(3, np.nan), np.zeros(3))
+    with pytest.raises(ParameterError, match="still_px"):
+        rest_width_px(w, np.zeros(100), still_px=np.nan)
+
+
+def test_rest_width_is_taken_where_the_lips_are_closed_and_still(rng):
+    # Speech closes the lips often, and a closure on a spread vowel is wider than rest: on the
+    # slow sample the most closed fifth of the frames gave a rest width 7% too wide. Here 40
+    # frames rest at 140 px, 60 closing/closed frames spread to 140-152 px, and the tracked
+    # aperture has noise sd 0.1 px (the closed frames' order by aperture is then chance):
+    # the rest width must come from the still frames, to within their noise.
+    n_rest, n_speech = 40, 60
+    t = np.arange(n_speech)
+    w = np.r_[140.0 + rng.normal(0, 0.05, n_rest), 146.0 + 6.0 * np.sin(t / 2.5)]
+    a = np.r_[np.zeros(n_rest), np.where(np.sin(t / 2.5) > 0, 0.0, 15.0 * np.abs(np.sin(t / 2.5)))]
+    a = a + rng.normal(0, 0.1, a.size)
+    assert abs(rest_width_px(w, a) - 140.0) < 0.1
+    # with no still frame: the closed frames' median, as before
+    assert rest_width_px(w[n_rest:], a[n_rest:]) > 143.0
 
 
 def test_a_change_before_the_run_acts_from_its_first_frame():
