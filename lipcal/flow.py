@@ -60,9 +60,10 @@ syllables/min and a synthetic clip):
 * DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
   12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
-* this tracker: 1.1 / 0.7 / 0.4 px (the corners 0.2-0.5 px but slow's left corner
-  1.4 px, the inner points 0.6-1.8 px), 0.21 px, 87-105 frames/s end to end in
-  CPU time (82-94 with DIS every frame, in the same runs), 150-170 synthetic.
+* this tracker: 0.59 / 0.38 / 0.33 px (the corners 0.2-0.7 px, the outer points
+  0.15-0.27 px, the inner points 0.34-0.85 px), 0.20 px synthetic; 33-51 frames/s end
+  to end in CPU time on a machine whose decoding runs at 415-580 frames/s (0.08-0.09
+  of decoding; 87-105 frames/s on one 2.5-3.5x faster).
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
