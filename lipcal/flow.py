@@ -658,6 +658,15 @@ def _profile_shift(profile, template, step, min_ncc):
     return float(d), True
 
 
+def _corner_frame(p):
+    """``(u, n)``: unit vectors along the corner-to-corner line of ``p`` and across it (down for a level mouth), or None."""
+    length = float(np.linalg.norm(p[1] - p[0]))
+    if length <= 1e-6:
+        return None
+    u = (p[1] - p[0]) / length
+    return u, np.array([-u[1], u[0]])
+
+
 MIN_DENSE_CROP = 16
 """Smallest side (px) of the crop handed to DIS (OpenCV refuses below 12)."""
 
@@ -709,6 +718,7 @@ class LipFlow:
         border is confidently wrong after a fast closure (on the slow sample the upper
         outer point stayed 2-3 px high for 15 frames); over five renderings of the
         sample videos the outer points' RMS is 0.20/0.16 px with it, 0.34/0.26 without.
+        Only on mouths at least ``outer_refine_min_width`` (40 px) wide.
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges (or the seam of closed lips)
         on the mouth's middle column (default True); see :func:`refine_inner_edges`.
@@ -791,6 +801,10 @@ class LipFlow:
         # 0.3-0.8 and gates 0.02-0.05 (0.20/0.16 here). Output only, as for the corners: fed
         # back, the inner points were 0.01-0.05 px worse.
         self.outer_radius = 0.08
+        # Only on mouths at least this wide (px): on carphone's 16 px mouth the profile spans
+        # 4 px, and there the match followed the compression's blocks (the distorted clip's lower
+        # lip 1.74 px median from the pristine clip's instead of under 1.5).
+        self.outer_refine_min_width = 40.0
         self.outer_inside = 0.5
         self.outer_gate = 0.03
         # Edge search radius (mouth widths). The wider the search, the more often it takes
@@ -886,11 +900,10 @@ class LipFlow:
 
     def _refine_outer(self, gray, p):
         """Move the outer points of ``p`` (in place) across the corner line to where the reference profiles match best."""
-        length = float(np.linalg.norm(p[1] - p[0]))
-        if length <= 1e-6:
+        frame = _corner_frame(p)
+        if frame is None:
             return
-        u = (p[1] - p[0]) / length
-        n = np.array([-u[1], u[0]])
+        _, n = frame
         st = self.corner_step
         m = int(round(max(1.0, self.outer_gate * self.mouth_width_) / st))
         for j, k in enumerate((2, 5)):
@@ -902,11 +915,10 @@ class LipFlow:
 
     def _refine_corners(self, gray, p):
         """Move the corners of ``p`` (in place) to where the reference corner profiles match best."""
-        length = float(np.linalg.norm(p[1] - p[0]))
-        if length <= 1e-6:
+        frame = _corner_frame(p)
+        if frame is None:
             return
-        u = (p[1] - p[0]) / length
-        n = np.array([-u[1], u[0]])
+        u, n = frame
         w, st = self.mouth_width_, self.corner_step
         for gate, dirs, which in ((self.corner_gate, (-u, u), 0), (self.corner_perp_gate, (n, n), 1)):
             m = int(round(max(1.0, gate * w) / st))
@@ -1127,7 +1139,7 @@ class LipFlow:
         new[2, 1] = min(new[2, 1], new[3, 1])
         new[5, 1] = max(new[5, 1], new[4, 1])
         out = new.copy()
-        if self.outer_refine:
+        if self.outer_refine and self.mouth_width_ >= self.outer_refine_min_width:
             self._refine_outer(gray, out)
         if self.corner_refine:
             self._refine_corners(gray, out)

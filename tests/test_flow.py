@@ -195,7 +195,8 @@ def test_outer_relocation_finds_a_border_the_flow_missed(clip):
     for refine in (True, False):
         lf = LipFlow(edge_refine=False, drift_correction=False, outer_refine=refine).start(grays[0], truth[0])
         off = min(2.5, 0.8 * lf.outer_gate * lf.mouth_width_)
-        assert off > 1.5
+        assert off > 1.5 and lf.mouth_width_ >= lf.outer_refine_min_width   # (smaller mouths: no match, see
+        # tests/badinput/test_pictures.py::test_heavy_compression_tracks_with_flags)
         lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, -off], [0, 0], [0, 0], [0, off]])
         step = lf.update(grays[0])
         err = np.abs(step.points[[2, 5], 1] - truth[0][[2, 5], 1])
