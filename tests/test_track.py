@@ -103,7 +103,7 @@ def _carphone():
 def test_carphone_real_face(tmp_path):
     # A real 176x144 talking head (mouth ~16 px wide) that nods and, in its last fifth,
     # tilts by ~30 degrees: there the Haar cascade finds no face, and a lost track is searched
-    # for where the mouth last was (lipcal.track._face_around). Measured: 96% of the frames with
+    # for where the mouth last was (lipcal.track._face_around). Measured: 95% of the frames with
     # confident lips (76-82% when the re-search needed a frontal face, which the tilt ends);
     # at least 80% must stay so (below, the tracker has regressed).
     from lipcal.errors import NoFaceFoundError
