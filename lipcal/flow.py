@@ -35,12 +35,13 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   tissue (when the lips spread or part, the tissue the flow follows slides away
   from it), so each frame the corners are re-located by matching the reference
   frame's intensity profiles along and across the corner line (normalised
-  cross-correlation, a few px of search around the flow's estimate; the flow
-  itself goes on from its own estimate, so a wrong match cannot accumulate);
+  cross-correlation, searching a tenth of the mouth width along the line and a
+  fiftieth across it around the flow's estimate; the flow itself goes on from its
+  own estimate, so a wrong match cannot accumulate);
 * **outer points**: the same profile match, across the corner line through each
   outer point (skin to vermilion border), re-locates the outer points each frame
-  (output only): after a fast closure their chained flow can be confidently wrong
-  by 2-3 px for many frames;
+  (output only; mouths at least 40 px wide): after a fast closure their chained
+  flow can be confidently wrong by 2-3 px for many frames;
 * **shape**: the inner points are snapped to the inner lip edges (or the seam of
   closed lips) on the middle column where that moves them by little
   (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
