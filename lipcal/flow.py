@@ -774,7 +774,7 @@ class LipFlow:
         self.win = win
         self.dense = bool(dense)
         self.dis_ = None
-        self.dis_settings_ = None
+        self.dis_settings_ = None   # (neither is reset by start)
         self.edge_refine = bool(edge_refine)
         self.corner_refine = bool(corner_refine)
         self.outer_refine = bool(outer_refine)
@@ -899,20 +899,27 @@ class LipFlow:
         self.outer_prof_ = (_line_profile(gray, p[2], n, self.outer_s_[0]), _line_profile(gray, p[5], n, self.outer_s_[1]))
         return self
 
+    def _match_profile(self, gray, p, k, direction, s0, template, gate):
+        """Move ``p[k]`` (in place) along ``direction`` to where ``template`` (sampled at ``s0`` px) matches best.
+
+        The search reaches ``gate`` mouth widths (at least 1 px) beyond either end of ``s0``
+        (:func:`_profile_shift`; nothing moves where the match is weak or at the range's end).
+        """
+        st = self.corner_step
+        m = int(round(max(1.0, gate * self.mouth_width_) / st))
+        s = np.arange(s0[0] - m * st, s0[-1] + m * st + 1e-9, st)
+        d, ok = _profile_shift(_line_profile(gray, p[k], direction, s), template, st, self.corner_min_ncc)
+        if ok:
+            p[k] = p[k] + d * direction
+
     def _refine_outer(self, gray, p):
         """Move the outer points of ``p`` (in place) across the corner line to where the reference profiles match best."""
         frame = _corner_frame(p)
         if frame is None:
             return
         _, n = frame
-        st = self.corner_step
-        m = int(round(max(1.0, self.outer_gate * self.mouth_width_) / st))
         for j, k in enumerate((2, 5)):
-            s0 = self.outer_s_[j]
-            s = np.arange(s0[0] - m * st, s0[-1] + m * st + 1e-9, st)
-            d, ok = _profile_shift(_line_profile(gray, p[k], n, s), self.outer_prof_[j], st, self.corner_min_ncc)
-            if ok:
-                p[k] = p[k] + d * n
+            self._match_profile(gray, p, k, n, self.outer_s_[j], self.outer_prof_[j], self.outer_gate)
 
     def _refine_corners(self, gray, p):
         """Move the corners of ``p`` (in place) to where the reference corner profiles match best."""
@@ -920,15 +927,9 @@ class LipFlow:
         if frame is None:
             return
         u, n = frame
-        w, st = self.mouth_width_, self.corner_step
         for gate, dirs, which in ((self.corner_gate, (-u, u), 0), (self.corner_perp_gate, (n, n), 1)):
-            m = int(round(max(1.0, gate * w) / st))
-            s = np.arange(self.corner_s_[0] - m * st, self.corner_s_[-1] + m * st + 1e-9, st)
             for k in (0, 1):
-                d, ok = _profile_shift(_line_profile(gray, p[k], dirs[k], s), self.corner_prof_[k][which], st,
-                                       self.corner_min_ncc)
-                if ok:
-                    p[k] = p[k] + d * dirs[k]
+                self._match_profile(gray, p, k, dirs[k], self.corner_s_, self.corner_prof_[k][which], gate)
 
     def _dense_crop(self, helpers, shape):
         """``(x0, y0, x1, y1)``: the crop around the mouth that the dense step runs on.

@@ -920,7 +920,6 @@ class TorchLipFlow(LipFlow):
         self.run_ = 1
         self.pairs_computed_ = 0
         self.pairs_used_ = 0
-        self.dis_settings_ = None   # (not reset by start: nor is LipFlow's DIS object)
 
     def _dense(self, prev, nxt, settings):
         fs, psz = settings
