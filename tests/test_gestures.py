@@ -278,11 +278,13 @@ def test_pixel_scale():
 
 def test_rest_width_is_taken_where_the_lips_are_closed_and_still(rng):
     # Speech closes the lips often, and a closure on a spread vowel is wider than rest: on the
-    # slow sample the most closed fifth of the frames gave a rest width 7% too wide. Here 40
-    # frames rest at 140 px, 60 closing/closed frames spread to 140-152 px, and the tracked
+    # slow sample the most closed fifth of the frames gave a rest width 7% too wide. Here 20
+    # frames rest at 140 px and 100 of speech close and open with the mouth spread to 140-152 px
+    # (more closed speech frames than rest ones, as on the slow sample), and the tracked
     # aperture has noise sd 0.1 px (the closed frames' order by aperture is then chance):
-    # the rest width must come from the still frames, to within their noise.
-    n_rest, n_speech = 40, 60
+    # the rest width must come from the still frames, to within their noise (the most closed
+    # fifth alone reads 148-150 px here).
+    n_rest, n_speech = 20, 100
     t = np.arange(n_speech)
     w = np.r_[140.0 + rng.normal(0, 0.05, n_rest), 146.0 + 6.0 * np.sin(t / 2.5)]
     a = np.r_[np.zeros(n_rest), np.where(np.sin(t / 2.5) > 0, 0.0, 15.0 * np.abs(np.sin(t / 2.5)))]
