@@ -573,11 +573,15 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, 
             continue
         dist = abs(yu - p[3, 1]) + abs(yl - p[4, 1])
         if best is None or dist < best[0]:
-            best = (dist, yu, yl, min(su, sl))
+            best = (dist, yu, yl, min(su, sl), sign)
     if best is None or best[3] < min_step:
         return p[3, 1], p[4, 1], False
-    _, yu, yl, _ = best
-    if yl - yu < closed_gap:  # the two sides of the dark seam of closed lips: both on the seam
+    _, yu, yl, _, sign = best
+    # Close edges around a dark band are the two sides of the seam of closed lips: both on
+    # the seam. Around a bright band (a rise above a fall) they are a narrow opening showing
+    # the teeth, not a seam; the teeth's reading crossed (the fall above the rise) is a dark
+    # band again, the seam's two sides taken the other way round.
+    if (yl - yu < closed_gap) if sign > 0 else (yl < yu):
         j0 = int(np.clip(np.floor(min(yu, yl) - top), 0, prof.size - 1))
         j1 = int(np.clip(np.ceil(max(yu, yl) - top), j0, prof.size - 1))
         seg = prof[j0:j1 + 1]
@@ -732,6 +736,9 @@ class LipFlow:
         as closed, and a seam found next to one inner point takes both. Measured: the
         samples' inner points 0.0-0.55 px RMS better, but on carphone the track is
         lost at frame 77 and not found again (62% valid frames instead of 82%).
+        A seam found in the search takes the inner points from further than an open
+        edge does (``seam_snap_gate``, 0.02 mouth widths, against ``edge_gate``, 0.011,
+        both at least 1.5 px): a seam is one dark line, with no teeth to mistake.
 
     Attributes
     ----------
@@ -816,6 +823,14 @@ class LipFlow:
         self.edge_gate = 0.011
         self.edge_refine_open = True
         self.seam_gap = None
+        # A seam (closed lips) found in the edge search snaps both inner points from up to this
+        # far (mouth widths; the search radius is 0.025) where open edges are taken only within
+        # edge_gate: a seam is one dark line with no teeth or tongue to mistake for it, while the
+        # flow, carried from open to closed lips, lands 1-2 px inside a lip (on the slow sample
+        # 1.3-1.8 px above the seam for 5 frames, from where the next opening was lost by 8 px).
+        # Over five renderings of the sample videos the inner points' RMS is 0.30/0.46 px with
+        # it, 0.32/0.48 without.
+        self.seam_snap_gate = 0.02
         self.dense_margin = 0.3
         self.midline = "head"
         self.midline_head_conf = 0.8
@@ -1121,6 +1136,8 @@ class LipFlow:
             # real test video (carphone) the snapped points are what keeps frames valid:
             # ``edge_refine_open = False`` snaps only the seam of closed lips.
             ok = ok and (self.edge_refine_open or ui == li)
+            if ok and ui == li and self.seam_snap_gate is not None:
+                gate = max(gate, self.seam_snap_gate * self.mouth_width_)
             near_u, near_l = abs(ui - new[3, 1]) <= gate, abs(li - new[4, 1]) <= gate
             if ok and ui == li and self.seam_gap is not None and (near_u or near_l):
                 # Closed lips (the outer points no further apart than at rest, frame 0) and the

@@ -264,11 +264,16 @@ def test_worker_errors_reach_the_caller_as_the_same_lipcal_error(tmp_path):
 
 
 def test_worker_processes_give_the_same_numbers():
-    """The per-video stages of one video in two worker processes at once: every number equal.
+    """The per-video stages of one video in two worker processes at once: the same numbers.
 
     The workers load BLAS single-threaded; with a multi-threaded OpenBLAS the gesture fits
-    of one input differed from call to call in their last digits (and then in their local
-    optima), which no tolerance could argue for. Progress comes back from the workers."""
+    of one input differed from call to call in their local optima (change times by up to
+    0.2 ms, once the number of changes). Tracks and utterances are equal bit for bit. The
+    gesture fits are equal to round-off only: numpy's vectorised sums depend on where an
+    array lies in memory, and the same input copied to another address gave change times
+    8e-9 s and s 4e-5 (relative) apart in one process (fast sample, BLAS single-threaded).
+    So: the same gestures, change times within 1 us, parameters within 1e-3 relative (their
+    95% intervals are ~1%). Progress comes back from the workers."""
     from lipcal.fit import _run_videos
 
     video = ROOT / "sample_videos" / "fast" / "video.mp4"
@@ -281,9 +286,19 @@ def test_worker_processes_give_the_same_numbers():
     assert a["utterances"] == b["utterances"]
     for r in ("upper_lip", "lower_lip"):
         fa, fb = a["fits"][r], b["fits"][r]
-        assert fa.gestures == fb.gestures and fa.rejected == fb.rejected
-        assert np.array_equal(fa.changes, fb.changes) and np.array_equal(fa.wn, fb.wn)
-        assert np.array_equal(fa.xi, fb.xi) and fa.rmse == fb.rmse
+        assert len(fa.gestures) == len(fb.gestures) and len(fa.rejected) == len(fb.rejected)
+        assert [(g.kind, g.utterance, g.n_frames) for g in fa.gestures] == \
+            [(g.kind, g.utterance, g.n_frames) for g in fb.gestures]
+        for key, tol in (("onset", 1e-6), ("peak", 1e-6), ("offset", 1e-6)):
+            np.testing.assert_allclose([getattr(g, key) for g in fa.gestures],
+                                       [getattr(g, key) for g in fb.gestures], rtol=0, atol=tol)
+        for key in ("s", "v", "wn", "xi"):
+            np.testing.assert_allclose([getattr(g, key) for g in fa.gestures],
+                                       [getattr(g, key) for g in fb.gestures], rtol=1e-3)
+        np.testing.assert_allclose(fa.changes, fb.changes, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(fa.wn, fb.wn, rtol=1e-3)
+        np.testing.assert_allclose(fa.xi, fb.xi, rtol=1e-3)
+        assert abs(fa.rmse - fb.rmse) <= 1e-3 * fa.rmse
     assert {c[0] for c in calls} == {"track", "rate", "gestures"}
     assert ("track", 1000, 1000) in calls and ("gestures", 2, 2) in calls
 

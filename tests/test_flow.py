@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lipcal.flow import LipFlow, fit_similarity, rts_smooth, track_points
+from lipcal.flow import LipFlow, fit_similarity, refine_inner_edges, rts_smooth, track_points
 from synthface import make_clip
 
 
@@ -307,6 +307,55 @@ def test_closed_lips_bring_a_stray_inner_point_back_to_the_seam(clip):
         step = lf.update(grays[0])
         err = abs(step.points[3, 1] - truth[0][3, 1])
         assert (err < 0.5) if back else (err > 1.5), err
+
+
+def _column_mouth(inside, lo, hi):
+    """A 40x40 mouth column: skin, upper lip (rows 6-16 at 100), ``inside`` over rows lo..hi-1, lower lip, skin."""
+    img = np.full((40, 40), 150, np.uint8)
+    img[6:31] = 100
+    img[lo:hi] = inside
+    return img
+
+
+def test_inner_edges_read_a_narrow_band_of_teeth_as_an_opening():
+    # Lips parted by 4 px over bright teeth (rows 17-20): the edges step up at 16.5 and down at
+    # 20.5 (noise-free, one-pixel steps: the centroid of the differences is exact). Closer than
+    # closed_gap, they were taken for a closed seam and both points put on the "darkest" row
+    # of the teeth band (a lip row; on the slow sample 1.3 px above the upper inner point).
+    img = _column_mouth(170, 17, 21)
+    pts = np.array([[10, 18], [30, 18], [20, 6], [20, 16.8], [20, 20.2], [20, 30]], float)
+    yu, yl, ok = refine_inner_edges(img, pts, closed_gap=5.0)
+    assert ok and abs(yu - 16.5) < 0.05 and abs(yl - 20.5) < 0.05, (yu, yl)
+    # The same band dark is the seam of closed lips: both points on it (its darkest rows 18-19).
+    seam = _column_mouth(40, 18, 20)
+    yu, yl, ok = refine_inner_edges(seam, pts, closed_gap=5.0)
+    assert ok and yu == yl and abs(yu - 18.5) < 0.05, (yu, yl)
+    # Points on either side of the seam the wrong way round (the upper one just below it, as
+    # the flow leaves them at a closure): the teeth's reading is nearer, its rise below its fall,
+    # crossed: a dark band, the seam (on the slow sample, read as an opening, the next one was
+    # lost 2-3 px inside the upper lip for 10 frames).
+    crossed = pts.copy()
+    crossed[3, 1], crossed[4, 1] = 19.3, 17.7
+    yu, yl, ok = refine_inner_edges(seam, crossed, closed_gap=5.0)
+    assert ok and yu == yl and abs(yu - 18.5) < 0.05, (yu, yl)
+
+
+def test_a_seam_takes_both_inner_points_from_beyond_the_open_edge_gate():
+    # Closed lips, both inner points left 2.2 px up inside the upper lip (the flow carried from
+    # open to closed lips; on the slow sample 1.3-1.8 px for 5 frames): beyond the 1.5 px gate
+    # of open edges, within the seam's (0.02 x this 128 px mouth = 2.56 px). Both go to the
+    # seam (0.5 px bounds its darkest-row estimate under sensor noise sd 2); with the seam
+    # held to the open edges' gate they stay.
+    face, frames, truth, _ = make_clip(2, size=(640, 480), noise=2.0, seed=3)
+    gray = cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY)
+    assert truth[0][4, 1] - truth[0][3, 1] < 0.05                      # closed
+    for gate, back in ((0.02, True), (None, False)):
+        lf = LipFlow(drift_correction=False, corner_refine=False).start(gray, truth[0])
+        lf.seam_snap_gate = gate
+        assert 1.5 < 2.2 < 0.02 * lf.mouth_width_
+        lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, 0], [0, -2.2], [0, -2.2], [0, 0]])
+        err = np.abs(lf.update(gray).points[3:5, 1] - truth[0][3:5, 1])
+        assert np.all(err < 0.5) if back else np.all(err > 1.5), err
 
 
 def test_dense_step_only_where_lk_fails_and_as_accurate(clip):
