@@ -715,7 +715,9 @@ class LipFlow:
         Re-locate each corner every frame by matching the reference frame's intensity
         profiles along and across the corner line (default True). A mouth corner is
         where the lip contours meet, not a point of tissue: when the lips spread or
-        part, the tissue the flow follows slides away from it.
+        part, the tissue the flow follows slides away from it. The profile along the
+        line lies mostly outside the mouth (``corner_inside``, 0.25 of it inside): the
+        lips inside stretch as the mouth spreads, the skin outside much less.
     outer_refine : bool, optional
         Re-locate the two outer points every frame by matching the reference frame's
         intensity profile across the corner line through each (skin to vermilion
@@ -796,6 +798,16 @@ class LipFlow:
         # 0.15 let one rendering's corner match 32 px off.
         self.corner_gate = 0.1
         self.corner_perp_gate = 0.02
+        # The profile along the line reaches corner_inside of its half-length into the mouth (at
+        # least corner_inside_min px), all of it outward: inside, the lips stretch as the mouth
+        # spreads (on the slow sample 8 px a frame) and a profile half inside lands short of the
+        # corner. RMS over five renderings of the sample videos, left/right corner: 0.36/0.49 px
+        # at 1 (symmetric), 0.28/0.35 at 0.15, 0.28/0.36-0.37 at 0.25, 0.29/0.39 at 0.35, 0.39/0.43
+        # at 0. The floor keeps small mouths' profiles as they were (carphone's 16 px mouth: 3 of
+        # its 4 px inside; with 1 px the pristine clip's left corner was 1.1 px, median, from the
+        # lip finder's instead of 0.6).
+        self.corner_inside = 0.25
+        self.corner_inside_min = 3.0
         self.corner_step = 0.25
         self.corner_min_ncc = 0.8
         # Whether the re-located corners also feed the next frame's flow. Off: a wrong match
@@ -903,9 +915,12 @@ class LipFlow:
         n = np.array([-u[1], u[0]])
         R = max(4.0, self.corner_radius * width)
         self.corner_s_ = np.arange(-R, R + 1e-9, self.corner_step)
+        self.corner_along_s_ = np.arange(-min(R, max(self.corner_inside * R, self.corner_inside_min)), R + 1e-9,
+                                         self.corner_step)
         # Reference profiles: left corner outward (-u) and across (n), right corner outward (+u) and across.
-        self.corner_prof_ = [(_line_profile(gray, p[0], -u, self.corner_s_), _line_profile(gray, p[0], n, self.corner_s_)),
-                             (_line_profile(gray, p[1], u, self.corner_s_), _line_profile(gray, p[1], n, self.corner_s_))]
+        sa, sc = self.corner_along_s_, self.corner_s_
+        self.corner_prof_ = [(_line_profile(gray, p[0], -u, sa), _line_profile(gray, p[0], n, sc)),
+                             (_line_profile(gray, p[1], u, sa), _line_profile(gray, p[1], n, sc))]
         # Outer points: profiles across the corner line, mostly outward (skin to vermilion border):
         # upper outer from -Ro (above) to outer_inside * Ro, lower outer the mirror image.
         Ro = max(4.0, self.outer_radius * width)
@@ -944,7 +959,8 @@ class LipFlow:
         u, n = frame
         for gate, dirs, which in ((self.corner_gate, (-u, u), 0), (self.corner_perp_gate, (n, n), 1)):
             for k in (0, 1):
-                self._match_profile(gray, p, k, dirs[k], self.corner_s_, self.corner_prof_[k][which], gate)
+                self._match_profile(gray, p, k, dirs[k], (self.corner_along_s_, self.corner_s_)[which],
+                                    self.corner_prof_[k][which], gate)
 
     def _dense_crop(self, helpers, shape):
         """``(x0, y0, x1, y1)``: the crop around the mouth that the dense step runs on.

@@ -1,4 +1,6 @@
-"""Tests of lipcal.flow on synthetic images and clips with exact ground truth (tests/synthface.py)."""
+"""Tests of lipcal.flow on synthetic images and clips with exact ground truth (tests/synthface.py), and on sample video frames."""
+
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -6,6 +8,8 @@ import pytest
 
 from lipcal.flow import LipFlow, fit_similarity, refine_inner_edges, rts_smooth, track_points
 from synthface import make_clip
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_videos"
 
 
 @pytest.fixture(scope="session")
@@ -183,6 +187,38 @@ def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
     lf.points_[1] -= shift * u
     err = np.linalg.norm(lf.update(grays[0]).points[:2] - truth[0][:2], axis=1)
     assert np.all(err > 1.0), err
+
+
+@pytest.mark.skipif(not (SAMPLES / "slow" / "video.mp4").exists(), reason="sample videos not present")
+def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth():
+    # The slow sample's frames 126, 127 and 147: the mouth spreads by 8-9 px in a frame as the
+    # lips close, and the flow left the corners 10-11 px inside. Matched from 6 px inside, the
+    # reference profile along the corner line lands short of the spread corners: the lips
+    # inside are stretched, the skin outside much less. With a quarter of the profile inside
+    # the match lands nearer each corner (by 0.6-1.5 px in these frames; 0.3 px asked) and the
+    # full profile stays over 1.5 px off (the stretch it cannot follow).
+    from lipcal.video import iter_frames
+
+    folder = SAMPLES / "slow"
+    d = np.genfromtxt(folder / "points.csv", delimiter=",", names=True)
+    names = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
+    truth = np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in names], 1)
+    want = (126, 127, 147)
+    frames = {f.index: f.image for f in iter_frames(folder / "video.mp4", gray=True, stop=148)
+              if f.index in (0,) + want}
+    for i in want:
+        err = {}
+        for inside in (0.25, 1.0):
+            lf = LipFlow()
+            lf.corner_inside = inside
+            lf.start(frames[0], truth[0])
+            p = truth[i].copy()
+            u = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+            p[0] += 6.0 * u
+            p[1] -= 6.0 * u
+            lf._refine_corners(frames[i], p)
+            err[inside] = np.linalg.norm(p[:2] - truth[i][:2], axis=1)
+        assert np.all(err[1.0] > 1.5) and np.all(err[0.25] < err[1.0] - 0.3), (i, err)
 
 
 def test_outer_relocation_finds_a_border_the_flow_missed(clip):
