@@ -178,8 +178,8 @@ def test_sample_video_rms_goal_all_points(sample_tracks):
 
 @pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
 @pytest.mark.xfail(strict=True, reason="known limitation: over the whole slow sample (mouth opening 50 px in 2 "
-                   "frames, corners spreading 8 px a frame) the corners miss the 0.5 px goal (RMS 0.52/0.57 px) and "
-                   "the lower inner point too (0.53 px); upper inner 0.27, the outer points 0.23/0.20; "
+                   "frames, corners spreading 8 px a frame) the lower inner point misses the 0.5 px goal (RMS 0.53 px); "
+                   "the corners 0.39/0.46, upper inner 0.27 and the outer points 0.23/0.20 meet it; "
                    "tools/bench_track_renderings.py, see the report")
 def test_whole_slow_sample_rms_goal_all_points():
     from lipcal.track import track_video
