@@ -803,9 +803,10 @@ class LipFlow:
         # spreads (on the slow sample 8 px a frame) and a profile half inside lands short of the
         # corner. RMS over five renderings of the sample videos, left/right corner: 0.36/0.49 px
         # at 1 (symmetric), 0.28/0.35 at 0.15, 0.28/0.36-0.37 at 0.25, 0.29/0.39 at 0.35, 0.39/0.43
-        # at 0. The floor keeps small mouths' profiles as they were (carphone's 16 px mouth: 3 of
-        # its 4 px inside; with 1 px the pristine clip's left corner was 1.1 px, median, from the
-        # lip finder's instead of 0.6).
+        # at 0. The floor keeps most of a small mouth's profile inside (carphone's 16 px mouth: 3
+        # of its 4 px; with 1 px the pristine clip's left corner lay 1.1 px, median, from the lip
+        # finder's, with 3 px 0.8, symmetric 0.6; a 4 px floor, the old profile there, made the
+        # samples' corners 0.29/0.40).
         self.corner_inside = 0.25
         self.corner_inside_min = 3.0
         self.corner_step = 0.25
