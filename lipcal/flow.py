@@ -729,10 +729,13 @@ class LipFlow:
     edge_refine : bool, optional
         Snap the two inner points to the inner lip edges (or the seam of closed lips)
         on the mouth's middle column (default True); see :func:`refine_inner_edges`.
-        The attribute ``edge_refine_open = False`` snaps only the seam: on the sample
-        videos the inner points are then 0.1-0.25 px RMS better (the open edges'
-        gradient centroids lie outside the true inner contour), but on the real
-        carphone clip fewer frames stay valid (62% instead of over 70%).
+        By default only the seam of closed lips is snapped (``edge_refine_open`` False):
+        open lips' edges are ambiguous (the lip's own dark inner line, the teeth's
+        edges, the dark gap), and over five renderings of the sample videos the inner
+        points' RMS is 0.36/0.37 px snapping the seam only, 0.30/0.46 snapping open
+        edges too; on the real carphone clip 96% of frames stay confident, 93% with
+        open edges. (Before the seam was told from a band of teeth, open edges were
+        what kept carphone's frames: 62% without them, over 70% with.)
         With ``seam_gap`` set (mouth widths, e.g. 0.005; default None: off), where the
         outer points are no further apart than at rest plus that the lips are taken
         as closed, and a seam found next to one inner point takes both. Measured: the
@@ -834,7 +837,7 @@ class LipFlow:
         # (the slow sample's 0.56 -> 1.36 px in one rendering).
         self.edge_radius = 0.025
         self.edge_gate = 0.011
-        self.edge_refine_open = True
+        self.edge_refine_open = False
         self.seam_gap = None
         # A seam (closed lips) found in the edge search snaps both inner points from up to this
         # far (mouth widths; the search radius is 0.025) where open edges are taken only within
@@ -1148,10 +1151,8 @@ class LipFlow:
             # Taken only where it moves a point by little: the flow is right to a pixel or
             # so, and a bigger jump means the search found another edge (teeth, tongue).
             gate = max(1.5, self.edge_gate * self.mouth_width_)
-            # Open lips: the edges' gradient centroids sit outside the true inner contour
-            # on the sample videos (opening too large by 0.1-0.5 px a side), but on the
-            # real test video (carphone) the snapped points are what keeps frames valid:
-            # ``edge_refine_open = False`` snaps only the seam of closed lips.
+            # Open lips' edges only with ``edge_refine_open`` (see the class docstring): the
+            # lower one is often the teeth's, 1-2 px above the lip's.
             ok = ok and (self.edge_refine_open or ui == li)
             if ok and ui == li and self.seam_snap_gate is not None:
                 gate = max(gate, self.seam_snap_gate * self.mouth_width_)

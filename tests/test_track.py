@@ -177,11 +177,11 @@ def test_sample_video_rms_goal_all_points(sample_tracks):
 
 
 @pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
-@pytest.mark.xfail(strict=True, reason="known limitation: over the whole slow sample (mouth opening 50 px in 2 "
-                   "frames, corners spreading 8 px a frame) the lower inner point misses the 0.5 px goal (RMS 0.53 px); "
-                   "the corners 0.39/0.46, upper inner 0.27 and the outer points 0.23/0.20 meet it; "
-                   "tools/bench_track_renderings.py, see the report")
-def test_whole_slow_sample_rms_goal_all_points():
+def test_whole_slow_sample_rms_goal_all_points(sample_videos):
+    # The issue's goal over the whole slow sample (the mouth opens by 50 px in 2 frames, the
+    # corners spread 8 px a frame): every point under 0.5 px RMS. Met since the inner edges'
+    # search tells a band of teeth from the seam, only the seam is snapped, and the corners'
+    # profile lies mostly outside the mouth (measured: 0.39 0.46 0.23 0.30 0.35 0.20).
     from lipcal.track import track_video
 
     folder = sample_videos / "slow"
