@@ -42,10 +42,10 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   outer point (skin to vermilion border), re-locates the outer points each frame
   (output only; mouths at least 40 px wide): after a fast closure their chained
   flow can be confidently wrong by 2-3 px for many frames;
-* **shape**: the inner points are snapped to the inner lip edges (or the seam of
-  closed lips) on the middle column where that moves them by little
-  (:func:`refine_inner_edges`; on the sample videos the open edges' snapping
-  biases the opening outward by 0.1-0.5 px, see ``edge_refine``), the four
+* **shape**: the inner points of closed lips are snapped to the seam on the
+  middle column where that moves them by little (:func:`refine_inner_edges`; the
+  edges of open lips, ambiguous between the lip's dark inner line, the teeth and
+  the dark gap, only with ``edge_refine_open``, see ``edge_refine``), the four
   middle points stay on the face's midline (their reference place moved by the
   head's motion, along the corner-to-corner line; a lagging corner no longer
   pulls them sideways), and the vertical order (outer above inner, inner points

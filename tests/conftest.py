@@ -15,6 +15,14 @@ def rng():
     return np.random.default_rng(20090707)
 
 
+def sample_truth(folder):
+    """The six points' true positions (n, 6, 2) px from a sample folder's ``points.csv``."""
+    from lipcal.face import POINT_NAMES
+
+    d = np.genfromtxt(Path(folder) / "points.csv", delimiter=",", names=True)
+    return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in POINT_NAMES], 1)
+
+
 @pytest.fixture(scope="session")
 def sample_videos():
     """The folder of bundled sample videos (each sub-folder: video.mp4, truth.json, points.csv)."""

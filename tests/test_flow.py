@@ -1,15 +1,12 @@
 """Tests of lipcal.flow on synthetic images and clips with exact ground truth (tests/synthface.py), and on sample video frames."""
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
 
 from lipcal.flow import LipFlow, fit_similarity, refine_inner_edges, rts_smooth, track_points
+from conftest import SAMPLE_VIDEOS, sample_truth
 from synthface import make_clip
-
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_videos"
 
 
 @pytest.fixture(scope="session")
@@ -189,8 +186,8 @@ def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
     assert np.all(err > 1.0), err
 
 
-@pytest.mark.skipif(not (SAMPLES / "slow" / "video.mp4").exists(), reason="sample videos not present")
-def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth():
+@pytest.mark.skipif(not (SAMPLE_VIDEOS / "slow" / "video.mp4").exists(), reason="sample videos not present")
+def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth(sample_videos):
     # The slow sample's frames 126, 127 and 147: the mouth spreads by 8-9 px in a frame as the
     # lips close, and the flow left the corners 10-11 px inside. Matched from 6 px inside, the
     # reference profile along the corner line lands short of the spread corners: the lips
@@ -199,10 +196,8 @@ def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth():
     # full profile stays over 1.5 px off (the stretch it cannot follow).
     from lipcal.video import iter_frames
 
-    folder = SAMPLES / "slow"
-    d = np.genfromtxt(folder / "points.csv", delimiter=",", names=True)
-    names = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
-    truth = np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in names], 1)
+    folder = sample_videos / "slow"
+    truth = sample_truth(folder)
     want = (126, 127, 147)
     frames = {f.index: f.image for f in iter_frames(folder / "video.mp4", gray=True, stop=148)
               if f.index in (0,) + want}

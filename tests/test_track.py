@@ -10,9 +10,9 @@ from lipcal.cli import main
 from lipcal.errors import NoFaceFoundError
 from lipcal.track import CSV_COLUMNS, Tracks, track_video, write_overlay
 from lipcal.video import probe, write_video
+from conftest import sample_truth
 from synthface import make_clip
 
-NAMES = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
 
 
 @pytest.fixture(scope="session")
@@ -103,7 +103,7 @@ def _carphone():
 def test_carphone_real_face(tmp_path):
     # A real 176x144 talking head (mouth ~16 px wide) that nods and, in its last fifth,
     # tilts by ~30 degrees: there the Haar cascade finds no face, and a lost track is searched
-    # for where the mouth last was (lipcal.track._face_around). Measured: 95% of the frames with
+    # for where the mouth last was (lipcal.track._face_around). Measured: 96% of the frames with
     # confident lips (76-82% when the re-search needed a frontal face, which the tilt ends);
     # at least 80% must stay so (below, the tracker has regressed).
     from lipcal.errors import NoFaceFoundError
@@ -130,11 +130,6 @@ def test_carphone_real_face(tmp_path):
     write_overlay(_carphone(), tr, tmp_path / "carphone_overlay.mp4")
 
 
-def _sample_truth(folder):
-    d = np.genfromtxt(folder / "points.csv", delimiter=",", names=True)
-    return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in NAMES], 1)
-
-
 _HAVE_SAMPLES = (Path(__file__).parents[1] / "sample_videos" / "habitual").is_dir()
 
 
@@ -144,7 +139,7 @@ def sample_tracks(sample_videos, tmp_path_factory):
     from lipcal.video import iter_frames
 
     folder = sample_videos / "habitual"
-    truth = _sample_truth(folder)[:90]
+    truth = sample_truth(folder)[:90]
     short = tmp_path_factory.mktemp("sample") / "first3s.mp4"
     write_video(short, (f.image for f in iter_frames(folder / "video.mp4", stop=90)), fps=30.0, crf=12)
     d = np.genfromtxt(folder / "points.csv", delimiter=",", names=True)[:90]
@@ -185,7 +180,7 @@ def test_whole_slow_sample_rms_goal_all_points(sample_videos):
     from lipcal.track import track_video
 
     folder = sample_videos / "slow"
-    truth = _sample_truth(folder)
+    truth = sample_truth(folder)
     tr = track_video(folder / "video.mp4", init=truth[0])
     rms = np.sqrt(np.mean(np.sum((tr.points - truth[:tr.n_frames]) ** 2, axis=2), axis=0))
     assert np.all(rms < 0.5), rms
