@@ -44,7 +44,9 @@ How :func:`fit_gestures` finds them
    has a final value: the target that the curvature of those frames points to.
    Changes closer than 1.5 frames are merged, steps below ``min_amplitude_mm /
    4`` dropped, and small changes that do not lower the cost by the BIC's
-   ``2 ln n`` residual variances removed; the run is then refitted. A weak
+   ``2 ln n`` residual variances removed; the run is then refitted, its
+   dynamics searched again (the refit from where the first fit stopped could
+   converge far away), the lowest cost with that penalty winning. A weak
    prior keeps steps within a few times the observed range where the frames
    cannot tell.
 4. Each gesture whose window (change to next change) holds at least
@@ -62,7 +64,9 @@ a typical 0.36 mm/px, the size of tracking noise), ``"too short"`` (fewer
 than ``min_frames`` observed frames between the change and the next one),
 ``"poor fit"`` (the gesture's residual is over four times the run's and over
 0.1 mm), ``"undetermined"`` (the standard error of ``s`` from the fit's
-covariance is over 25% of ``s``: the frames do not fix the step).
+covariance is over 25% of ``s``: the frames do not fix the step; frames in
+contact count there with the information of a censored observation, which is
+most of a frame's where the model meets the observed lip and falls off below).
 
 Pixels to millimetres
 ---------------------
@@ -616,7 +620,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
         q0 = full.pack(wn, xi, changes, beta)
     res = least_squares(full.fun, q0, jac=full.jac, method="lm", max_nfev=400, x_scale="jac")
     wn, xi, ch, beta = full.unpack(res.x)
-    r, _ = full.evaluate(res.x)
+    r = full.evaluate(res.x)[0]
     return wn, xi, ch, beta, r[:prob.t.size], full.covariance(res.x)
 
 
@@ -695,10 +699,12 @@ class _FullProblem:
             g[on] = wn / root * np.exp(-sig * tp) * np.sin(wd * tp)
             J[:n, nd:nd + K] = -g * beta[3:][None, :]
         J[:n, nd + nc:] = Phi
+        censored = None
         if dead is not None:
+            censored = (dead, (m - x)[dead], J[:n][dead])  # for the covariance (fancy indexing copies)
             J[:n][dead] = 0.0
         J[n:, nd + nc:] = np.diag(ridge)
-        self._key, self._val = key, (np.r_[r, ridge * beta], J)
+        self._key, self._val = key, (np.r_[r, ridge * beta], J, censored)
         return self._val
 
     def fun(self, q):
@@ -708,8 +714,21 @@ class _FullProblem:
         return self.evaluate(q)[1]
 
     def covariance(self, q):
-        """Covariance of ``[log wn, xi, changes, u0, x0, v0, steps]`` (zeros for fixed ones): ``s^2 (J^T J)^+``."""
-        r, J = self.evaluate(q)
+        """Covariance of ``[log wn, xi, changes, u0, x0, v0, steps]`` (zeros for fixed ones): ``s^2 (J^T J)^+``.
+
+        A censored frame (lips in contact) where the model lies below what is seen
+        has no residual in the fit, but it still tells where the lip is: the model
+        at the observation is likely, far below it less so. It enters here with the
+        Fisher information of a censored normal observation, ``phi(z)^2 / (Phi(z)
+        (1 - Phi(z)))`` at ``z`` = its depth below the observation in residual sds
+        (0.64 at the observation, falling off within a few sds). Zeroed instead, an
+        ever so slightly different track made a step "undetermined" or not as the
+        model crossed the observation: the same fast-sample gestures went in and
+        out of the accepted set with noise of 0.001 mm.
+        """
+        from scipy.stats import norm
+
+        r, J, censored = self.evaluate(q)
         n, K, nd = self.prob.t.size, self.K, self.n_dyn
         wn, xi, _, _ = self.unpack(q)
         # from the free (log wn, z) to (log wn, xi)
@@ -726,6 +745,12 @@ class _FullProblem:
             cov[np.ix_(idx, idx)] = np.inf
             return cov
         s2 = float(r[:n] @ r[:n]) / dof
+        if censored is not None and censored[0].any() and s2 > 0:
+            dead, depth, rows = censored
+            z = -depth / math.sqrt(s2)
+            w = norm.pdf(z) ** 2 / np.maximum(norm.cdf(z) * norm.sf(z), 1e-300)
+            J = J.copy()
+            J[:n][dead] = rows * np.sqrt(w)[:, None]
         c = s2 * np.linalg.pinv(J.T @ J)
         cov[np.ix_(idx, idx)] = c * np.outer(jd, jd)
         return cov
@@ -998,6 +1023,72 @@ def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
     return np.array(cur)
 
 
+def _spread_doublets(changes, steps, *, dt):
+    """Changes with each pair closer than 1.5 frames and of opposite steps moved a frame apart, or None.
+
+    Such a pair is a short bump (the lips part a little and close again within a
+    frame or two) that the fit has squeezed into one instant: merged into one
+    change it is lost, and the refit then takes the missing motion from its
+    neighbours. Moved apart, the refit can resolve it.
+    """
+    order = np.argsort(changes)
+    c, d = changes[order].copy(), steps[order]
+    moved = False
+    k = 0
+    while k < c.size - 1:
+        if c[k + 1] - c[k] < 1.5 * dt and d[k] * d[k + 1] < 0:
+            m = 0.5 * (c[k] + c[k + 1])
+            c[k], c[k + 1] = m - 0.5 * dt, m + 0.5 * dt
+            moved = True
+            k += 2
+        else:
+            k += 1
+    return c if moved else None
+
+
+def _tidy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp, rounds=3):
+    """Tidy the changes of a run's fit and refit, searching the refit's dynamics again.
+
+    Near-coincident changes are merged, tiny steps and changes outside the run
+    dropped (:func:`_tidy_changes`), or else small changes that do not pay for
+    themselves removed (:func:`_prune`). The tidied changes are refitted three
+    ways: from the current dynamics as they are; with the search of
+    :func:`_fit_run` (leads of the changes, short runs) at the current dynamics;
+    and with its whole grid of dynamics. An opposite near-coincident pair moved a
+    frame apart (:func:`_spread_doublets`) is a fourth candidate. The lowest cost
+    plus ``2 ln n`` residual variances per change wins.
+
+    The refit from the current dynamics alone was fragile. Merging a pair that
+    stood for a short bump loses the bump, and the refit could converge far away:
+    on the fast sample, noise of 0.001 mm added to the tracks (against about
+    0.05 mm of tracking error) turned one run's residual of 0.004 mm into 0.32 mm,
+    22 of its 27 gestures rejected. And the dynamics the first fit settled on
+    stay where they are: on a 286/min animation with 0.05 mm noise the refit kept
+    ``xi`` = 0.40 (truth 0.35) and read the mean opening 23% large; searched
+    again, 0.34 and 11%, at a lower cost than the true change times give.
+    """
+    n = prob.t.size
+    kw = dict(fix_wn=fix_wn, fix_xi=fix_xi, t_lo=t_lo, t_hi=t_hi)
+    for _ in range(rounds):
+        wn, xi, ch, beta, r, _ = fit
+        steps = beta[3:]
+        tidy = _tidy_changes(ch, steps, dt=dt, t0=t_lo, t1=t_hi, min_step=0.25 * min_amp)
+        if tidy.size == ch.size:
+            tidy = _prune(prob, wn, xi, ch, steps, r, min_amp=min_amp)
+        if tidy.size == ch.size:
+            break
+        cands = [_fit_run(prob, tidy, wn0, xi0, start=(wn, xi), **kw),
+                 _fit_run(prob, tidy, wn0, xi0, seed=(wn, xi), **kw),
+                 _fit_run(prob, tidy, wn0, xi0, **kw)]
+        spread = _spread_doublets(ch, steps, dt=dt)
+        if spread is not None:
+            cands.append(_fit_run(prob, spread, wn0, xi0, start=(wn, xi), **kw))
+        P = 2 + 2 * ch.size + 3
+        pen = 2.0 * math.log(n) * float(r @ r) / (n - P) if n > P else 0.0
+        fit = min(cands, key=lambda f: float(f[4] @ f[4]) + pen * f[2].size)
+    return fit
+
+
 def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi,
                  known=None, start=None):
     from scipy.ndimage import gaussian_filter1d
@@ -1019,18 +1110,12 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     if known is not None:
         changes = known
     seed, start = start, None  # a given start seeds the search; refits start from the last fit
-    for _ in range(4):
-        wn, xi, ch, beta, r, cov = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi,
-                                            t_lo=tt[0], t_hi=tt[-1], start=start,
-                                            fix_changes=known is not None, seed=seed)
-        if known is not None:
-            break
-        tidy = _tidy_changes(ch, beta[3:], dt=dt, t0=tt[0], t1=tt[-1], min_step=0.25 * min_amp)
-        if tidy.size == ch.size:
-            tidy = _prune(prob, wn, xi, ch, beta[3:], r, min_amp=min_amp)
-        if tidy.size == ch.size:
-            break
-        changes, start = tidy, (wn, xi)  # merged near-coincident changes, dropped ringing: refit
+    fit = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
+                   start=start, fix_changes=known is not None, seed=seed)
+    if known is None:
+        fit = _tidy_refits(prob, fit, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
+                           dt=dt, min_amp=min_amp)
+    wn, xi, ch, beta, r, cov = fit
     K = ch.size
     order = np.argsort(ch)
     ch_sorted = ch[order]

@@ -236,6 +236,26 @@ def test_fit_lips_fits_both(animations, rng):
         assert np.mean(opening) == pytest.approx(np.mean(_truth_steps(anim, region)), rel=0.15)
 
 
+def test_fit_lips_residual_stays_at_the_noise_under_round_off_sized_changes(animations, rng):
+    """286/min at 30 fps, 0.05 mm noise, and the same input with 0.001 mm more: every fit explains the
+    frames to within the noise (a least-squares fit with one parameter per two or three frames can only
+    be below it). Merging near-coincident changes and refitting from where the first fit stopped once
+    converged far away here (residual 0.32 mm of the lower lip, 6 of 14 openings kept)."""
+    from lipcal.gestures import fit_lips
+
+    anim = animations[286]
+    n = anim.n_frames
+    up = anim.upper_lip + rng.normal(0, NOISE, n)
+    lo = anim.lower_lip + rng.normal(0, NOISE, n)
+    for seed in range(3):
+        e = np.random.default_rng(seed).normal(0, 0.001, (2, n)) if seed else np.zeros((2, n))
+        fits = fit_lips(anim.t, up + e[0], lo + e[1], contact_mm=3 * NOISE)
+        for region, fit in fits.items():
+            assert fit.rmse <= NOISE, (seed, region, fit.rmse)
+            n_open = sum(g.kind == "opening" for g in fit.gestures)
+            assert n_open >= len(_truth_steps(anim, region)) // 2, (seed, region, n_open)
+
+
 # ---------------------------------------------------------------- utterances, scale
 def test_assign_utterances():
     from lipcal.rate import Utterance
