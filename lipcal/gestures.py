@@ -721,10 +721,11 @@ class _FullProblem:
         at the observation is likely, far below it less so. It enters here with the
         Fisher information of a censored normal observation, ``phi(z)^2 / (Phi(z)
         (1 - Phi(z)))`` at ``z`` = its depth below the observation in residual sds
-        (0.64 at the observation, falling off within a few sds). Zeroed instead, an
-        ever so slightly different track made a step "undetermined" or not as the
-        model crossed the observation: the same fast-sample gestures went in and
-        out of the accepted set with noise of 0.001 mm.
+        (0.64 at the observation, falling off within a few sds). Zeroed instead, a
+        step's standard error jumps as the model crosses the observation, and an
+        ever so slightly different track made the step "undetermined" or not. (It
+        narrows that, it does not end it: with noise of 0.001 mm added, the fast
+        sample's lower lip keeps 68-79 of 85 gestures; see the README's limits.)
         """
         from scipy.stats import norm
 
