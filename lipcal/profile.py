@@ -313,10 +313,19 @@ def _semantic_checks(data):
                 field="model.reference_rate",
             )
         try:
-            _strategy.kinematics(region, s, np.linspace(lo, hi, 9), reference_rate=ref,
-                                 alpha=data["model"]["alpha"],
-                                 nonlinear_unit_mm=data["units"]["nonlinear_length_mm"],
-                                 extrapolate=True)
+            # absurd magnitudes (a force of 1e156) overflow inside: an error about the profile, not a
+            # floating-point warning (found by test_mutated_default_only_raises_profile_error)
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                _strategy.kinematics(region, s, np.linspace(lo, hi, 9), reference_rate=ref,
+                                     alpha=data["model"]["alpha"],
+                                     nonlinear_unit_mm=data["units"]["nonlinear_length_mm"],
+                                     extrapolate=True)
+        except FloatingPointError as exc:
+            raise ProfileError(
+                f"the strategy cannot be realised over the valid range: its numbers overflow ({exc}); "
+                "a force, speed or displacement is far out of any speaker's range",
+                field=f"regions.{name}",
+            ) from None
         except LipcalError as exc:
             raise ProfileError(
                 f"the strategy cannot be realised over the valid range: {exc}",
