@@ -58,6 +58,7 @@ import numpy as np
 
 from . import viscoelastic as ve
 from .errors import LipcalError, NotEnoughDataError, ParameterError, ProfileError
+from .force import force_from_dict
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 from .textfile import read_text
 
@@ -260,9 +261,21 @@ def _force_block(post, region):
                 "note": (f"all gestures come from one rate ({post.rates[0]:.0f} syllables/min): the force per "
                          "mass there; its change with rate is not identifiable")}
     if region == "upper_lip":
-        return {"model": "piecewise_linear", "knee": est[f"{region}.knee"].to_dict(),
-                "at_knee": est[f"{region}.at_knee"].to_dict(), "slope_low": est[f"{region}.slope_low"].to_dict(),
-                "slope_high": est[f"{region}.slope_high"].to_dict(), "valid_range": [lo, hi]}
+        block = {"model": "piecewise_linear", "knee": est[f"{region}.knee"].to_dict(),
+                 "at_knee": est[f"{region}.at_knee"].to_dict(), "slope_low": est[f"{region}.slope_low"].to_dict(),
+                 "slope_high": est[f"{region}.slope_high"].to_dict(), "valid_range": [lo, hi]}
+        try:
+            force_from_dict(block)
+        except ParameterError:
+            # the means of a poorly placed knee's slopes are heavy-tailed and their line can dip
+            # below zero although every sample is positive: the mean force curve's points instead
+            for k in ("at_knee", "slope_low", "slope_high"):
+                block[k] = est[f"{region}.mean_curve.{k}"].to_dict()
+            block["note"] = ("the means of the knee model's parameters make a force that is not positive over "
+                             "the valid range (the knee is poorly determined and its slopes' samples are "
+                             "heavy-tailed); at_knee and the slopes are the points of the posterior mean force "
+                             "curve at the mean knee and the range's ends (sd and ci95 are the parameters' own)")
+        return block
     return {"model": "linear", "slope": est[f"{region}.slope"].to_dict(),
             "intercept": est[f"{region}.intercept"].to_dict(), "valid_range": [lo, hi]}
 
