@@ -214,10 +214,26 @@ for g in groups:
 # gestures' `(s, v)`, samples the posterior with emcee (`lipcal.infer.infer`) and
 # builds the validated profile. Every number comes with its sd and 95% interval.
 
+#
+# Where a group's pooled identification cannot resolve enough openings (at the fast rate
+# the lips touch for much of each syllable, and the unmasked frames are too few for one
+# target per switch), the gesture-by-gesture fits above stand in, as in `lipcal fit`:
+# each group's gestures from its own utterances.
+
 # %%
+fallback = {}
+for g in groups:
+    for region in REGIONS:
+        picked = []
+        for vi in sorted({v for v, _ in g.utterances}):
+            utts = utterances[vi]
+            wanted = {utts.index(u) for v, u in g.utterances if v == vi}
+            picked += [x for x in G.assign_utterances(fits[LABELS[vi]][region].gestures, utts)
+                       if x.utterance in wanted]
+        fallback[(g.label, region)] = tuple(picked)
 scale0 = series["slow"][3]
 scale = {"mm_per_px": scale0.mm_per_px, "method": "mouth_width", "mouth_width_mm": scale0.mouth_width_mm}
-result = fit_trajectories(trajectories, groups, seed=0, scale=scale, sources=videos)
+result = fit_trajectories(trajectories, groups, seed=0, scale=scale, sources=videos, fallback_gestures=fallback)
 profile = result.profile
 save_profile(profile, OUT / "profile.json")
 for w in result.warnings:

@@ -50,6 +50,9 @@ def test_01_calibrate_speaker(tmp_path_factory):
     cwd, out = _run("01_calibrate_speaker.py", tmp_path_factory)
     profile = load_profile(cwd / "profile.json")          # a valid profile came out
     assert profile.data["mm_per_px"]["method"] in ("given", "mouth_width", "synthetic")
+    # all three rates: the fast one's openings come from the gesture fits where the pooled
+    # identification cannot resolve them (without them it was left out, with a warning)
+    assert [r["label"] for r in profile.data["rates"]] == ["slow", "habitual", "fast"]
     for fig in ("01_tracks.png", "01_gestures.png", "01_s_v.png"):
         _png(cwd / fig)
 
