@@ -62,7 +62,7 @@ from .force import force_from_dict
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 from .textfile import read_text
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "available_cores",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "group_gestures", "available_cores",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
@@ -836,6 +836,55 @@ def utterance_groups(utterances_by_video, *, fps=30.0):
             for lab, m in zip(_labels(len(raw)), raw)]
 
 
+
+def group_gestures(groups, gesture_fits, utterances_by_video):
+    """Each rate group's gestures, per region: those of its own utterances.
+
+    Parameters
+    ----------
+    groups : sequence of RateGroup
+        From :func:`utterance_groups` over ``utterances_by_video``.
+    gesture_fits : sequence of dict
+        Per video, ``{region: GestureFit}`` (:func:`lipcal.gestures.fit_lips`).
+    utterances_by_video : sequence of sequence of Utterance
+
+    Returns
+    -------
+    dict
+        ``{(group label, region): tuple of Gesture}`` (with ``utterance`` set,
+        :func:`lipcal.gestures.assign_utterances`): the ``fallback_gestures`` of
+        :func:`fit_trajectories`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lipcal import viscoelastic as ve
+    >>> from lipcal.gestures import fit_lips
+    >>> from lipcal.rate import Utterance
+    >>> t = np.arange(0, 2.0, 1 / 60)
+    >>> def lip(s):
+    ...     return s * (ve.step_response(t - 0.3, xi=0.35, wn=30.0) - ve.step_response(t - 1.1, xi=0.35, wn=30.0))
+    >>> fits = fit_lips(t, lip(2.0), lip(6.0))
+    >>> utts = (Utterance(0.25, 1.5, 3, 144.0, "given"),)
+    >>> groups = utterance_groups([utts], fps=60.0)
+    >>> got = group_gestures(groups, [fits], [utts])
+    >>> [(g.kind, g.utterance, round(g.s, 2)) for g in got[(groups[0].label, "lower_lip")]]
+    [('opening', 0, 6.0), ('closing', 0, -6.0)]
+    """
+    from .gestures import assign_utterances
+
+    out = {}
+    for g in groups:
+        for r in REGIONS:
+            sel = []
+            for vi in sorted({v for v, _ in g.utterances}):
+                utts = list(utterances_by_video[vi])
+                wanted = {utts.index(u) for v, u in g.utterances if v == vi}
+                sel += [x for x in assign_utterances(gesture_fits[vi][r].gestures, utts) if x.utterance in wanted]
+            out[(g.label, r)] = tuple(sel)
+    return out
+
+
 # ------------------------------------------------------- per-video work
 def available_cores():
     """CPU cores this process may run on (its affinity mask, not the machine's count)."""
@@ -1120,7 +1169,6 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     ------
     NotEnoughDataError, ConvergenceError, VideoError, NoFaceFoundError, ...
     """
-    from . import gestures as G
     from .identify import LipDynamicsIdentifier, compare_libraries
 
     if getattr(mp.current_process(), "_inheriting", False):
@@ -1166,15 +1214,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
 
     fps = float(np.median([tr.fps for tr in tracks]))
     groups = utterance_groups(utterances, fps=fps)
-    fallback = {}
-    for g in groups:
-        for r in REGIONS:
-            sel = []
-            for vi in sorted({v for v, _ in g.utterances}):
-                utts = list(utterances[vi])
-                wanted = {utts.index(u) for v, u in g.utterances if v == vi}
-                sel += [x for x in G.assign_utterances(fits[vi][r].gestures, utts) if x.utterance in wanted]
-            fallback[(g.label, r)] = tuple(sel)
+    fallback = group_gestures(groups, fits, utterances)
     trajectories = {}
     for g in groups:
         for r in REGIONS:

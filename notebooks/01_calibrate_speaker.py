@@ -48,7 +48,7 @@ import numpy as np
 
 import lipcal
 from lipcal import gestures as G
-from lipcal.fit import fit_trajectories, utterance_groups
+from lipcal.fit import fit_trajectories, group_gestures, utterance_groups
 from lipcal.identify import LipDynamicsIdentifier, Trajectory
 from lipcal.profile import REGIONS, load_profile, save_profile
 from lipcal.rate import measure_rate
@@ -221,16 +221,7 @@ for g in groups:
 # each group's gestures from its own utterances.
 
 # %%
-fallback = {}
-for g in groups:
-    for region in REGIONS:
-        picked = []
-        for vi in sorted({v for v, _ in g.utterances}):
-            utts = utterances[vi]
-            wanted = {utts.index(u) for v, u in g.utterances if v == vi}
-            picked += [x for x in G.assign_utterances(fits[LABELS[vi]][region].gestures, utts)
-                       if x.utterance in wanted]
-        fallback[(g.label, region)] = tuple(picked)
+fallback = group_gestures(groups, [fits[label] for label in LABELS], utterances)
 scale0 = series["slow"][3]
 scale = {"mm_per_px": scale0.mm_per_px, "method": "mouth_width", "mouth_width_mm": scale0.mouth_width_mm}
 result = fit_trajectories(trajectories, groups, seed=0, scale=scale, sources=videos, fallback_gestures=fallback)
