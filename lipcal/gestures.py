@@ -620,7 +620,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
         q0 = full.pack(wn, xi, changes, beta)
     res = least_squares(full.fun, q0, jac=full.jac, method="lm", max_nfev=400, x_scale="jac")
     wn, xi, ch, beta = full.unpack(res.x)
-    r = full.evaluate(res.x)[0]
+    r, _ = full.evaluate(res.x)
     return wn, xi, ch, beta, r[:prob.t.size], full.covariance(res.x)
 
 
@@ -669,6 +669,12 @@ class _FullProblem:
         key = q.tobytes()
         if key == self._key:
             return self._val
+        self._key, self._val = key, self._evaluate(q)[:2]
+        return self._val
+
+    def _evaluate(self, q, censor=True):
+        """Residuals, Jacobian and the censored frames (contact, model below): those rows
+        zeroed with ``censor``, as the fit sees them; as they are without."""
         prob, K, nd = self.prob, self.K, self.n_dyn
         t, x, contact = prob.t, prob.x, prob.contact
         wn, xi, c, beta = self.unpack(q)
@@ -678,7 +684,8 @@ class _FullProblem:
         dead = None
         if contact is not None:
             dead = contact & (r < 0)
-            r = np.where(dead, 0.0, r)
+            if censor:
+                r = np.where(dead, 0.0, r)
         ridge = prob.ridge(K)
         n = t.size
         J = np.zeros((n + K + 3, q.size))
@@ -699,13 +706,10 @@ class _FullProblem:
             g[on] = wn / root * np.exp(-sig * tp) * np.sin(wd * tp)
             J[:n, nd:nd + K] = -g * beta[3:][None, :]
         J[:n, nd + nc:] = Phi
-        censored = None
-        if dead is not None:
-            censored = (dead, (m - x)[dead], J[:n][dead])  # for the covariance (fancy indexing copies)
+        if censor and dead is not None:
             J[:n][dead] = 0.0
         J[n:, nd + nc:] = np.diag(ridge)
-        self._key, self._val = key, (np.r_[r, ridge * beta], J, censored)
-        return self._val
+        return np.r_[r, ridge * beta], J, dead
 
     def fun(self, q):
         return self.evaluate(q)[0]
@@ -729,8 +733,13 @@ class _FullProblem:
         """
         from scipy.stats import norm
 
-        r, J, censored = self.evaluate(q)
+        r, J, dead = self._evaluate(q, censor=False)
         n, K, nd = self.prob.t.size, self.K, self.n_dyn
+        depth = None
+        if dead is not None:
+            depth = r[:n][dead]
+            r = r.copy()
+            r[:n][dead] = 0.0
         wn, xi, _, _ = self.unpack(q)
         # from the free (log wn, z) to (log wn, xi)
         jd = np.ones(q.size)
@@ -746,12 +755,13 @@ class _FullProblem:
             cov[np.ix_(idx, idx)] = np.inf
             return cov
         s2 = float(r[:n] @ r[:n]) / dof
-        if censored is not None and censored[0].any() and s2 > 0:
-            dead, depth, rows = censored
-            z = -depth / math.sqrt(s2)
-            w = norm.pdf(z) ** 2 / np.maximum(norm.cdf(z) * norm.sf(z), 1e-300)
-            J = J.copy()
-            J[:n][dead] = rows * np.sqrt(w)[:, None]
+        if dead is not None and dead.any():
+            if s2 > 0:
+                z = -depth / math.sqrt(s2)
+                w = norm.pdf(z) ** 2 / np.maximum(norm.cdf(z) * norm.sf(z), 1e-300)
+                J[:n][dead] *= np.sqrt(w)[:, None]
+            else:
+                J[:n][dead] = 0.0
         c = s2 * np.linalg.pinv(J.T @ J)
         cov[np.ix_(idx, idx)] = c * np.outer(jd, jd)
         return cov
@@ -998,6 +1008,15 @@ def _tidy_changes(changes, steps, *, dt, t0, t1, min_step):
     return out_c[keep]
 
 
+def _bic_penalty(n, n_changes, r):
+    """Cost of one more change (a time and a step): BIC's ``2 ln n`` residual variances; None
+    when the run has no more frames than parameters."""
+    P = 2 + 2 * n_changes + 3
+    if n <= P:
+        return None
+    return 2.0 * math.log(n) * float(r @ r) / (n - P)
+
+
 def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
     """Drop small changes that do not pay for themselves (BIC: 2 log n residual variances each).
 
@@ -1005,11 +1024,9 @@ def _prune(prob, wn, xi, changes, steps, r, *, min_amp):
     taken for a movement. Each is removed in turn, cheapest first, while the cost
     (amplitudes re-solved, the rest held) rises by less than the penalty.
     """
-    n = prob.t.size
-    P = 2 + 2 * changes.size + 3
-    if n <= P:
+    pen = _bic_penalty(prob.t.size, changes.size, r)
+    if pen is None:
         return changes
-    pen = 2.0 * math.log(n) * float(r @ r) / (n - P)
     cur = list(changes)
     cand = [c for c, d in zip(changes, steps) if abs(d) < min_amp]
     base = prob.cost(wn, xi, np.array(cur))
@@ -1084,8 +1101,7 @@ def _tidy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp
         spread = _spread_doublets(ch, steps, dt=dt)
         if spread is not None:
             cands.append(_fit_run(prob, spread, wn0, xi0, start=(wn, xi), **kw))
-        P = 2 + 2 * ch.size + 3
-        pen = 2.0 * math.log(n) * float(r @ r) / (n - P) if n > P else 0.0
+        pen = _bic_penalty(n, ch.size, r) or 0.0
         fit = min(cands, key=lambda f: float(f[4] @ f[4]) + pen * f[2].size)
     return fit
 
@@ -1110,9 +1126,9 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     dt = float(np.median(np.diff(t_obs)))
     if known is not None:
         changes = known
-    seed, start = start, None  # a given start seeds the search; refits start from the last fit
+    # a given start seeds the search (the refits after tidying start from the last fit)
     fit = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
-                   start=start, fix_changes=known is not None, seed=seed)
+                   fix_changes=known is not None, seed=start)
     if known is None:
         fit = _tidy_refits(prob, fit, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
                            dt=dt, min_amp=min_amp)
