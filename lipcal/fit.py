@@ -267,10 +267,20 @@ def _force_block(post, region):
         try:
             force_from_dict(block)
         except ParameterError:
-            # the means of a poorly placed knee's slopes are heavy-tailed and their line can dip
-            # below zero although every sample is positive: the mean force curve's points instead
-            for k in ("at_knee", "slope_low", "slope_high"):
-                block[k] = est[f"{region}.mean_curve.{k}"].to_dict()
+            # A slope divides by the knee's distance to an end of the range: where the knee nears
+            # that end its samples are heavy-tailed, and the line of the means can dip below zero
+            # while every sample is positive (the slow and habitual samples alone, notebook 01:
+            # slope_low 144 +- 9600 mm/s^2 per syllable/min, negative at the slow rate; no profile
+            # could be written). Instead: the mean knee and, at it and at the range's ends, the
+            # posterior mean force; the line through them is positive wherever every sample is.
+            # sd and ci95 stay the parameters' own.
+            knee = est[f"{region}.knee"].mean
+            a = post.predict(region, [lo, knee, hi])[3].mean(axis=0)
+            means = {"at_knee": a[1], "slope_low": (a[1] - a[0]) / (knee - lo) if knee > lo else None,
+                     "slope_high": (a[2] - a[1]) / (hi - knee) if hi > knee else None}
+            for k, m in means.items():
+                if m is not None:
+                    block[k] = dict(block[k], mean=float(m))
             block["note"] = ("the means of the knee model's parameters make a force that is not positive over "
                              "the valid range (the knee is poorly determined and its slopes' samples are "
                              "heavy-tailed); at_knee and the slopes are the points of the posterior mean force "

@@ -447,31 +447,6 @@ def _piecewise_slopes(knee, d_lo, d_hi, ref, lo, hi):
     return (np.where(below, b_lo_1, b_lo_2), np.where(below, b_hi_1, b_hi_2), np.where(below, k_1, k_2))
 
 
-def _mean_curve_points(r, est, a_ref, knee, b_lo, b_hi, ref, lo, hi):
-    """Estimates ``{r}.mean_curve.{at_knee,slope_low,slope_high}``: the knee model through the mean force curve.
-
-    The means of the samples of ``at_knee``, ``slope_low`` and ``slope_high`` need
-    not make a force that is positive over the valid range: a slope divides by the
-    distance from the knee to an end of the range, and where the knee nears that
-    end its samples are heavy-tailed (the slow and habitual samples alone, in
-    ``notebooks/01_calibrate_speaker.py``: ``slope_low`` 144 +- 9600 mm/s^2 per
-    syllable/min, the line of the means negative at the slow rate, and no profile
-    could be written). These points are the mean knee and, at the two ends and at
-    that knee, the posterior mean of the force: the piecewise line through them is
-    positive wherever every sample is. Each keeps its parameter's sd and 95%
-    interval; only ``mean`` differs. :func:`lipcal.fit.fit_observations` uses them
-    only where the plain means fail.
-    """
-    from dataclasses import replace
-
-    k = float(np.mean(knee))
-    a = _force("piecewise", a_ref, np.array([lo, k, hi]), ref, (knee, b_lo, b_hi)).mean(axis=0)
-    means = {"at_knee": float(a[1]),
-             "slope_low": float((a[1] - a[0]) / (k - lo)) if k > lo else est[f"{r}.slope_low"].mean,
-             "slope_high": float((a[2] - a[1]) / (hi - k)) if hi > k else est[f"{r}.slope_high"].mean}
-    return {f"{r}.mean_curve.{n}": replace(est[f"{r}.{n}"], mean=m) for n, m in means.items()}
-
-
 def _force(kind, a_ref, rate, ref, params):
     """a(R) per sample: kind 'linear' params (b,), 'piecewise' params (knee, b_low, b_high)."""
     rate = np.asarray(rate, dtype=float)
@@ -948,7 +923,6 @@ def _summaries(model, samples):
             est[f"{r}.at_knee"] = Estimate.from_samples(at_knee)
             est[f"{r}.slope_low"] = Estimate.from_samples(b_lo * a_ref)
             est[f"{r}.slope_high"] = Estimate.from_samples(b_hi * a_ref)
-            est.update(_mean_curve_points(r, est, a_ref, knee, b_lo, b_hi, model.ref, model.lo, model.hi))
             est[f"{r}.b_low"] = Estimate.from_samples(b_lo)
             est[f"{r}.b_high"] = Estimate.from_samples(b_hi)
             est[f"{r}.d_low"] = Estimate.from_samples(model.get(samples, f"{r}.d_low"))

@@ -376,7 +376,6 @@ def _knee_posterior(heavy_tailed):
     (the force's change over the distance to the knee) grows without bound."""
     from types import SimpleNamespace
 
-    from lipcal.infer import _mean_curve_points
     from lipcal.profile import Estimate
 
     rng = np.random.default_rng(3)
@@ -388,8 +387,15 @@ def _knee_posterior(heavy_tailed):
     est = {"upper_lip.knee": Estimate.from_samples(knee), "upper_lip.at_knee": Estimate.from_samples(a_ref),
            "upper_lip.slope_low": Estimate.from_samples(b_lo * a_ref),
            "upper_lip.slope_high": Estimate.from_samples(b_hi * a_ref)}
-    est.update(_mean_curve_points("upper_lip", est, a_ref, knee, b_lo, b_hi, hi, lo, hi))
-    post = SimpleNamespace(estimates=est, valid_range=(lo, hi), single_rate=False)
+
+    def predict(region, rates):
+        """Per-sample (s, v, wn, force per mass) at ``rates``; only the force is used here. The
+        reference rate is the top of the range, so the force is a_ref from the knee up."""
+        rate, k = np.asarray(rates, float)[None], knee[:, None]
+        force = np.where(rate < k, a_ref[:, None] * (1.0 + b_lo[:, None] * (rate - k)), a_ref[:, None])
+        return None, None, None, force
+
+    post = SimpleNamespace(estimates=est, valid_range=(lo, hi), single_rate=False, predict=predict)
     return post, a_lo, a_ref
 
 
