@@ -846,7 +846,6 @@ def utterance_groups(utterances_by_video, *, fps=30.0):
             for lab, m in zip(_labels(len(raw)), raw)]
 
 
-
 def group_gestures(groups, gesture_fits, utterances_by_video):
     """Each rate group's gestures, per region: those of its own utterances.
 
