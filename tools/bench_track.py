@@ -12,7 +12,11 @@ each point against ``points.csv`` and by frames per second. Decoding alone
 speed is reported as a ratio to it and to real time.
 
 Baselines track frames decoded beforehand (their fps is tracking only); lipcal
-is timed end to end (decoding included) and on predecoded frames.
+is timed end to end (decoding included) and on predecoded frames. A separate,
+instrumented run splits the tracker's CPU time per frame into its dense step, its
+LK calls and the rest, next to the budget the issue's speed goal leaves it (the
+smaller of the decoding time per frame, for half the decoding speed, and a tenth
+of a frame's duration less the decoding, for 10x real time).
 
 Usage::
 
@@ -148,6 +152,37 @@ def run_lipflow(frames, p0, every_frame=False):
     return np.stack(out), time.perf_counter() - t0, time.process_time() - c0, lf.n_dense_ / max(1, len(frames) - 1)
 
 
+def run_lipflow_costs(frames, p0):
+    """CPU milliseconds per frame of lipcal's tracker, split into its parts (a separate, instrumented run).
+
+    Returns ``{"dense": ms, "lk": ms, "rest": ms, "total": ms, "dense_calls": n, "lk_calls": n}``
+    per frame: the dense step (DIS on the mouth's crop and sampling it at the helpers), the
+    LK calls (each a forward and a backward pass on one crop), and everything else (the
+    profile matches, the edge search, the head's similarity, Python). The timers add a
+    little to each call; the total is of this run.
+    """
+    lf = make_flow()
+    cost = {"_dense_displacements": [0.0, 0], "_track": [0.0, 0]}
+    for name, acc in cost.items():
+        def timed(*a, _orig=getattr(lf, name), _acc=acc, **k):
+            c = time.process_time()
+            try:
+                return _orig(*a, **k)
+            finally:
+                _acc[0] += time.process_time() - c
+                _acc[1] += 1
+        setattr(lf, name, timed)
+    c0 = time.process_time()
+    lf.start(frames[0], p0)
+    for f in frames[1:]:
+        lf.update(f)
+    n = max(1, len(frames) - 1)
+    total = 1e3 * (time.process_time() - c0) / n
+    dense, lk = (1e3 * cost[k][0] / n for k in ("_dense_displacements", "_track"))
+    return {"dense": dense, "lk": lk, "rest": total - dense - lk, "total": total,
+            "dense_calls": cost["_dense_displacements"][1] / n, "lk_calls": cost["_track"][1] / n}
+
+
 def run_track_video(path, p0, limit, every_frame=False):
     from lipcal.track import track_video
     from lipcal.video import iter_frames, write_video
@@ -231,6 +266,7 @@ def main(argv=None):
             rows[f"lipcal track_video{tag} (decode+track+smooth)"] = (rms(tr.points, truth), tr.n_frames / dt)
             cpu[f"track_video{tag}"] = tr.n_frames / max(cpu_dt, 1e-9)
         cpu_fps_track = cpu["track_video"]
+        parts = run_lipflow_costs(frames, p0)
         fps_video = 30.0
         res = {"video": name, "frames": n, "size": list(frames[0].shape[::-1]), "decode_fps_gray": fps_dec,
                "decode_fps_bgr": fps_dec_bgr,
@@ -245,6 +281,12 @@ def main(argv=None):
         res["lipcal_realtime_factor"] = round(lip_fps / fps_video, 2)
         res["cpu_fps"] = {k: round(v, 1) for k, v in cpu.items()}
         res["dense_step_share"] = {k: round(v, 3) for k, v in dense_share.items()}
+        # The issue's goal (half the decoding speed and 10x real time) as a budget for the tracker's
+        # own work per frame (CPU ms), next to what each part of it costs.
+        dec_ms = 1e3 / cpu_fps_dec
+        budget = min(dec_ms, 1e3 / (10 * fps_video) - dec_ms)
+        res["per_frame_cpu_ms"] = {"decode": round(dec_ms, 3), **{k: round(v, 3) for k, v in parts.items()},
+                                   "goal_budget_tracker": round(budget, 3)}
         results.append(res)
         print(f"\n== {name}: {n} frames {frames[0].shape[1]}x{frames[0].shape[0]}, "
               f"decode alone {fps_dec:.0f} fps gray ({fps_dec_bgr:.0f} fps BGR)")
@@ -261,6 +303,14 @@ def main(argv=None):
               f"{cpu['flow'] / cpu['flow, DIS every frame']:.2f}x, track_video "
               f"{cpu['track_video'] / cpu['track_video, DIS every frame']:.2f}x; dense step in "
               f"{dense_share['flow']:.0%} of the frames (DIS every frame: {dense_share['flow, DIS every frame']:.0%})")
+        call = parts["dense"] / parts["dense_calls"] if parts["dense_calls"] else float("nan")
+        print(f"per frame, CPU ms: decoding {dec_ms:.2f}; tracker {parts['total']:.2f} = dense step "
+              f"{parts['dense']:.2f} ({parts['dense_calls']:.0%} of frames, {call:.2f} a call) + LK "
+              f"{parts['lk']:.2f} ({parts['lk_calls']:.1f} calls, each forward and backward) + rest "
+              f"{parts['rest']:.2f}; the goal leaves the tracker {budget:.2f} ms "
+              f"({parts['total'] / budget:.1f}x over)" if budget > 0 else
+              f"per frame, CPU ms: decoding {dec_ms:.2f} alone is over the 10x real-time budget "
+              f"({1e3 / (10 * fps_video):.2f} ms); tracker {parts['total']:.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
