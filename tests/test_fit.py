@@ -353,6 +353,32 @@ def test_sample_videos_truth_inside_the_95_intervals(sample_fit):
     assert res.profile.strategy.label == true_profile.strategy.label
 
 
+def test_sample_truth_table_tool_counts_the_tests_29(sample_fit, tmp_path, capsys):
+    """tools/sample_truth_table.py (the README's table) reads the written profile as the test above
+    reads the fit: the same 29 truths and intervals, the same misses."""
+    import importlib.util
+
+    from lipcal.profile import save_profile
+
+    res, truth, true_profile = sample_fit
+    expected = _truth_and_intervals(res, truth, true_profile)
+    path = tmp_path / "profile.json"
+    save_profile(res.profile, path)
+    spec = importlib.util.spec_from_file_location("sample_truth_table", ROOT / "tools" / "sample_truth_table.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    got = tool.rows(json.loads(path.read_text(encoding="utf-8")), ROOT / "sample_videos")
+    assert [name for name, _, _ in got] == [name for name, _, _ in expected]
+    for (_, t_got, (m, lo, hi)), (_, t_exp, est) in zip(got, expected):
+        assert t_got == pytest.approx(t_exp, rel=1e-12)
+        assert (m, lo, hi) == pytest.approx((est.mean, est.lo, est.hi), rel=1e-9)
+    assert tool.main([str(path)]) == 0
+    misses = sum(not est.contains(value) for _, value, est in expected)
+    assert f"outside their 95% intervals: {misses} of 29" in capsys.readouterr().out
+    assert tool.main([str(tmp_path / "none.json")]) == 2
+    assert "write one with `make demo`" in capsys.readouterr().err
+
+
 def test_unreadable_transcript_is_named_before_any_work(tmp_path):
     # The transcript goes through lipcal.textfile: a GBK-encoded one (a Chinese Windows default)
     # is refused as not UTF-8, naming it, before the video is even tracked.
