@@ -62,7 +62,7 @@ from .force import force_from_dict
 from .profile import REGIONS, Estimate, Profile, default_profile, provenance
 from .textfile import read_text
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "group_gestures", "available_cores",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "TRACKING_GAIN_SD", "RATE_OFFSET_SD", "XI_SPREAD_FLOOR", "SPEED_SD", "SCALE_SD_MOUTH_WIDTH", "EDGE_SD_SYLLABLES", "RateGroup", "FitResult", "group_utterances", "utterance_groups", "group_gestures", "available_cores",
            "fit_observations", "fit_from_gestures", "fit_trajectories", "fit_videos"]
 
 MIN_GESTURES = 5
@@ -98,6 +98,19 @@ The tracker's errors differ from utterance to utterance: on the fast sample the
 upper lip's xi, fitted utterance by utterance, spreads over 0.284-0.300, more than
 the fits' standard errors; three rates are too few to estimate that spread
 (:func:`lipcal.infer.infer`'s ``xi_spread_floor``)."""
+
+SPEED_SD = 0.006
+"""Sd (log) of the speeds' systematic error at one rate, so of ``v / s`` and ``wn`` there.
+
+``v = s / (T/4)`` takes the period from the gesture fits' dynamics, and at 30 fps
+(3-8 frames a period) those are off by about 1% at a rate in a way more gestures do
+not shrink. Over five renderings of the sample videos (the bundled ones and four
+other seeds of ``tools/make_sample_videos.py``, fitted with the true scale) the 30
+per-rate ``wn`` (5 renderings, 3 rates, 2 lips) were off by 0.92% (sd of the log
+error, mean +0.1%), their stated sd was 0.70% on average, and 6 of the 30 lay outside
+their 95% intervals (8 of all 145 intervals, every one a ``wn``); 0.6% added in
+quadrature makes the errors' root mean square one stated sd. Stated prior of
+:func:`lipcal.infer.infer`'s ``wn_sd``, independent between rates and regions."""
 
 SCALE_SD_MOUTH_WIDTH = 0.07
 """Relative sd of a pixel scale from an assumed mouth width (3-4 mm over 52 mm; :mod:`lipcal.gestures`)."""
@@ -352,6 +365,7 @@ def _posterior_diagnostics(post):
         "tau_xi": {r: post.estimates[f"{r}.tau_xi"].mean for r in post.regions},
         "gain_sd": post.gain_sd,
         "offset_sd": post.offset_sd,
+        "wn_sd": post.wn_sd,
         "gain": {r: post.estimates[f"{r}.gain"].to_dict() for r in post.regions if f"{r}.gain" in post.estimates},
     }
 
@@ -1159,8 +1173,10 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         at most one per video: default the available cores (:func:`available_cores`);
         0 runs them in this process, as does a call from a daemonic process (a
         Dask worker) or from a thread other than the main one. The workers load
-        BLAS single-threaded, which makes the gesture fits reproducible: every
-        ``jobs >= 1`` gives the same profile. In this process that holds only if
+        BLAS single-threaded, which makes the gesture fits reproducible: as a
+        rule every ``jobs >= 1`` gives the same profile (not always: round-off
+        differences between processes can move a fit to another local optimum;
+        see the README's limits). In this process that holds only if
         BLAS was loaded single-threaded (``OPENBLAS_NUM_THREADS=1``); otherwise
         the gesture fits' last digits, and through them the profile's, can change
         from call to call.
@@ -1168,7 +1184,8 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         Passed to :func:`lipcal.infer.infer`. ``gain_sd`` defaults to the
         displacements' systematic error: :data:`TRACKING_GAIN_SD` combined with
         :data:`SCALE_SD_MOUTH_WIDTH` unless ``mm_per_px`` is given; ``offset_sd``
-        to :data:`RATE_OFFSET_SD`, ``xi_spread_floor`` to :data:`XI_SPREAD_FLOOR`.
+        to :data:`RATE_OFFSET_SD`, ``xi_spread_floor`` to :data:`XI_SPREAD_FLOOR`, ``wn_sd`` to
+        :data:`SPEED_SD`.
 
     Returns
     -------
@@ -1201,6 +1218,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                                                    0.0 if mm_per_px is not None else SCALE_SD_MOUTH_WIDTH))
     infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
     infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
+    infer_options.setdefault("wn_sd", SPEED_SD)
 
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")

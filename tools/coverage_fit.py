@@ -6,7 +6,8 @@ varying 15% from syllable to syllable, speeds with 5% measurement error, xi iden
 with error 0.01; by default also as ``lipcal fit`` states for video: each region's s
 and v times one measurement gain of log-sd ``lipcal.fit.TRACKING_GAIN_SD``, those of each
 rate times an offset of log-sd ``lipcal.fit.RATE_OFFSET_SD``, and xi at each rate off by a
-further ``lipcal.fit.XI_SPREAD_FLOOR``), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
+further ``lipcal.fit.XI_SPREAD_FLOOR``, and the speeds at each rate by a log error of sd
+``lipcal.fit.SPEED_SD``), the posterior is sampled (``lipcal.fit.fit_gestures`` path without
 video: ``lipcal.infer.infer``), and every true parameter is checked against its 95%
 interval. A calibrated fit contains the truth about 95% of the time.
 
@@ -39,11 +40,11 @@ def truth_values(profile):
 
 
 def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), video_errors=True, verbose=True):
-    from lipcal.fit import RATE_OFFSET_SD, TRACKING_GAIN_SD, XI_SPREAD_FLOOR
+    from lipcal.fit import RATE_OFFSET_SD, SPEED_SD, TRACKING_GAIN_SD, XI_SPREAD_FLOOR
     from lipcal.infer import infer, observations_from_profile, sample_prior_profile
 
-    err = (dict(gain_sd=TRACKING_GAIN_SD, offset_sd=RATE_OFFSET_SD, xi_spread_floor=XI_SPREAD_FLOOR)
-           if video_errors else dict(gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0))
+    err = (dict(gain_sd=TRACKING_GAIN_SD, offset_sd=RATE_OFFSET_SD, xi_spread_floor=XI_SPREAD_FLOOR, wn_sd=SPEED_SD)
+           if video_errors else dict(gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, wn_sd=0.0))
 
     rng = np.random.default_rng(seed)
     hits, labels = {}, []
@@ -51,7 +52,8 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
     for i in range(n_speakers):
         prof = sample_prior_profile(rng, rates=rates)
         obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng, gain_sd=err["gain_sd"],
-                                        offset_sd=err["offset_sd"], xi_spread=err["xi_spread_floor"])
+                                        offset_sd=err["offset_sd"], xi_spread=err["xi_spread_floor"],
+                                        wn_spread=err["wn_sd"])
         post = infer(obs, seed=i, **err)
         for name, value in truth_values(prof).items():
             hits.setdefault(name, []).append(post.estimates[name].contains(value))
