@@ -110,7 +110,7 @@ per-rate ``wn`` (5 renderings, 3 rates, 2 lips) were off by 0.92% (sd of the log
 error, mean +0.1%), their stated sd was 0.70% on average, and 6 of the 30 lay outside
 their 95% intervals (8 of all 145 intervals, every one a ``wn``); 0.6% added in
 quadrature makes the errors' root mean square one stated sd. Stated prior of
-:func:`lipcal.infer.infer`'s ``wn_sd``, independent between rates and regions."""
+:func:`lipcal.infer.infer`'s ``speed_sd``, independent between rates and regions."""
 
 SCALE_SD_MOUTH_WIDTH = 0.07
 """Relative sd of a pixel scale from an assumed mouth width (3-4 mm over 52 mm; :mod:`lipcal.gestures`)."""
@@ -365,7 +365,7 @@ def _posterior_diagnostics(post):
         "tau_xi": {r: post.estimates[f"{r}.tau_xi"].mean for r in post.regions},
         "gain_sd": post.gain_sd,
         "offset_sd": post.offset_sd,
-        "wn_sd": post.wn_sd,
+        "speed_sd": post.speed_sd,
         "gain": {r: post.estimates[f"{r}.gain"].to_dict() for r in post.regions if f"{r}.gain" in post.estimates},
     }
 
@@ -1184,7 +1184,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         Passed to :func:`lipcal.infer.infer`. ``gain_sd`` defaults to the
         displacements' systematic error: :data:`TRACKING_GAIN_SD` combined with
         :data:`SCALE_SD_MOUTH_WIDTH` unless ``mm_per_px`` is given; ``offset_sd``
-        to :data:`RATE_OFFSET_SD`, ``xi_spread_floor`` to :data:`XI_SPREAD_FLOOR`, ``wn_sd`` to
+        to :data:`RATE_OFFSET_SD`, ``xi_spread_floor`` to :data:`XI_SPREAD_FLOOR`, ``speed_sd`` to
         :data:`SPEED_SD`.
 
     Returns
@@ -1218,7 +1218,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                                                    0.0 if mm_per_px is not None else SCALE_SD_MOUTH_WIDTH))
     infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
     infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
-    infer_options.setdefault("wn_sd", SPEED_SD)
+    infer_options.setdefault("speed_sd", SPEED_SD)
 
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")

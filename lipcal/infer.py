@@ -78,11 +78,11 @@ it): a log error ``delta_k`` common to ``s_k`` and ``v_k``, normal with sd
 ``offset_sd^2`` to every element of the rate's 2x2 scale matrix. It leaves
 ``v_k / s_k`` (``wn``) as the data give it and widens the rate elasticities.
 
-Per-rate speed error (``wn_sd > 0``): ``v = s / (T/4)`` takes the period from the
+Per-rate speed error (``speed_sd > 0``): ``v = s / (T/4)`` takes the period from the
 gesture fits' dynamics, and at a few frames per period those carry a systematic
 error at each rate that more gestures do not shrink: a log error ``epsilon_k`` on
-``v_k`` alone (so on ``v_k / s_k``, which sets ``wn``), normal with sd ``wn_sd`` and
-independent between rates and regions, marginalised by adding ``wn_sd^2`` to the
+``v_k`` alone (so on ``v_k / s_k``, which sets ``wn``), normal with sd ``speed_sd`` and
+independent between rates and regions, marginalised by adding ``speed_sd^2`` to the
 ``log v`` variance of the rate's scale matrix.
 
 Convergence (emcee's advice)
@@ -240,7 +240,7 @@ class Observation:
 
 
 def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=0.05, xi_se=0.01, gain_sd=0.0,
-                              offset_sd=0.0, xi_spread=0.0, wn_spread=0.0, rng=None):
+                              offset_sd=0.0, xi_spread=0.0, speed_spread=0.0, rng=None):
     """Observations of every region of ``profile`` at ``rates``, from its kinematics.
 
     Without ``rng`` the means are exact (the profile's kinematics) with the
@@ -255,8 +255,8 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     ``exp(N(0, gain_sd))`` drawn per region (the error :func:`infer`'s
     ``gain_sd`` allows for), and with ``offset_sd > 0`` those of one rate by a
     further ``exp(N(0, offset_sd))`` drawn per region and rate, and with
-    ``wn_spread > 0`` the ``v_i`` of one region and rate by ``exp(N(0, wn_spread))``
-    (the error :func:`infer`'s ``wn_sd`` allows for). A fit to them is a
+    ``speed_spread > 0`` the ``v_i`` of one region and rate by ``exp(N(0, speed_spread))``
+    (the error :func:`infer`'s ``speed_sd`` allows for). A fit to them is a
     calibration test.
 
     Parameters
@@ -275,7 +275,7 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
     xi_spread : float
         Sd of a per-rate error of the identified damping ratio beyond ``xi_se``
         (drawn only with ``rng``; the reported standard error stays ``xi_se``).
-    wn_spread : float
+    speed_spread : float
         Sd of a per-region, per-rate log error of the speeds alone (drawn only
         with ``rng``).
     rng : numpy.random.Generator, optional
@@ -304,8 +304,8 @@ def observations_from_profile(profile, rates, *, n=20, spread=0.15, speed_noise=
             off = gain * (float(np.exp(rng.normal(0.0, offset_sd))) if offset_sd > 0 else 1.0)
             s_i = off * k.s * ratio
             v_i = off * k.v * ratio * np.exp(rng.normal(-0.5 * speed_noise**2, speed_noise, n))
-            if wn_spread > 0:
-                v_i = v_i * float(np.exp(rng.normal(0.0, wn_spread)))
+            if speed_spread > 0:
+                v_i = v_i * float(np.exp(rng.normal(0.0, speed_spread)))
             x = float(np.clip(xi + rng.normal(0, np.hypot(xi_se, xi_spread)), 0.01, 0.99))
             out.append(Observation.from_gestures(name, float(rate), s_i, v_i, xi=x, xi_se=xi_se))
     return tuple(out)
@@ -601,7 +601,7 @@ class Posterior:
     gain_sd: float = 0.0
     offset_sd: float = 0.0
     xi_spread_floor: float = 0.0
-    wn_sd: float = 0.0
+    speed_sd: float = 0.0
 
     def column(self, name):
         """The samples of one parameter."""
@@ -613,16 +613,16 @@ class Posterior:
     def predict(self, region, rates):
         """Posterior samples of ``(s, v, wn, force_per_mass)`` at ``rates``, each ``(n_samples, len(rates))``."""
         model = _Model(self.observations, self.reference_rate, self.valid_range, self.alpha,
-                       self.nonlinear_unit_mm, self.gain_sd, self.offset_sd, self.xi_spread_floor, self.wn_sd)
+                       self.nonlinear_unit_mm, self.gain_sd, self.offset_sd, self.xi_spread_floor, self.speed_sd)
         return model.predict(self.samples, region, np.atleast_1d(np.asarray(rates, dtype=float)))
 
 
 # ---------------------------------------------------------------- model
 class _Model:
     def __init__(self, observations, reference_rate, valid_range, alpha, unit, gain_sd=0.0, offset_sd=0.0,
-                 xi_spread_floor=0.0, wn_sd=0.0):
+                 xi_spread_floor=0.0, speed_sd=0.0):
         self.obs = tuple(observations)
-        self.wn_sd = float(wn_sd)
+        self.speed_sd = float(speed_sd)
         self.xi_spread_floor = float(xi_spread_floor)
         self.gain_sd = float(gain_sd)
         self.offset_sd = float(offset_sd)
@@ -666,7 +666,7 @@ class _Model:
             # a systematic error of this rate's step estimate, the same on log s and log v
             cov = cov + self.offset_sd**2 * np.ones((2, 2))[None]
             # a systematic error of this rate's speeds alone (the period the gesture fits read)
-            cov = cov + self.wn_sd**2 * np.array([[0.0, 0.0], [0.0, 1.0]])[None]
+            cov = cov + self.speed_sd**2 * np.array([[0.0, 0.0], [0.0, 1.0]])[None]
             icov = np.linalg.inv(cov)
             xi_obs = np.array([o.xi for o in os_ if o.xi is not None])
             xi_se = np.array([o.xi_se for o in os_ if o.xi is not None])
@@ -1018,7 +1018,7 @@ def _validate(observations, reference_rate, valid_range, rope):
 
 def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walkers=None, max_steps=40000,
           block=250, pilot_steps=600, rope=ROPE, alpha=ve.DEFAULT_ALPHA, nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM,
-          gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, wn_sd=0.0, progress=None):
+          gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, speed_sd=0.0, progress=None):
     """Sample the posterior of the lip parameters with emcee.
 
     Parameters
@@ -1058,7 +1058,7 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         Least value of ``tau_xi``, the spread of the damping ratio identified at
         one rate beyond its standard error (default 0: the moment estimate alone,
         which three rates often put at 0).
-    wn_sd : float
+    speed_sd : float
         Standard deviation of a systematic log error of the speeds at one rate
         (so of ``v / s`` and ``wn``), independent between rates and regions; 0
         (default): none. Added to each observation's ``log v`` variance (see
@@ -1086,20 +1086,20 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         raise ParameterError(f"offset_sd must be in [0, 1) (a log sd), got {offset_sd!r}")
     if not (np.isfinite(xi_spread_floor) and 0 <= xi_spread_floor < 1):
         raise ParameterError(f"xi_spread_floor must be in [0, 1), got {xi_spread_floor!r}")
-    if not (np.isfinite(wn_sd) and 0 <= wn_sd < 1):
-        raise ParameterError(f"wn_sd must be in [0, 1) (a log sd), got {wn_sd!r}")
+    if not (np.isfinite(speed_sd) and 0 <= speed_sd < 1):
+        raise ParameterError(f"speed_sd must be in [0, 1) (a log sd), got {speed_sd!r}")
     with _one_blas_thread():
         return _infer(obs, ref, vr, seed=seed, n_walkers=n_walkers, max_steps=max_steps, block=block,
                       pilot_steps=pilot_steps, rope=rope, alpha=alpha, nonlinear_unit_mm=nonlinear_unit_mm,
                       gain_sd=float(gain_sd), offset_sd=float(offset_sd),
-                      xi_spread_floor=float(xi_spread_floor), wn_sd=float(wn_sd), progress=progress)
+                      xi_spread_floor=float(xi_spread_floor), speed_sd=float(speed_sd), progress=progress)
 
 
 def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope, alpha, nonlinear_unit_mm,
-           progress, gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, wn_sd=0.0):
+           progress, gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, speed_sd=0.0):
     import emcee
 
-    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm, gain_sd, offset_sd, xi_spread_floor, wn_sd)
+    model = _Model(obs, ref, vr, alpha, nonlinear_unit_mm, gain_sd, offset_sd, xi_spread_floor, speed_sd)
     rng = np.random.default_rng(seed)
     nw = int(n_walkers) if n_walkers is not None else max(24, 2 * model.ndim + 2)
     nw += nw % 2
@@ -1176,4 +1176,4 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
                      regions=model.regions, estimates=est, at_rates=at_rates, strategy=decision,
                      observations=obs, seed=int(seed), alpha=float(alpha),
                      nonlinear_unit_mm=float(nonlinear_unit_mm), single_rate=model.single, gain_sd=float(gain_sd),
-                     offset_sd=float(offset_sd), xi_spread_floor=float(xi_spread_floor), wn_sd=float(wn_sd))
+                     offset_sd=float(offset_sd), xi_spread_floor=float(xi_spread_floor), speed_sd=float(speed_sd))

@@ -191,13 +191,13 @@ def test_offset_and_floor_widen_and_are_validated(gained_observations):
 
 
 def test_speed_error_widens_wn_by_at_most_its_quadrature_and_leaves_s(gained_observations):
-    """A per-rate speed error of 2% (wn_sd) is one more variance on each rate's log v: the wn at each
+    """A per-rate speed error of 2% (speed_sd) is one more variance on each rate's log v: the wn at each
     rate is known worse, by at most the quadrature sum (the model ties the rates together, so by less);
     the steps, observed directly but tied to the speeds through the force and the strategy, by no more
     than that either; the means stay within their sds."""
     base = _plain_posterior(gained_observations)
-    wide = infer(gained_observations, seed=1, wn_sd=0.02)
-    assert wide.wn_sd == 0.02 and base.wn_sd == 0.0
+    wide = infer(gained_observations, seed=1, speed_sd=0.02)
+    assert wide.speed_sd == 0.02 and base.speed_sd == 0.0
     for r in ("upper_lip", "lower_lip"):
         for k in range(len(RATES)):
             b, w = base.at_rates[r][k]["wn"], wide.at_rates[r][k]["wn"]
@@ -208,17 +208,17 @@ def test_speed_error_widens_wn_by_at_most_its_quadrature_and_leaves_s(gained_obs
             assert sw.sd / sw.mean <= 1.1 * np.hypot(sb.sd / sb.mean, 0.02)
             assert abs(sw.mean - sb.mean) < 2 * sw.sd
     for bad in (-0.01, float("inf"), 1.0):
-        with pytest.raises(ParameterError, match="wn_sd"):
-            infer(gained_observations, wn_sd=bad)
+        with pytest.raises(ParameterError, match="speed_sd"):
+            infer(gained_observations, speed_sd=bad)
 
 
 def test_observations_wn_spread_moves_each_rates_speeds_together():
-    """With no step spread and no speed noise every gesture's v/s is the model's; wn_spread multiplies
-    one rate's speeds by one log-normal factor: over 200 rates the log ratios' sd is wn_spread to within
+    """With no step spread and no speed noise every gesture's v/s is the model's; speed_spread multiplies
+    one rate's speeds by one log-normal factor: over 200 rates the log ratios' sd is speed_spread to within
     the sampling error of an sd (sigma / sqrt(2 n), 5%; 3.5 of them allowed), and the steps are exact."""
     prof = default_profile()
     rates = np.linspace(120.0, 280.0, 200)
-    obs = observations_from_profile(prof, rates, n=5, spread=0.0, speed_noise=0.0, wn_spread=0.03,
+    obs = observations_from_profile(prof, rates, n=5, spread=0.0, speed_noise=0.0, speed_spread=0.03,
                                     rng=np.random.default_rng(7))
     d = []
     for o in obs:

@@ -43,8 +43,8 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
     from lipcal.fit import RATE_OFFSET_SD, SPEED_SD, TRACKING_GAIN_SD, XI_SPREAD_FLOOR
     from lipcal.infer import infer, observations_from_profile, sample_prior_profile
 
-    err = (dict(gain_sd=TRACKING_GAIN_SD, offset_sd=RATE_OFFSET_SD, xi_spread_floor=XI_SPREAD_FLOOR, wn_sd=SPEED_SD)
-           if video_errors else dict(gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, wn_sd=0.0))
+    err = (dict(gain_sd=TRACKING_GAIN_SD, offset_sd=RATE_OFFSET_SD, xi_spread_floor=XI_SPREAD_FLOOR, speed_sd=SPEED_SD)
+           if video_errors else dict(gain_sd=0.0, offset_sd=0.0, xi_spread_floor=0.0, speed_sd=0.0))
 
     rng = np.random.default_rng(seed)
     hits, labels = {}, []
@@ -53,7 +53,7 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
         prof = sample_prior_profile(rng, rates=rates)
         obs = observations_from_profile(prof, rates, n=n_gestures, rng=rng, gain_sd=err["gain_sd"],
                                         offset_sd=err["offset_sd"], xi_spread=err["xi_spread_floor"],
-                                        wn_spread=err["wn_sd"])
+                                        speed_spread=err["speed_sd"])
         post = infer(obs, seed=i, **err)
         for name, value in truth_values(prof).items():
             hits.setdefault(name, []).append(post.estimates[name].contains(value))
