@@ -51,20 +51,22 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   pulls them sideways), and the vertical order (outer above inner, inner points
   never crossed) is enforced.
 
-Measured before choosing (``tools/bench_track.py``, one core, 640x480, RMS px over
+Measured (``tools/bench_track.py --frames 150``, one core, 640x480, RMS px over
 the six points from the true frame-0 points; sample videos at 117/190/286
-syllables/min and a synthetic clip):
+syllables/min and a synthetic clip; frames/s in CPU time on a machine whose
+decoding alone runs at 1100-1350 frames/s; when the design was chosen the
+numbers were other, the order the same):
 
-* plain pyramidal LK: 48 / 19 / 45 px on slow / habitual / fast, 4.9 px synthetic,
-  600-1150 frames/s;
-* DIS fast (sampled at the points): 16 / 14 / 15 px, 4.6 px, 330-660 frames/s;
-* DIS medium: 11 / 12 / 11 px, 5.4 px, 100-145 frames/s;
+* plain pyramidal LK: 19 / 8.6 / 42 px on slow / habitual / fast, 4.9 px synthetic,
+  1600-2000 frames/s;
+* DIS fast (sampled at the points): 13 / 12 / 11 px, 4.6 px, 690-1100 frames/s;
+* DIS medium: 10 / 8.9 / 5.0 px, 5.4 px, 170-230 frames/s;
 * RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
-  12 / 10 / 9 px over 60 frames, 4.5 px, 4-5 frames/s;
-* this tracker: 0.59 / 0.38 / 0.33 px (the corners 0.2-0.7 px, the outer points
-  0.15-0.27 px, the inner points 0.34-0.85 px), 0.20 px synthetic; 33-51 frames/s end
-  to end in CPU time on a machine whose decoding runs at 415-580 frames/s (0.08-0.09
-  of decoding; 87-105 frames/s on one 2.5-3.5x faster).
+  9.4 / 13 / 5.5 px over 60 frames, 4.5 px, 7-10 frames/s;
+* this tracker: 0.39 / 0.28 / 0.26 px (the corners 0.20-0.53 px, the outer points
+  0.14-0.27 px, the inner points 0.31-0.47 px), 0.37 px synthetic; 95-125 frames/s
+  end to end (0.08-0.09 of decoding; the speed goal of half the decoding speed is
+  9-10x out of reach, see the README).
 
 Each plain method drifts or loses the inner points within a few gestures. DIS
 follows the large, fast lip motion of the sample videos (tens of px per frame,
