@@ -263,22 +263,9 @@ def test_worker_errors_reach_the_caller_as_the_same_lipcal_error(tmp_path):
     assert shape(workers) == shape(in_process) and "\n" not in str(workers.value)
 
 
-@pytest.mark.xfail(strict=False, reason="known defect (README limits, gesture fit): the fit amplifies round-off "
-                   "differences between processes into different local optima; on the fast sample, in a fresh "
-                   "clone, 7 of 84 upper-lip gestures of one stretch (4.76-5.6 s) came 0.2-0.8 ms apart in onset "
-                   "between the two workers (tracks and utterances equal bit for bit); in this checkout they agree "
-                   "to round-off")
-def test_worker_processes_give_the_same_numbers():
-    """The per-video stages of one video in two worker processes at once: the same numbers.
-
-    The workers load BLAS single-threaded; with a multi-threaded OpenBLAS the gesture fits
-    of one input differed from call to call in their local optima (change times by up to
-    0.2 ms, once the number of changes). Tracks and utterances are equal bit for bit. The
-    gesture fits are equal to round-off only: numpy's vectorised sums depend on where an
-    array lies in memory, and the same input copied to another address gave change times
-    8e-9 s and s 4e-5 (relative) apart in one process (fast sample, BLAS single-threaded).
-    So: the same gestures, change times within 1 us, parameters within 1e-3 relative (their
-    95% intervals are ~1%). Progress comes back from the workers."""
+@pytest.fixture(scope="module")
+def worker_pair():
+    """The per-video stages of the fast sample run twice at once, in two worker processes."""
     from lipcal.fit import _run_videos
 
     video = ROOT / "sample_videos" / "fast" / "video.mp4"
@@ -287,8 +274,42 @@ def test_worker_processes_give_the_same_numbers():
     opts = {"text": None, "backend": "opencv", "mm_per_px": 0.3634, "mouth_width_mm": None, "contact_mm": 0.5}
     calls = []
     a, b = _run_videos([video, video], opts, jobs=2, progress=lambda *c: calls.append(c))
+    return a, b, calls
+
+
+def test_worker_processes_agree_on_what_the_profile_is_made_of(worker_pair):
+    """Two workers, one video: the tracks and utterances are equal bit for bit, and the gesture fits
+    agree on what the profile is built from, each lip's count of gestures (within 10%) and its mean
+    step and speed (within 1%; a rate's 95% interval of s is +-12-20%), even where round-off moved a
+    stretch of them to another local optimum (the test below). A multi-threaded BLAS made the fits
+    differ call to call; the workers load it single-threaded. Progress comes back from the workers."""
+    a, b, calls = worker_pair
     assert np.array_equal(a["tracks"].points, b["tracks"].points)
     assert a["utterances"] == b["utterances"]
+    for r in ("upper_lip", "lower_lip"):
+        ga, gb = a["fits"][r].gestures, b["fits"][r].gestures
+        assert abs(len(ga) - len(gb)) <= 0.1 * len(ga)
+        for key in ("s", "v"):
+            ma, mb = (np.mean([getattr(g, key) for g in gs if g.kind == "opening"]) for gs in (ga, gb))
+            assert mb == pytest.approx(ma, rel=0.01)
+    assert {c[0] for c in calls} == {"track", "rate", "gestures"}
+    assert ("track", 1000, 1000) in calls and ("gestures", 2, 2) in calls
+
+
+@pytest.mark.xfail(strict=False, reason="known defect (README limits, gesture fit): the fit amplifies round-off "
+                   "differences between processes into different local optima; on the fast sample, in a fresh "
+                   "clone, 7 of 84 upper-lip gestures of one stretch (4.76-5.6 s) came 0.2-0.8 ms apart in onset "
+                   "between the two workers (tracks and utterances equal bit for bit); in this checkout they agree "
+                   "to round-off")
+def test_worker_processes_give_the_same_numbers(worker_pair):
+    """The same two workers: the same gesture fits, to round-off.
+
+    The gesture fits are equal to round-off only: numpy's vectorised sums depend on where an
+    array lies in memory, and the same input copied to another address gave change times
+    8e-9 s and s 4e-5 (relative) apart in one process (fast sample, BLAS single-threaded).
+    So: the same gestures, change times within 1 us, parameters within 1e-3 relative (their
+    95% intervals are ~1%)."""
+    a, b, _ = worker_pair
     for r in ("upper_lip", "lower_lip"):
         fa, fb = a["fits"][r], b["fits"][r]
         assert len(fa.gestures) == len(fb.gestures) and len(fa.rejected) == len(fb.rejected)
@@ -304,8 +325,6 @@ def test_worker_processes_give_the_same_numbers():
         np.testing.assert_allclose(fa.wn, fb.wn, rtol=1e-3)
         np.testing.assert_allclose(fa.xi, fb.xi, rtol=1e-3)
         assert abs(fa.rmse - fb.rmse) <= 1e-3 * fa.rmse
-    assert {c[0] for c in calls} == {"track", "rate", "gestures"}
-    assert ("track", 1000, 1000) in calls and ("gestures", 2, 2) in calls
 
 
 @pytest.fixture(scope="session")
