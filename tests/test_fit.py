@@ -395,7 +395,16 @@ def test_sample_truth_table_tool_counts_the_tests_29(sample_fit, tmp_path, capsy
     misses = sum(not est.contains(value) for _, value, est in expected)
     assert f"outside their 95% intervals: {misses} of 29" in capsys.readouterr().out
     assert tool.main([str(tmp_path / "none.json")]) == 2
-    assert "write one with `make demo`" in capsys.readouterr().err
+    assert "write a profile with `make demo`" in capsys.readouterr().err
+    # renderings without a profile.json of their own take the speaker's with --truth
+    other = tmp_path / "renders"
+    for lab in ("slow", "habitual", "fast"):
+        (other / lab).mkdir(parents=True)
+        (other / lab / "truth.json").write_bytes((ROOT / "sample_videos" / lab / "truth.json").read_bytes())
+    assert tool.main([str(path), "--samples", str(other)]) == 2
+    assert "give --truth" in capsys.readouterr().err
+    assert tool.main([str(path), "--samples", str(other), "--truth", str(ROOT / "sample_videos" / "profile.json")]) == 0
+    assert f"outside their 95% intervals: {misses} of 29" in capsys.readouterr().out
 
 
 def test_unreadable_transcript_is_named_before_any_work(tmp_path):

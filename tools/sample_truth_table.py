@@ -13,6 +13,7 @@ Usage (from the repository root)::
 
     make demo                                        # writes demo_out/profile.json
     python tools/sample_truth_table.py demo_out/profile.json
+    python tools/sample_truth_table.py other.json --samples renders/ --truth sample_videos/profile.json
 
 Prints; asserts nothing.
 """
@@ -34,11 +35,15 @@ def _est(d):
     return d["mean"], d["ci95"][0], d["ci95"][1]
 
 
-def rows(profile, samples):
-    """``(name, truth, (mean, lo, hi))`` of the 29 parameters, in the order of the test."""
+def rows(profile, samples, truth_profile=None):
+    """``(name, truth, (mean, lo, hi))`` of the 29 parameters, in the order of the test.
+
+    ``samples`` holds ``<rate>/truth.json`` for each rate group of ``profile``;
+    ``truth_profile`` is the speaker they were rendered from (default ``samples/profile.json``).
+    """
     from lipcal.profile import load_profile
 
-    true = load_profile(samples / "profile.json")
+    true = load_profile(Path(truth_profile) if truth_profile is not None else samples / "profile.json")
     out = []
     for r in REGIONS:
         for k in ("xi", "wn", "s_ref", "v_ref"):
@@ -63,14 +68,20 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("profile", help="a profile lipcal fit wrote from the three sample videos")
     ap.add_argument("--samples", default=str(ROOT / "sample_videos"), help="the sample videos' folder")
+    ap.add_argument("--truth", help="the speaker the videos were rendered from (default: SAMPLES/profile.json; "
+                                    "for other renderings of the samples, sample_videos/profile.json)")
     args = ap.parse_args(argv)
+    from lipcal.errors import LipcalError
+
     samples = Path(args.samples)
     try:
         profile = json.loads(Path(args.profile).read_text(encoding="utf-8"))
-        table = rows(profile, samples)
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        print(f"sample_truth_table: {args.profile} is not a profile of the three sample videos in {samples} "
-              f"({type(exc).__name__}: {exc}); write one with `make demo` (demo_out/profile.json)", file=sys.stderr)
+        table = rows(profile, samples, args.truth)
+    except (OSError, ValueError, KeyError, TypeError, LipcalError) as exc:
+        print(f"sample_truth_table: {args.profile} is not a profile of the three sample videos in {samples}, "
+              f"or their truth is missing ({type(exc).__name__}: {exc}); write a profile with `make demo` "
+              f"(demo_out/profile.json), and give --truth for renderings without their own profile.json",
+              file=sys.stderr)
         return 2
     by = {name: (truth, est) for name, truth, est in table}
     print("| rate | region | s truth | s fitted [95%] | v truth | v fitted [95%] | wn truth | wn fitted [95%] |")
@@ -95,8 +106,9 @@ def main(argv=None):
         print(f"xi {r}: {m:.3f} [{lo:.3f}, {hi:.3f}] (truth {truth:.2f})")
     st = profile["strategy"]
     probs = st["evidence"]["probabilities"]
+    truth_path = Path(args.truth) if args.truth else samples / "profile.json"
     print(f"strategy: {st['label']} (P = {probs[st['label']]:.2f}); the sample speaker's: "
-          f"{json.loads((samples / 'profile.json').read_text(encoding='utf-8'))['strategy']['label']}")
+          f"{json.loads(truth_path.read_text(encoding='utf-8'))['strategy']['label']}")
     print(f"largest |error|: s and v {max(abs(e) for e in errs['s'] + errs['v']):.1f}%, "
           f"wn {max(abs(e) for e in errs['wn']):.1f}%")
     misses = [(name, truth, est) for name, truth, est in table if not est[1] <= truth <= est[2]]
