@@ -190,7 +190,7 @@ def test_offset_and_floor_widen_and_are_validated(gained_observations):
             infer(gained_observations, **bad)
 
 
-def test_speed_error_widens_wn_by_at_most_its_quadrature_and_leaves_s(gained_observations):
+def test_speed_error_widens_wn_and_s_by_at_most_its_quadrature_sum(gained_observations):
     """A per-rate speed error of 2% (speed_sd) is one more variance on each rate's log v: the wn at each
     rate is known worse, by at most the quadrature sum (the model ties the rates together, so by less);
     the steps, observed directly but tied to the speeds through the force and the strategy, by no more
@@ -212,7 +212,7 @@ def test_speed_error_widens_wn_by_at_most_its_quadrature_and_leaves_s(gained_obs
             infer(gained_observations, speed_sd=bad)
 
 
-def test_observations_wn_spread_moves_each_rates_speeds_together():
+def test_observations_speed_spread_moves_each_rates_speeds_together():
     """With no step spread and no speed noise every gesture's v/s is the model's; speed_spread multiplies
     one rate's speeds by one log-normal factor: over 200 rates the log ratios' sd is speed_spread to within
     the sampling error of an sd (sigma / sqrt(2 n), 5%; 3.5 of them allowed), and the steps are exact."""
