@@ -35,15 +35,17 @@ def _est(d):
     return d["mean"], d["ci95"][0], d["ci95"][1]
 
 
-def rows(profile, samples, truth_profile=None):
+def rows(profile, samples, true=None):
     """``(name, truth, (mean, lo, hi))`` of the 29 parameters, in the order of the test.
 
-    ``samples`` holds ``<rate>/truth.json`` for each rate group of ``profile``;
-    ``truth_profile`` is the speaker they were rendered from (default ``samples/profile.json``).
+    ``samples`` holds ``<rate>/truth.json`` for each rate group of ``profile``; ``true``
+    is the speaker they were rendered from (a :class:`lipcal.profile.Profile`; default
+    the one in ``samples/profile.json``).
     """
     from lipcal.profile import load_profile
 
-    true = load_profile(Path(truth_profile) if truth_profile is not None else samples / "profile.json")
+    if true is None:
+        true = load_profile(samples / "profile.json")
     out = []
     for r in REGIONS:
         for k in ("xi", "wn", "s_ref", "v_ref"):
@@ -72,11 +74,13 @@ def main(argv=None):
                                     "for other renderings of the samples, sample_videos/profile.json)")
     args = ap.parse_args(argv)
     from lipcal.errors import LipcalError
+    from lipcal.profile import load_profile
 
     samples = Path(args.samples)
     try:
         profile = json.loads(Path(args.profile).read_text(encoding="utf-8"))
-        table = rows(profile, samples, args.truth)
+        true = load_profile(Path(args.truth) if args.truth else samples / "profile.json")
+        table = rows(profile, samples, true)
     except (OSError, ValueError, KeyError, TypeError, LipcalError) as exc:
         print(f"sample_truth_table: {args.profile} is not a profile of the three sample videos in {samples}, "
               f"or their truth is missing ({type(exc).__name__}: {exc}); write a profile with `make demo` "
@@ -88,7 +92,6 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|")
     errs = {"s": [], "v": [], "wn": []}
     for rec in profile["rates"]:
-        cells = []
         for r in REGIONS:
             cells = [rec["label"], r.replace("_", " ")]
             for k in ("s", "v", "wn"):
@@ -106,9 +109,7 @@ def main(argv=None):
         print(f"xi {r}: {m:.3f} [{lo:.3f}, {hi:.3f}] (truth {truth:.2f})")
     st = profile["strategy"]
     probs = st["evidence"]["probabilities"]
-    truth_path = Path(args.truth) if args.truth else samples / "profile.json"
-    print(f"strategy: {st['label']} (P = {probs[st['label']]:.2f}); the sample speaker's: "
-          f"{json.loads(truth_path.read_text(encoding='utf-8'))['strategy']['label']}")
+    print(f"strategy: {st['label']} (P = {probs[st['label']]:.2f}); the sample speaker's: {true.strategy.label}")
     print(f"largest |error|: s and v {max(abs(e) for e in errs['s'] + errs['v']):.1f}%, "
           f"wn {max(abs(e) for e in errs['wn']):.1f}%")
     misses = [(name, truth, est) for name, truth, est in table if not est[1] <= truth <= est[2]]
