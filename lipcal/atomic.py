@@ -20,6 +20,7 @@ b'hello'
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from contextlib import contextmanager
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from .errors import ParameterError
 
-__all__ = ["atomic_output", "atomic_write_bytes"]
+__all__ = ["atomic_output", "atomic_write_bytes", "atomic_write_json"]
 
 
 def _directory(path):
@@ -78,3 +79,15 @@ def atomic_write_bytes(path, payload):
             fh.write(payload)
             fh.flush()
             os.fsync(fh.fileno())
+
+
+def atomic_write_json(path, obj, *, indent=2):
+    """Write ``obj`` as UTF-8 JSON (non-ASCII kept, a final newline) to ``path`` atomically.
+
+    Raises
+    ------
+    ValueError
+        ``obj`` holds a NaN or an infinity: JSON has no such numbers, and lipcal writes none.
+    """
+    text = json.dumps(obj, indent=indent, ensure_ascii=False, allow_nan=False) + "\n"
+    atomic_write_bytes(path, text.encode("utf-8"))

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ._version import __version__
+from .atomic import atomic_write_json
 from .errors import LipcalError, ParameterError
 
 __all__ = ["main", "build_parser"]
@@ -109,7 +110,7 @@ def _add_model(sub):
 
 
 def _run_model(args):
-    from . import viscoelastic as ve
+    from .model import viscoelastic as ve
 
     profile = _load_profile_arg(args.profile)
     region = profile.region(args.region)
@@ -263,7 +264,7 @@ def _add_eval(sub):
     score.add_argument("responses", nargs="+", help="responses CSV file(s)")
     score.add_argument("-o", "--output", metavar="JSON", help="write scores.json here (else print it)")
     score.add_argument("--table", action="store_true", help="print the scores beside the paper's Table 1")
-    score.add_argument("--tree", help="confusion tree JSON (default: MODEL.md's reconstruction)")
+    score.add_argument("--tree", help="confusion tree JSON (default: docs/model.md#confusion-tree)")
 
     obj = esub.add_parser(
         "objective", help="trajectory agreement with a tracked video, and a machine VCMRT",
@@ -293,7 +294,7 @@ def _add_eval(sub):
     obj.add_argument("--gain-sd", type=float, default=0.15, help="token amplitude sd (default 0.15)")
     obj.add_argument("--rate-jitter", type=float, default=0.05, help="token relative rate sd (default 0.05)")
     obj.add_argument("--seed", type=int, default=0)
-    obj.add_argument("--tree", help="confusion tree JSON (default: MODEL.md's reconstruction)")
+    obj.add_argument("--tree", help="confusion tree JSON (default: docs/model.md#confusion-tree)")
     obj.add_argument("-o", "--output", metavar="JSON", help="write the results here as JSON")
 
 
@@ -318,12 +319,6 @@ def _check_output_folders(*paths):
                                  f"(mkdir -p {folder})")
 
 
-def _write_json(path, obj):
-    from .profile import atomic_write_bytes
-
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n").encode())
-
-
 def _run_eval(args):
     if args.eval_command == "make":
         return _run_eval_make(args)
@@ -333,7 +328,7 @@ def _run_eval(args):
 
         scores = score_responses(read_responses(args.responses), tree=load_tree(args.tree))
         if args.output:
-            _write_json(args.output, scores.to_dict())
+            atomic_write_json(args.output, scores.to_dict())
             print(f"{args.output}: {scores.n_vcmrt} VCMRT rows ({scores.n_dropped} of weight 0 dropped), "
                   f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s)")
         elif not args.table:
@@ -351,9 +346,8 @@ def _run_eval_make(args):
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError:
         raise ParameterError(f"--size {args.size!r} must be WxH, e.g. 320x240") from None
-    from .profile import load_profile
-
     from .evaluate.tree import load_tree
+    from .profile import load_profile
 
     profile = _load_profile_arg(args.profile)
     ref = load_profile(args.reference_profile) if args.reference_profile else None
@@ -409,7 +403,7 @@ def _run_eval_objective(args):
             raise ParameterError("trajectory agreement needs --text: what the video says (or a truth.json beside it)")
         width = args.mouth_width_mm or profile.geometry.get("mouth_width_mm", 50.0)
         if args.video:
-            from .track import track_video
+            from .tracking.track import track_video
 
             real, scale = ob.curves_from_tracks(track_video(args.video), mm_per_px=mm_per_px, mouth_width_mm=width)
         else:
@@ -434,8 +428,9 @@ def _run_eval_objective(args):
 
         kw = {"pairs": _parse_pairs(args.items)} if args.items else {}
         items = vcmrt_items(n_double=args.n_double, n_triple=args.n_triple, rates=args.rates, seed=args.seed, **kw)
-        res = ob.machine_vcmrt(items, profile=profile, carrier=args.carrier, n_tokens=args.tokens, noise_mm=args.noise_mm,
-                               gain_sd=args.gain_sd, rate_jitter=args.rate_jitter, seed=args.seed,
+        res = ob.machine_vcmrt(items, profile=profile, carrier=args.carrier, n_tokens=args.tokens,
+                               noise_mm=args.noise_mm, gain_sd=args.gain_sd, rate_jitter=args.rate_jitter,
+                               seed=args.seed,
                                tree=load_tree(args.tree))
         out["machine_vcmrt"] = res.to_dict()
         table = Table(title="machine VCMRT (weighted score, 100 = every token told apart)")
@@ -449,7 +444,7 @@ def _run_eval_objective(args):
         con.print("hardest items (smallest margin): " + "; ".join(
             f"{r.target}/{r.foil} at {r.rate} (accuracy {r.accuracy:.2f}, margin {r.margin:.2f})" for r in hard))
     if args.output:
-        _write_json(args.output, out)
+        atomic_write_json(args.output, out)
         con.print(f"wrote {args.output}")
     return 0
 
@@ -469,13 +464,14 @@ def _add_track(sub):
                    help='six lip points of frame 0: {"frame": 0, "points": {"left_corner": [x, y], ...}}')
     p.add_argument("--no-smooth", action="store_true", help="skip the RTS smoothing")
     p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
-                   help="dense flow of the tracker: OpenCV DIS (default) or the same DIS in batched torch (lipcal[torch])")
+                   help="dense flow of the tracker: OpenCV DIS (default) or the same DIS in batched torch "
+                        "(lipcal[torch])")
 
 
 def _run_track(args):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from .track import track_video, write_overlay
+    from .tracking.track import track_video, write_overlay
 
     _check_output_folders(args.output, args.overlay)
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
@@ -634,8 +630,8 @@ def _add_fit(sub):
                          "together in this process, their dense steps batched across videos)"))
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help=("worker processes for tracking (not with --backend torch) and gesture fitting, one video "
-                         "each (default: the available cores; 0: in this process); the profile does not depend "
-                         "on N >= 1"))
+                         "each (default: the available cores; 0: in this process); as a rule the profile does not "
+                         "depend on N >= 1"))
 
 
 def _run_fit(args):
@@ -743,7 +739,7 @@ _COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit", "fit-c
 
 
 def build_parser():
-    """The argument parser of ``lipcal`` (used by the README's CLI reference)."""
+    """The argument parser of ``lipcal`` (docs/cli.md is generated from it)."""
     parser = argparse.ArgumentParser(
         prog="lipcal",
         description=("Calibrate a speaker's speech-rate-dependent lip dynamics from video "

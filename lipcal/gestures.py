@@ -6,7 +6,7 @@ driven by a piecewise-constant target ``u(t)``:
 .. math:: \ddot x + 2\xi\omega_n\dot x + \omega_n^2 x = \omega_n^2 u(t).
 
 Between two target changes the motion is the free response about the new
-target, from whatever position and velocity the lip had (MODEL.md eq. 5
+target, from whatever position and velocity the lip had (docs/model.md#eq-5
 generalised to a non-zero initial state):
 
 .. math:: x(t) = x_f + e^{-\xi\omega_n\tau}(A\cos\omega_d\tau + B\sin\omega_d\tau),
@@ -17,9 +17,9 @@ opening, the sign convention of :class:`lipcal.synth.animation.Animation`),
 closing when it falls. Its displacement is the model's ``s``: the **final value
 minus the starting level** (the target after the change minus the one before),
 not the peak the data reach, which overshoots by up to 40% when the lip settles
-and falls short when fast speech cuts the gesture off (MODEL.md, "s is the final
-value"). Its speed is the model's ``v = s / (T/4)`` (eq. 7), with
-``T = 2 pi / omega_d`` of the fitted response.
+and falls short when fast speech cuts the gesture off (docs/model.md#s-final-value).
+Its speed is the model's ``v = s / (T/4)`` (eq. 7), with ``T = 2 pi / omega_d`` of
+the fitted response.
 
 How :func:`fit_gestures` finds them
 -----------------------------------
@@ -68,22 +68,10 @@ covariance is over 25% of ``s``: the frames do not fix the step; frames in
 contact count there with the information of a censored observation, which is
 most of a frame's where the model meets the observed lip and falls off below).
 
-Pixels to millimetres
----------------------
-Give ``mm_per_px``, or the mouth width at rest in pixels and an assumed real
-mouth width. The default :data:`DEFAULT_MOUTH_WIDTH_MM` = 52 mm is the adult
-mean cheilion-cheilion distance: Farkas (1994, *Anthropometry of the Head and
-Face*, 2nd ed.) gives 54.5 mm for men and 50.2 mm for women (North American
-adults); a Korean adult sample gives 55.9 and 52.0 mm (J. Korean Assoc. Oral
-Maxillofac. Surg. 2019, doi:10.1186/s40902-019-0191-7). The spread between
-people is 3-4 mm (sd), so an assumed width carries about 7% scale error, which
-goes straight into ``s`` and ``v``: give ``mm_per_px`` (a ruler in the frame)
-when you can.
-
 Examples
 --------
 >>> import numpy as np
->>> from lipcal import viscoelastic as ve
+>>> from lipcal.model import viscoelastic as ve
 >>> from lipcal.gestures import fit_gestures
 >>> t = np.arange(0, 2.0, 1 / 60)
 >>> x = (6.0 * ve.step_response(t - 0.3, xi=0.35, wn=30.0)      # open by 6 mm at 0.3 s
@@ -103,14 +91,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .blas import one_blas_thread
+from .checks import positive_number
 from .errors import NotEnoughDataError, ParameterError
+from .model import viscoelastic as ve
+from .model.response import piecewise_response, response_with_states
 
 __all__ = [
-    "DEFAULT_MOUTH_WIDTH_MM",
-    "Scale",
-    "pixel_scale",
-    "px_to_mm",
-    "rest_width_px",
     "Gesture",
     "RejectedGesture",
     "GestureFit",
@@ -120,10 +107,22 @@ __all__ = [
     "assign_utterances",
 ]
 
-DEFAULT_MOUTH_WIDTH_MM = 52.0
-"""Assumed adult mouth width at rest (mm, cheilion-cheilion), see the module."""
+_MOVED_TO_SCALE = ("DEFAULT_MOUTH_WIDTH_MM", "Scale", "pixel_scale", "px_to_mm", "rest_width_px")
 
-_XI_BOUNDS = (0.02, 0.98)
+
+def __getattr__(name):
+    """The pixel scale's names, which lived here, for one release (:mod:`lipcal.scale`)."""
+    if name in _MOVED_TO_SCALE:
+        import warnings
+
+        from . import scale
+
+        warnings.warn(f"lipcal.gestures.{name} moved to lipcal.scale.{name}; the old name goes in the next release",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(scale, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 _WN_BOUNDS = (3.0, 400.0)  # rad/s: from a 2 s to a 16 ms period
 _N_STARTS = 8  # local fits from this many starts of distinct (wn, xi)
 _SHORT_NFEV = 400  # evaluations of each start's run (to a loose tolerance; the best is then polished)
@@ -131,144 +130,6 @@ _MAX_REL_SD = 0.25  # a step known no better than this (relative standard error)
 _MAX_SEEDS = 4  # a run is also refitted seeded with up to this many other runs' dynamics
 _REST_S = 0.4  # a lip still for this long (s) has settled: runs are split there
 _PRIOR_NOISE_MM = 0.05  # scale of the weak prior on step sizes (see _RunProblem.ridge)
-
-
-# ------------------------------------------------------------------ scale
-@dataclass(frozen=True)
-class Scale:
-    """Millimetres per pixel and where the number came from.
-
-    Attributes
-    ----------
-    mm_per_px : float
-    source : str
-        ``"given"`` or ``"mouth width"`` (from ``rest_width_px`` and ``mouth_width_mm``).
-    mouth_width_mm, rest_width_px : float or None
-        The assumed real and the measured pixel mouth width (``"mouth width"`` only).
-    """
-
-    mm_per_px: float
-    source: str
-    mouth_width_mm: float | None = None
-    rest_width_px: float | None = None
-
-    def to_dict(self):
-        return {"mm_per_px": self.mm_per_px, "source": self.source,
-                "mouth_width_mm": self.mouth_width_mm, "rest_width_px": self.rest_width_px}
-
-
-def _positive_number(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
-    return v
-
-
-def pixel_scale(*, mm_per_px=None, rest_width_px=None, mouth_width_mm=None):
-    """The millimetres per pixel of a video, given or from the mouth width.
-
-    Parameters
-    ----------
-    mm_per_px : float, optional
-        Known scale (e.g. from a ruler in the frame). Takes precedence.
-    rest_width_px : float, optional
-        Mouth width at rest measured in the video (px), see :func:`rest_width_px`.
-    mouth_width_mm : float, optional
-        Real mouth width at rest (mm); default :data:`DEFAULT_MOUTH_WIDTH_MM`.
-
-    Returns
-    -------
-    Scale
-
-    Examples
-    --------
-    >>> pixel_scale(mm_per_px=0.25).mm_per_px
-    0.25
-    >>> s = pixel_scale(rest_width_px=130.0)
-    >>> round(s.mm_per_px, 4), s.source, s.mouth_width_mm
-    (0.4, 'mouth width', 52.0)
-    """
-    if mm_per_px is not None:
-        if mouth_width_mm is not None:
-            raise ParameterError("give either mm_per_px or mouth_width_mm, not both")
-        return Scale(mm_per_px=_positive_number("mm_per_px", mm_per_px), source="given")
-    if rest_width_px is None:
-        raise ParameterError("give mm_per_px, or the rest mouth width in pixels (with mouth_width_mm, "
-                             f"default {DEFAULT_MOUTH_WIDTH_MM:g} mm)")
-    w_px = _positive_number("rest_width_px", rest_width_px)
-    w_mm = DEFAULT_MOUTH_WIDTH_MM if mouth_width_mm is None else _positive_number("mouth_width_mm",
-                                                                                  mouth_width_mm)
-    if not 20.0 <= w_mm <= 90.0:
-        raise ParameterError(f"mouth_width_mm {w_mm:g} is not an adult mouth width (20-90 mm); check the unit")
-    return Scale(mm_per_px=w_mm / w_px, source="mouth width", mouth_width_mm=w_mm, rest_width_px=w_px)
-
-
-def px_to_mm(values_px, scale):
-    """Convert pixel displacements to millimetres with a :class:`Scale` (NaN stays NaN).
-
-    Examples
-    --------
-    >>> px_to_mm([0.0, 10.0, float("nan")], pixel_scale(mm_per_px=0.5)).tolist()
-    [0.0, 5.0, nan]
-    """
-    if not isinstance(scale, Scale):
-        raise ParameterError(f"scale must be a lipcal.gestures.Scale (see pixel_scale), got {type(scale).__name__}")
-    return np.asarray(values_px, dtype=float) * scale.mm_per_px
-
-
-def rest_width_px(width_px, aperture_px, *, closed_px=0.5, still_px=0.3):
-    """Mouth width at rest (px): the median width over the frames where the lips are closed and still.
-
-    Closed: the aperture at most ``closed_px`` above the most closed fifth's level (its 20%
-    quantile); still: width and aperture each changing by less than ``still_px`` per frame
-    (central differences). Lips at rest between utterances are closed and still; lips closed
-    in speech (a bilabial, a closure on a spread vowel) are closed but moving, and often
-    spread. Without the stillness test the widest of them counted: on the slow sample video
-    (true rest width 137.6 px) the most closed fifth of the tracked frames gave 147-149 px
-    over three renderings, the whole scale 7% off; closed and still gives 137.6-137.8 px (all
-    samples, three renderings each: within 0.2%). Where fewer than 5 frames are closed and still,
-    the median over the closed frames.
-
-    Parameters
-    ----------
-    width_px : array_like, shape (n,)
-        Corner-to-corner mouth width per frame (px); NaN where unknown.
-    aperture_px : array_like, shape (n,)
-        Lip opening per frame (any offset; px); NaN where unknown.
-    closed_px, still_px : float, optional
-        Tolerances (px, px per frame) for closed and still.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> w = np.r_[np.full(20, 130.0), np.full(80, 120.0)]      # narrower while open
-    >>> a = np.r_[np.zeros(20), np.full(80, 15.0)]
-    >>> rest_width_px(w, a)
-    130.0
-    >>> w = np.r_[np.full(20, 130.0), 130 + 4 * np.sin(np.arange(20) / 2.0)]   # closed, spreading
-    >>> rest_width_px(w, np.zeros(40))
-    130.0
-    """
-    w = np.asarray(width_px, dtype=float)
-    a = np.asarray(aperture_px, dtype=float)
-    if w.shape != a.shape or w.ndim != 1:
-        raise ParameterError(f"width_px and aperture_px must be 1-D of one length, got {w.shape} and {a.shape}")
-    for name, v in (("closed_px", closed_px), ("still_px", still_px)):
-        if not (np.isfinite(v) and v >= 0):
-            raise ParameterError(f"{name} must be a number >= 0, got {v!r}")
-    ok = np.isfinite(w) & np.isfinite(a)
-    if ok.sum() < 5:
-        raise NotEnoughDataError(f"{int(ok.sum())} frames with a known width and aperture; at least 5 are needed",
-                                 found=int(ok.sum()), needed=5)
-    closed = ok & (a <= np.quantile(a[ok], 0.2) + closed_px)
-    with np.errstate(invalid="ignore"):
-        # (np.gradient gives NaN next to an unknown frame: not still)
-        still = (np.abs(np.gradient(w)) < still_px) & (np.abs(np.gradient(a)) < still_px)
-    rest = closed & still
-    return float(np.median(w[rest] if rest.sum() >= 5 else w[closed]))
 
 
 # ---------------------------------------------------------------- results
@@ -396,41 +257,6 @@ class GestureFit:
 
 
 # ------------------------------------------------------------ the model
-def _simulate(t, t0, x0, v0, changes, targets, wn, xi):
-    """Exact response at times ``t`` (>= t0) to targets ``targets[k]`` from ``changes[k-1]`` on.
-
-    ``targets[0]`` holds from ``t0``; ``changes`` (K,) increasing; ``wn``, ``xi``
-    scalars or (K+1,) per segment. Returns (x(t), state (pos, vel) at each segment start).
-    """
-    K = len(changes)
-    wn = np.broadcast_to(np.asarray(wn, float), (K + 1,))
-    xi = np.broadcast_to(np.asarray(xi, float), (K + 1,))
-    # a change the fit moved before the run's first frame acts from that frame (run backwards,
-    # the recurrence grows as exp(xi wn |tau|) and overflowed: seen in-process on a sample video)
-    starts = np.maximum(np.r_[t0, changes], t0)
-    pos = np.empty(K + 1)
-    vel = np.empty(K + 1)
-    pos[0], vel[0] = x0, v0
-    for k in range(K):
-        sig = xi[k] * wn[k]
-        wd = wn[k] * math.sqrt(1.0 - xi[k] ** 2)
-        a = pos[k] - targets[k]
-        b = (vel[k] + sig * a) / wd
-        tau = starts[k + 1] - starts[k]
-        e = math.exp(-sig * tau)
-        c, s = math.cos(wd * tau), math.sin(wd * tau)
-        pos[k + 1] = targets[k] + e * (a * c + b * s)
-        vel[k + 1] = e * ((b * wd - sig * a) * c - (a * wd + sig * b) * s)
-    seg = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, K)
-    sig = xi[seg] * wn[seg]
-    wd = wn[seg] * np.sqrt(1.0 - xi[seg] ** 2)
-    a = pos[seg] - np.asarray(targets)[seg]
-    b = (vel[seg] + sig * a) / wd
-    tau = t - starts[seg]
-    x = np.asarray(targets)[seg] + np.exp(-sig * tau) * (a * np.cos(wd * tau) + b * np.sin(wd * tau))
-    return x, pos, vel
-
-
 def _residuals(model, x, contact):
     r = model - x
     if contact is not None:
@@ -627,7 +453,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
 class _FullProblem:
     """All parameters ``[log wn, z, changes, u0, x0, v0, steps]`` with an analytic Jacobian.
 
-    ``xi`` is a logistic function of ``z`` inside ``_XI_BOUNDS`` (unconstrained
+    ``xi`` is a logistic function of ``z`` inside ``XI_BOUNDS`` (unconstrained
     Levenberg-Marquardt); ``wn`` or ``xi`` held fixed are left out. The model is
     linear in the amplitudes (columns of :func:`_basis`); the derivative in a
     change time is minus its step times the impulse response
@@ -645,7 +471,7 @@ class _FullProblem:
         self._key, self._val = None, None
 
     def pack(self, wn, xi, c, beta):
-        lo, hi = _XI_BOUNDS
+        lo, hi = ve.XI_BOUNDS
         u = min(max((xi - lo) / (hi - lo), 1e-6), 1 - 1e-6)
         dyn = ([] if self.fix_wn else [math.log(wn)]) + ([] if self.fix_xi else [math.log(u / (1 - u))])
         return np.r_[dyn, [] if self.fixed_changes is not None else c, beta]
@@ -657,7 +483,7 @@ class _FullProblem:
             wn = math.exp(q[i])
             i += 1
         if not self.fix_xi:
-            lo, hi = _XI_BOUNDS
+            lo, hi = ve.XI_BOUNDS
             xi = lo + (hi - lo) / (1.0 + math.exp(-min(max(q[i], -50.0), 50.0)))
             i += 1
         if self.fixed_changes is not None:
@@ -727,9 +553,8 @@ class _FullProblem:
         (1 - Phi(z)))`` at ``z`` = its depth below the observation in residual sds
         (0.64 at the observation, falling off within a few sds). Zeroed instead, a
         step's standard error jumps as the model crosses the observation, and an
-        ever so slightly different track made the step "undetermined" or not. (It
-        narrows that, it does not end it: with noise of 0.001 mm added, the fast
-        sample's lower lip keeps 68-79 of 85 gestures; see the README's limits.)
+        ever so slightly different track made the step "undetermined" or not
+        (docs/design/gesture-fit.md#contact-frames-in-the-standard-error).
         """
         from scipy.stats import norm
 
@@ -744,7 +569,7 @@ class _FullProblem:
         # from the free (log wn, z) to (log wn, xi)
         jd = np.ones(q.size)
         if not self.fix_xi:
-            lo, hi = _XI_BOUNDS
+            lo, hi = ve.XI_BOUNDS
             jd[nd - 1] = (xi - lo) * (hi - xi) / (hi - lo)
         P = 2 + 2 * K + 3
         idx = ([] if self.fix_wn else [0]) + ([] if self.fix_xi else [1])
@@ -779,8 +604,8 @@ def _local_fit(t_obs, x_obs, c_obs, t_k, final, a0, b0, wn0, xi0):
         m = xf + np.exp(-sig * tau) * (a * np.cos(wd * tau) + b * np.sin(wd * tau))
         return _residuals(m, x_obs, c_obs)
 
-    lo = [-np.inf, -np.inf, -np.inf, math.log(_WN_BOUNDS[0]), _XI_BOUNDS[0]]
-    hi = [np.inf, np.inf, np.inf, math.log(_WN_BOUNDS[1]), _XI_BOUNDS[1]]
+    lo = [-np.inf, -np.inf, -np.inf, math.log(_WN_BOUNDS[0]), ve.XI_BOUNDS[0]]
+    hi = [np.inf, np.inf, np.inf, math.log(_WN_BOUNDS[1]), ve.XI_BOUNDS[1]]
     p0 = np.clip([final, a0, b0, math.log(wn0), xi0], np.array(lo) + 1e-9, np.array(hi) - 1e-9)
     res = least_squares(fun, p0, bounds=(lo, hi), method="trf", max_nfev=400)
     return res.x, res.fun
@@ -859,9 +684,9 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
     lip with smaller steps and a softer one with larger steps fit almost equally
     well. The lower lip's large gestures still settle it (tests: 0.1 s targets at
     30 fps, and the synthesizer's lower lip at 190 and 286 syllables/min), the
-    upper lip's small, contact-clipped ones do not (measured on the sample
-    videos' exact upper-lip curves at 190 and 286/min: ``xi`` 0.95-0.98 instead
-    of 0.30, steps 22-37% low). Hence :func:`fit_lips`, which gives the upper lip
+    upper lip's small, contact-clipped ones do not
+    (docs/design/gesture-fit.md#the-upper-lip-takes-the-lower-lips-change-times).
+    Hence :func:`fit_lips`, which gives the upper lip
     the lower lip's change times (``changes=``); known ``xi``/``wn`` can also be
     given. The standard errors ``wn_sd``, ``xi_sd`` and ``Gesture.s_sd`` (the
     fit's covariance) show how well the frames fix each number.
@@ -869,11 +694,11 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
     t, x, contact = _validate(t, x, contact)
     if not isinstance(region, str) or not region:
         raise ParameterError("region must be a non-empty name, e.g. 'lower_lip'")
-    min_amp = _positive_number("min_amplitude_mm", min_amplitude_mm)
-    max_gap = _positive_number("max_gap_s", max_gap_s)
+    min_amp = positive_number("min_amplitude_mm", min_amplitude_mm)
+    max_gap = positive_number("max_gap_s", max_gap_s)
     fix_wn, fix_xi = wn is not None, xi is not None
-    wn0 = float(np.clip(_positive_number("wn", wn) if fix_wn else _positive_number("wn0", wn0), *_WN_BOUNDS))
-    xi0 = float(np.clip(_positive_number("xi", xi) if fix_xi else _positive_number("xi0", xi0), *_XI_BOUNDS))
+    wn0 = float(np.clip(positive_number("wn", wn) if fix_wn else positive_number("wn0", wn0), *_WN_BOUNDS))
+    xi0 = float(np.clip(positive_number("xi", xi) if fix_xi else positive_number("xi0", xi0), *ve.XI_BOUNDS))
     if fix_xi and not 0 < float(xi) < 1:
         raise ParameterError(f"xi must lie in (0, 1) (underdamped), got {xi!r}")
     if int(min_frames) < 1 or int(local_min_frames) < 6:
@@ -887,7 +712,7 @@ def fit_gestures(t, x, *, region, min_amplitude_mm=0.5, min_frames=2, local_min_
         changes = np.sort(np.asarray(changes, dtype=float).ravel())
         if not np.all(np.isfinite(changes)):
             raise ParameterError("changes must be finite times (s)")
-    with _one_blas_thread():
+    with one_blas_thread():
         return _fit_gestures(t, x, contact, obs, region=region, min_amp=min_amp, max_gap=max_gap,
                              min_frames=int(min_frames), local_min_frames=int(local_min_frames), wn0=wn0,
                              xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi, known_changes=changes)
@@ -925,17 +750,6 @@ def _split_at_rest(t, x, i0, i1, min_amp):
     starts = [0] + cuts
     ends = [c - 1 for c in cuts] + [idx.size - 1]
     return [(int(idx[a]), int(idx[b])) for a, b in zip(starts, ends)]
-
-
-def _one_blas_thread():
-    """Small least-squares problems run ~50x faster on one BLAS thread on a busy machine."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn (pysindy)
-        import contextlib
-
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, local_min_frames, wn0, xi0,
@@ -1076,14 +890,10 @@ def _tidy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp
     frame apart (:func:`_spread_doublets`) is a fourth candidate. The lowest cost
     plus ``2 ln n`` residual variances per change wins.
 
-    The refit from the current dynamics alone was fragile. Merging a pair that
-    stood for a short bump loses the bump, and the refit could converge far away:
-    on the fast sample, noise of 0.001 mm added to the tracks (against about
-    0.05 mm of tracking error) turned one run's residual of 0.004 mm into 0.32 mm,
-    22 of its 27 gestures rejected. And the dynamics the first fit settled on
-    stay where they are: on a 286/min animation with 0.05 mm noise the refit kept
-    ``xi`` = 0.40 (truth 0.35) and read the mean opening 23% large; searched
-    again, 0.34 and 11%, at a lower cost than the true change times give.
+    A refit from the current dynamics alone is fragile: merging a pair that stood for a
+    short bump loses the bump, and the refit can converge far away, and the dynamics
+    the first fit settled on would stay where they are
+    (docs/design/gesture-fit.md#refits-after-tidying-the-changes).
     """
     n = prob.t.size
     kw = dict(fix_wn=fix_wn, fix_xi=fix_xi, t_lo=t_lo, t_hi=t_hi)
@@ -1139,7 +949,9 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     d = beta[3:][order]
     u0, x0, v0 = beta[0], beta[1], beta[2]
     levels = np.r_[u0, u0 + np.cumsum(d)]
-    model, pos, vel = _simulate(t_obs, tt[0], x0, v0, ch_sorted, levels, wn, xi)
+    resp = response_with_states(t_obs, switch_times=np.r_[tt[0], ch_sorted], targets=levels, wn=wn, xi=xi,
+                                x0=x0, v0=v0)
+    model, pos, vel = resp.x, resp.position, resp.velocity
     r_all = _residuals(model, x_obs, c_obs)
     run_rmse = float(np.sqrt(np.mean(r_all ** 2)))
     ends = np.r_[ch_sorted[1:], tt[-1]] if K else np.zeros(0)
@@ -1183,7 +995,8 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
         rise = (math.pi - math.acos(g_xi)) / wd
         # peak: extremum of the fitted (run) response inside the window
         grid = np.linspace(onset, offset, max(int((offset - onset) / 1e-3), 2))
-        gm, _, _ = _simulate(grid, tt[0], x0, v0, ch_sorted, levels, wn, xi)
+        gm = piecewise_response(grid, switch_times=np.r_[tt[0], ch_sorted], targets=levels, wn=wn, xi=xi,
+                                x0=x0, v0=v0)
         peak = float(grid[int(np.argmax(gm) if s > 0 else np.argmin(gm))])
         accepted.append(Gesture(region=region, kind=kind, onset=onset, peak=peak, offset=offset, s=s,
                                 v=s / (T / 4.0), wn=float(g_wn), xi=float(g_xi), rmse=g_rmse, n_frames=n,
@@ -1222,7 +1035,7 @@ def fit_lips(t, upper_mm, lower_mm, *, contact_mm=0.3, **options):
     Examples
     --------
     >>> import numpy as np
-    >>> from lipcal import viscoelastic as ve
+    >>> from lipcal.model import viscoelastic as ve
     >>> t = np.arange(0, 2.0, 1 / 60)
     >>> def lip(s, wn, xi):
     ...     return s * (ve.step_response(t - 0.3, xi=xi, wn=wn) - ve.step_response(t - 1.1, xi=xi, wn=wn))
@@ -1271,7 +1084,7 @@ def find_gestures(t, x, *, region, min_amplitude_mm=0.5, **options):
     >>> find_gestures(np.arange(30) / 30, np.zeros(30), region="upper_lip")
     Traceback (most recent call last):
     ...
-    lipcal.errors.NotEnoughDataError: upper_lip: no gestures in 30 frames (0 candidates); the lip did not move by 0.5 mm or more: check the tracking or lower min_amplitude_mm
+    lipcal.errors.NotEnoughDataError: upper_lip: no gestures in 30 frames (0 candidates); ...
     """
     fit = fit_gestures(t, x, region=region, min_amplitude_mm=min_amplitude_mm, **options)
     if not fit.gestures:

@@ -1,12 +1,12 @@
 r"""Identify a lip region's second-order dynamics from its gesture trajectories.
 
-Each lip region obeys (MODEL.md, eqs. 4-5)
+Each lip region obeys (docs/model.md#eq-4-6)
 
 .. math:: \ddot x = -\omega_n^2 x - 2\xi\omega_n \dot x + \omega_n^2 u(t)
 
 with ``u`` a piecewise-constant target. System identification reads
 ``(xi, wn)`` off the trajectories, which the endpoints ``(s, v)`` alone cannot
-give (MODEL.md, "Identifiability"). Trajectories are pooled as a **list** (one
+give (docs/model.md#identifiability). Trajectories are pooled as a **list** (one
 per gesture, or one per stretch of speech with its target switch times), never
 stitched into one series: one decaying trajectory identifies only the
 linearisation, and stitching invents jumps.
@@ -38,41 +38,17 @@ Four estimators are offered (``method``):
 Every SINDy variant gets one constant per constant-target window (the target
 differs from gesture to gesture), passed to pysindy as control inputs.
 
-What was chosen, and why (measured)
------------------------------------
-``python tools/bench_fit.py --methods --reps 10 --noise N`` (40 gestures of 0.3 s
-each from a moving start, ``xi = 0.35``, ``wn = 40 rad/s``, targets 2-8 mm, seed 0;
-median relative error of ``wn`` with its rms in brackets, median absolute error
-of ``xi``, over 10 repetitions):
-
-================= ============== ======= ============== =======
-noise 0.05 mm     wn, 30 fps     xi      wn, 60 fps     xi
-================= ============== ======= ============== =======
-finite_difference -40.8% (40.9%) 0.006   -15.4% (15.3%) 0.052
-discrete          +0.2% (0.2%)   0.001   +0.8% (0.9%)   0.008
-weak              -6.4% (6.5%)   0.002   -0.4% (0.4%)   0.001
-step              +0.1% (0.2%)   0.001   +0.0% (0.1%)   0.001
-================= ============== ======= ============== =======
-
-================= ============== ======= ============== =======
-noise 0.2 mm      wn, 30 fps     xi      wn, 60 fps     xi
-================= ============== ======= ============== =======
-finite_difference -42.0% (41.9%) 0.018   -16.5% (16.2%) 0.078
-discrete          +2.5% (2.3%)   0.011   +13.4% (13.4%) 0.108
-weak              -6.0% (6.1%)   0.010   -0.4% (0.6%)   0.006
-step              +0.3% (0.7%)   0.004   +0.0% (0.4%)   0.002
-================= ============== ======= ============== =======
-
-Finite differences lose ``wn`` at 30 fps as the issue warned (about five
-frames per period); the discrete map is unbiased without noise, but least
-squares on noisy regressors (errors in variables) biases it as the noise grows,
-and more so at 60 fps where consecutive samples differ less; the weak form needs
-test functions several samples wide, which 30 fps gestures barely hold (-6%);
-the analytic step response is unbiased and has the smallest spread at both
-rates, and alone handles target switches inside a trajectory (fast speech, where
-gestures overlap). ``"step"`` is therefore the default and what ``lipcal fit``
-uses; the SINDy equations are still reported, and the library comparison
-(:func:`compare_libraries`) uses the discrete map.
+Why the step response
+---------------------
+At 30 fps a gesture has about five frames per period: finite differences lose
+``wn`` there, least squares on the discrete map's noisy regressors is biased as the
+noise grows, and the weak form's test functions need more samples than a gesture
+holds. The analytic step response is unbiased, has the smallest spread, and alone
+handles target switches inside a trajectory (fast speech, where gestures overlap).
+``"step"`` is therefore the default and what ``lipcal fit`` uses; the SINDy
+equations are still reported, and the library comparison (:func:`compare_libraries`)
+uses the discrete map. The comparison (``python tools/bench_fit.py --methods``) is in
+docs/quality.md#identification and docs/design/identification-methods.md.
 
 Linear against cubic stiffness
 ------------------------------
@@ -85,6 +61,7 @@ cubic library is chosen only when both say so.
 Examples
 --------
 >>> import numpy as np
+>>> from lipcal.model.response import piecewise_response
 >>> t = np.arange(0, 0.4, 1 / 30)
 >>> x = piecewise_response(t, xi=0.3, wn=40.0, switch_times=[0.0, 0.2], targets=[5.0, 1.0])
 >>> ident = LipDynamicsIdentifier().fit([Trajectory(t, x, switches=(0.2,))])
@@ -102,13 +79,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, optimize
 
-from . import viscoelastic as ve
+from .blas import one_blas_thread
 from .errors import NotEnoughDataError, NotFittedError, ParameterError
 
 __all__ = [
     "METHODS",
     "Trajectory",
-    "piecewise_response",
     "LipDynamicsIdentifier",
     "LibraryComparison",
     "compare_libraries",
@@ -196,64 +172,6 @@ def _as_trajectories(trajectories):
         raise NotEnoughDataError("no trajectories to identify from; give at least one gesture",
                                  found=0, needed=1)
     return out
-
-
-# -------------------------------------------------------------- forward model
-def piecewise_response(t, *, xi, wn, switch_times, targets, x0=0.0, v0=0.0):
-    """Exact response to piecewise-constant targets (superposed eq. 5 step responses).
-
-    Parameters
-    ----------
-    t : array_like
-        Times (s).
-    xi, wn : float
-        Damping ratio and natural frequency (rad/s).
-    switch_times : sequence of float
-        Times at which the target takes each value of ``targets``; the first is
-        the start of the motion (state ``x0``, ``v0`` there).
-    targets : sequence of float
-        Target after each switch (mm).
-    x0, v0 : float
-        Displacement (mm) and speed (mm/s) at ``switch_times[0]``.
-
-    Returns
-    -------
-    ndarray
-        Displacement (mm); ``x0`` before the first switch.
-
-    Examples
-    --------
-    >>> round(float(piecewise_response([10.0], xi=0.3, wn=40, switch_times=[0, 1], targets=[2, 5])[0]), 6)
-    5.0
-    """
-    t = np.asarray(t, dtype=float)
-    sw = np.asarray(switch_times, dtype=float)
-    u = np.asarray(targets, dtype=float)
-    if sw.ndim != 1 or sw.shape != u.shape or sw.size == 0:
-        raise ParameterError("switch_times and targets must be non-empty sequences of the same length")
-    sigma = xi * wn
-    wd = ve.damped_frequency(xi=xi, wn=wn)
-    tau = np.maximum(t - sw[0], 0.0)
-    # free response from (x0, v0) around target 0
-    e = np.exp(-sigma * tau)
-    x = (x0 * e * (np.cos(wd * tau) + sigma / wd * np.sin(wd * tau))
-         + v0 * e * np.sin(wd * tau) / wd)
-    previous = 0.0
-    for s, target in zip(sw, u):
-        x = x + ve.step_response(t - s, xi=xi, wn=wn, final=target - previous)
-        previous = target
-    return np.where(t < sw[0], x0, x)
-
-
-def _one_blas_thread():
-    """Small least-squares problems run far faster on one BLAS thread (50x on a busy machine)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn (pysindy)
-        import contextlib
-
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 # ----------------------------------------------------------- step (VarPro)
@@ -492,7 +410,8 @@ def _cluster_robust(cov, J, resid, clusters, n_dyn, s2):
 def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
     n_used = sum(int(tr.used.sum()) for tr in trajs)
     n_lin = [3 + len(tr.switches) for tr in trajs]
-    n_par = (2 if xi_fixed is None else 1) + sum(n_lin) + (sum(len(tr.switches) for tr in trajs) if refine_switches else 0)
+    n_shifts = sum(len(tr.switches) for tr in trajs) if refine_switches else 0
+    n_par = (2 if xi_fixed is None else 1) + sum(n_lin) + n_shifts
     if n_used <= n_par:
         raise NotEnoughDataError(
             f"{n_used} samples cannot identify {n_par} parameters; give more or longer gesture trajectories",
@@ -557,7 +476,8 @@ def _fit_step(trajs, *, refine_switches, max_shift, wn_bounds, xi_fixed=None):
         i += c.size
     return dict(wn=wn, xi=xi, wn_sd=float(np.sqrt(max(cov_wx[0, 0], 0.0))),
                 xi_sd=float(np.sqrt(max(cov_wx[1, 1], 0.0))), cov=cov_wx,
-                steps=steps, steps_sd=steps_sd, initial_targets=initial, switches=[tuple(map(float, s)) for s in switches],
+                steps=steps, steps_sd=steps_sd, initial_targets=initial,
+                switches=[tuple(map(float, s)) for s in switches],
                 rmse=float(np.sqrt(np.mean(resid**2))), coefs=coefs, n_used=n_used, converged=bool(sol.success))
 
 
@@ -646,8 +566,8 @@ def _fit_finite_difference(trajs, *, cubic):
     X, XD, U, T = [], [], [], []
     nw = len(wins)
     for j, (t, x) in enumerate(wins):
-        xd = fd._differentiate(x[:, None], t)[:, 0]
-        xdd = fd._differentiate(xd[:, None], t)[:, 0]
+        xd = fd(x[:, None], t)[:, 0]
+        xdd = fd(xd[:, None], t)[:, 0]
         X.append(np.c_[x, xd])
         XD.append(np.c_[xd, xdd])
         extra = [x[:, None] ** 3] if cubic else []
@@ -803,7 +723,7 @@ class LipDynamicsIdentifier:
         """
         self._validate()
         trajs = _as_trajectories(trajectories)
-        with _one_blas_thread():
+        with one_blas_thread():
             return self._fit(trajs)
 
     def _fit(self, trajs):
@@ -936,6 +856,7 @@ def compare_libraries(trajectories, *, folds=5):
     >>> import numpy as np
     >>> rng = np.random.default_rng(1)
     >>> t = np.arange(0, 0.4, 1 / 60)
+    >>> from lipcal.model.response import piecewise_response
     >>> trajs = [Trajectory(t, piecewise_response(t, xi=0.3, wn=35, switch_times=[0], targets=[u], x0=1.0)
     ...          + rng.normal(0, 0.02, t.size)) for u in rng.uniform(2, 8, 20)]
     >>> compare_libraries(trajs).chosen
@@ -949,7 +870,7 @@ def compare_libraries(trajectories, *, folds=5):
         raise NotEnoughDataError(
             f"{len(trajs)} trajectories cannot be split into {folds} folds; give more gestures or fewer folds",
             found=len(trajs), needed=folds)
-    with _one_blas_thread():
+    with one_blas_thread():
         return _compare(trajs, folds)
 
 

@@ -7,18 +7,18 @@ standard errors) and the damping ratio identified from the trajectories
 
 * per region: the damping ratio ``xi``, the displacement ``s_ref`` and speed
   ``v_ref`` at the reference rate, and the force-per-mass/rate relation
-  (:mod:`lipcal.force`): lower lip linear, ``a(R) = a_ref (1 + b (R - R_ref))``;
+  (:mod:`lipcal.model.force`): lower lip linear, ``a(R) = a_ref (1 + b (R - R_ref))``;
   upper lip piecewise linear, relative slopes ``b_low``, ``b_high`` either side
   of a knee ``R2`` (a parameter). ``a_ref = F(R_ref)/m`` follows from
   ``(s_ref, v_ref, xi)`` by eq. 11, so the three agree exactly. Only ``F/m``
-  is identifiable (MODEL.md): no mass, no force;
-* the speed share ``lambda`` of :mod:`lipcal.strategy`, shared by the regions;
+  is identifiable (docs/model.md#identifiability): no mass, no force;
+* the speed share ``lambda`` of :mod:`lipcal.model.strategy`, shared by the regions;
 * (not sampled) a per-region spread ``tau_xi`` of the damping ratio
   identified at the different rates, beyond their white-noise standard errors
   (model misfit): estimated beforehand by the DerSimonian-Laird moment estimator
   (never below ``xi_spread_floor``) and added to each rate's variance.
 
-Predictions at each rate follow :func:`lipcal.strategy.kinematics` exactly:
+Predictions at each rate follow :func:`lipcal.model.strategy.kinematics` exactly:
 ``v = v_ref**lambda * v_ka(R)**(1 - lambda)`` with ``v_ka`` the speed that keeps
 ``s_ref`` (eq. 11), ``s`` from eq. 12.
 
@@ -127,8 +127,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import viscoelastic as ve
 from .errors import ConvergenceError, NotEnoughDataError, ParameterError
+from .model import viscoelastic as ve
 from .profile import Estimate
 
 __all__ = ["Observation", "StrategyDecision", "Posterior", "infer", "predict_kinematics",
@@ -139,7 +139,6 @@ PRIOR_SLOPE_MEAN = 0.003
 PRIOR_SLOPE_SD = 0.003
 ROPE = 0.1
 KNEE_PRIOR = (200.0, 40.0)
-_XI_BOUNDS = (0.02, 0.98)
 _LOG_S_BOUNDS = (np.log(0.2), np.log(30.0))
 _LOG_V_BOUNDS = (np.log(2.0), np.log(1000.0))
 
@@ -375,8 +374,8 @@ def sample_prior_profile(rng, *, rates=(117.0, 190.0, 286.0), reference_rate=Non
                     knee = float(rng.normal(*KNEE_PRIOR))
                 d_lo = float(rng.normal(PRIOR_SLOPE_MEAN * (lo - ref), PRIOR_SLOPE_SD * abs(lo - ref)))
                 d_hi = float(rng.normal(PRIOR_SLOPE_MEAN * (hi - ref), PRIOR_SLOPE_SD * abs(hi - ref)))
-                b_lo, b_hi, k_rel = (float(np.ravel(x)[0]) for x in _piecewise_slopes(np.r_[knee], np.r_[d_lo], np.r_[d_hi],
-                                                                         ref, lo, hi))
+                slopes = _piecewise_slopes(np.r_[knee], np.r_[d_lo], np.r_[d_hi], ref, lo, hi)
+                b_lo, b_hi, k_rel = (float(np.ravel(x)[0]) for x in slopes)
                 force = {"model": "piecewise_linear", "knee": knee, "at_knee": a_ref * k_rel,
                          "slope_low": b_lo * a_ref, "slope_high": b_hi * a_ref, "valid_range": [lo, hi]}
             else:
@@ -479,7 +478,7 @@ def predict_kinematics(*, xi, s_ref, v_ref, share, force_per_mass, alpha=ve.DEFA
                        nonlinear_unit_mm=ve.DEFAULT_NONLINEAR_UNIT_MM):
     """``(s, v, wn)`` under the strategy family, vectorised over samples (NaN where impossible).
 
-    The same formulas as :func:`lipcal.strategy.kinematics`, on arrays:
+    The same formulas as :func:`lipcal.model.strategy.kinematics`, on arrays:
     ``xi``, ``s_ref``, ``v_ref``, ``share`` of shape ``(n,)`` and
     ``force_per_mass`` of shape ``(n, m)`` (``m`` rates).
 
@@ -566,7 +565,7 @@ class Posterior:
     estimates : dict of str to Estimate
         Every sampled and derived quantity: ``<region>.xi``, ``.wn``, ``.s_ref``,
         ``.v_ref``, ``.force_per_mass_ref``, the force coefficients in
-        :mod:`lipcal.force` terms (``.slope``, ``.intercept``; ``.knee``,
+        :mod:`lipcal.model.force` terms (``.slope``, ``.intercept``; ``.knee``,
         ``.at_knee``, ``.slope_low``, ``.slope_high``; or ``.value``), ``lambda``.
     at_rates : dict
         ``at_rates[region][i]`` = ``{"s", "v", "wn", "force_per_mass"}`` Estimates at ``rates[i]``.
@@ -738,7 +737,7 @@ class _Model:
             bad |= (lam < 0) | (lam > 1)
         for r in self.regions:
             xi = self.get(theta, f"{r}.xi")
-            bad |= (xi < _XI_BOUNDS[0]) | (xi > _XI_BOUNDS[1])
+            bad |= (xi < ve.XI_BOUNDS[0]) | (xi > ve.XI_BOUNDS[1])
             ls, lv = self.get(theta, f"{r}.log_s_ref"), self.get(theta, f"{r}.log_v_ref")
             bad |= (ls < _LOG_S_BOUNDS[0]) | (ls > _LOG_S_BOUNDS[1])
             bad |= (lv < _LOG_V_BOUNDS[0]) | (lv > _LOG_V_BOUNDS[1])
@@ -1077,7 +1076,7 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
     NotEnoughDataError, ParameterError
         Bad or missing data.
     """
-    from .identify import _one_blas_thread
+    from .blas import one_blas_thread
 
     obs, ref, vr = _validate(observations, reference_rate, valid_range, rope)
     if not (np.isfinite(gain_sd) and 0 <= gain_sd < 1):
@@ -1088,7 +1087,7 @@ def infer(observations, *, reference_rate=None, valid_range=None, seed=0, n_walk
         raise ParameterError(f"xi_spread_floor must be in [0, 1), got {xi_spread_floor!r}")
     if not (np.isfinite(speed_sd) and 0 <= speed_sd < 1):
         raise ParameterError(f"speed_sd must be in [0, 1) (a log sd), got {speed_sd!r}")
-    with _one_blas_thread():
+    with one_blas_thread():
         return _infer(obs, ref, vr, seed=seed, n_walkers=n_walkers, max_steps=max_steps, block=block,
                       pilot_steps=pilot_steps, rope=rope, alpha=alpha, nonlinear_unit_mm=nonlinear_unit_mm,
                       gain_sd=float(gain_sd), offset_sd=float(offset_sd),

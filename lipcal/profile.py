@@ -43,7 +43,7 @@ import numpy as np
 from ._version import __version__
 from .atomic import atomic_write_bytes
 from .errors import LipcalError, ParameterError, ProfileError
-from .force import force_from_dict
+from .model.force import force_from_dict
 
 __all__ = [
     "FORMAT",
@@ -259,7 +259,7 @@ def _walk_numbers(obj, parts=()):
 
 
 def _semantic_checks(data):
-    from . import strategy as _strategy  # local: strategy imports this module
+    from .model import strategy as _strategy  # local: strategy imports this module
 
     for parts, value in _walk_numbers(data):
         if not math.isfinite(value):
@@ -451,7 +451,7 @@ class Profile:
     def kinematics(self, region, rate, *, extrapolate=False):
         """``(s, v, wn)`` of a region's gestures at ``rate`` under the profile's strategy.
 
-        See :func:`lipcal.strategy.kinematics`.
+        See :func:`lipcal.model.strategy.kinematics`.
 
         Examples
         --------
@@ -463,7 +463,7 @@ class Profile:
         >>> k117.s > k286.s
         True
         """
-        from . import strategy as _strategy
+        from .model import strategy as _strategy
 
         return _strategy.kinematics(self.region(region), self.strategy, rate,
                                     reference_rate=self.reference_rate, alpha=self.alpha,
@@ -556,7 +556,7 @@ def _default_text():
 def default_profile():
     """The bundled literature-based profile, used before anyone has calibrated.
 
-    Its sources are listed in the file (``sources``); see the README.
+    Its sources are listed in the file (``sources``); see docs/model.md#open-questions.
     """
     return loads_profile(_default_text(), source="default profile")
 
@@ -574,7 +574,7 @@ def provenance(*, seed=None, sources=()):
     """A provenance block: lipcal version, UTC time, seed, and hashed source files."""
     return {
         "lipcal_version": __version__,
-        "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "created": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
         "seed": seed,
         "sources": [{"path": str(p), "sha256": sha256_file(p)} for p in sources],
     }

@@ -339,8 +339,8 @@ def _sounding_bounds(tt, I, thr, first, last):
 
 
 def _analyse(x, sr, *, min_pause, method, min_dip):
-    from scipy.ndimage import gaussian_filter1d
     import parselmouth
+    from scipy.ndimage import gaussian_filter1d
 
     pad = int(round(_PAD_S * sr))  # silence around the signal, so that analysis windows cover its edges
     x = np.concatenate([np.zeros(pad), x, np.zeros(pad)])
@@ -671,7 +671,7 @@ def _boundaries(boundaries, n, duration):
 def _duration(path, samples, sr):
     if samples is not None:
         return samples.size / sr
-    from .video import probe
+    from .tracking.video import probe
 
     return float(probe(path).duration)
 
@@ -725,7 +725,7 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
     ``boundaries``): the rates are then averages that include any silence before,
     between and after the utterances, and so read low.
     """
-    from .video import read_audio
+    from .tracking.video import read_audio
 
     min_pause = _min_pause(min_pause)
     method = _method(method)

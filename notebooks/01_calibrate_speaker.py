@@ -48,11 +48,12 @@ import numpy as np
 
 import lipcal
 from lipcal import gestures as G
+from lipcal import scale as S
 from lipcal.fit import fit_trajectories, group_gestures, utterance_groups
 from lipcal.identify import LipDynamicsIdentifier, Trajectory
 from lipcal.profile import REGIONS, load_profile, save_profile
 from lipcal.rate import measure_rate
-from lipcal.track import track_video
+from lipcal.tracking.track import track_video
 
 SAMPLES = Path(os.environ.get("LIPCAL_SAMPLES", Path(lipcal.__file__).resolve().parents[1] / "sample_videos"))
 OUT = Path.cwd()
@@ -121,8 +122,8 @@ CONTACT_MM = 0.5
 series, fits = {}, {}
 for label, tr in tracks.items():
     aperture_px = tr.upper_lip_px + tr.lower_lip_px
-    scale = G.pixel_scale(rest_width_px=G.rest_width_px(tr.width_px, aperture_px))
-    xs = {r: np.where(tr.valid, G.px_to_mm(getattr(tr, f"{r}_px"), scale), np.nan) for r in REGIONS}
+    scale = S.pixel_scale(rest_width_px=S.rest_width_px(tr.width_px, aperture_px))
+    xs = {r: np.where(tr.valid, S.px_to_mm(getattr(tr, f"{r}_px"), scale), np.nan) for r in REGIONS}
     contact = (xs["upper_lip"] + xs["lower_lip"]) < CONTACT_MM
     series[label] = (tr.t, xs, contact, scale)
     fits[label] = G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=CONTACT_MM)
@@ -258,7 +259,8 @@ ax[1].set_ylabel("mean speed v (mm/s)")
 for a in ax:
     a.set_xlabel("rate (syllables/min)")
 ax[0].legend(fontsize=7)
-fig.suptitle("fitted profile (band: 95% posterior) against the generating profile (dashed); circles: mean of the gestures per rate")
+fig.suptitle("fitted profile (band: 95% posterior) against the generating profile (dashed); "
+             "circles: mean of the gestures per rate")
 fig.tight_layout()
 fig.savefig(OUT / "01_s_v.png", dpi=100)
 plt.close(fig)

@@ -41,8 +41,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import lipcal
-from lipcal import viscoelastic as ve
 from lipcal.gestures import fit_lips
+from lipcal.model import viscoelastic as ve
 from lipcal.profile import load_profile
 from lipcal.synth import animate
 

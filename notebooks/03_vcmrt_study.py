@@ -87,7 +87,7 @@ print(manifest["reference_note"])
 #
 # A VCMRT item counts in proportion to how different its two members look. Initials
 # are compared by the height of their lowest common ancestor in the visual confusion
-# tree (MODEL.md's reconstruction: z c s / j q x join at 1, ..., root at 4); finals by
+# tree (docs/model.md#confusion-tree: z c s / j q x join at 1, ..., root at 4); finals by
 # the Euclidean distance of their lip features, scaled so that a/u is the root height.
 
 # %%
@@ -135,7 +135,8 @@ for it in manifest["vcmrt"]:
 dam_d = {it["id"]: distance(lips(it["text"], it["rate_spm"], reference), lips(it["text"], it["rate_spm"], under_test))
          for it in manifest["dam"]}
 for it in manifest["vcmrt"][:3]:
-    print(f"{it['id']:<22} DTW distance to the target {vcmrt_d[it['id']][0]:.2f} mm, to the foil {vcmrt_d[it['id']][1]:.2f} mm")
+    d_target, d_foil = vcmrt_d[it["id"]][:2]
+    print(f"{it['id']:<22} DTW distance to the target {d_target:.2f} mm, to the foil {d_foil:.2f} mm")
 
 N_VIEWERS = 10   # as many as the paper's
 rows = []

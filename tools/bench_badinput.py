@@ -68,7 +68,7 @@ def _behaviour(rc, stdout, stderr):
 
 
 def _confident(csv_path):
-    """Share of frames whose six confidences are all >= lipcal.track.MIN_CONF (0.3), read with csv."""
+    """Share of frames whose six confidences are all >= lipcal.tracking.track.MIN_CONF (0.3), read with csv."""
     import csv
 
     try:

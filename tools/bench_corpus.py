@@ -8,11 +8,12 @@ Usage::
 The corpus is the test suite's gesture-level synthetic corpus (tests/test_corpus.py: known speakers, three
 rates each, fitted by lipcal.fit.fit_from_gestures; reports off so that the fit dominates). The backends track
 the first ``--frames`` frames of each video (re-encoded at crf 18; ``--frames 0``: the whole videos) with
-lipcal.track.track_video: the default OpenCV DIS backend and lipcal.flow_torch.TorchLipFlow (DIS in torch; GPU if
+lipcal.tracking.track.track_video: the default OpenCV DIS backend and lipcal.tracking.flow_torch.TorchLipFlow (DIS in
+torch; GPU if
 torch sees one), and report frames/s and how far the points of the two backends are apart (px, per point per frame,
 on frames both call confident). The torch backend then tracks the same clips one at a time
-(lipcal.flow_torch.TorchLipFlow, each dense request its own dense_flow call) and all together
-(lipcal.flow_torch.track_videos: the requests of one crop size merged into shared calls), and reports pairs/s
+(lipcal.tracking.flow_torch.TorchLipFlow, each dense request its own dense_flow call) and all together
+(lipcal.tracking.batch.track_videos: the requests of one crop size merged into shared calls), and reports pairs/s
 and frames/s each way, dense_flow calls and pairs, the share of requests merged across videos, how many
 distinct crop sizes the requests had, and whether the tracks are the same both ways. All numbers come from
 this one run.
@@ -75,9 +76,9 @@ def bench_corpus(n_speakers, tmp):
 
 def bench_backends(videos, frames, tmp, batch=32):
     """Both tracking backends on the same clips: frames/s and how far apart the tracks are (px)."""
-    from lipcal.flow_torch import TorchLipFlow, default_device
-    from lipcal.track import MIN_CONF, track_video
-    from lipcal.video import iter_frames
+    from lipcal.tracking.flow_torch import TorchLipFlow, default_device
+    from lipcal.tracking.track import MIN_CONF, track_video
+    from lipcal.tracking.video import iter_frames
 
     print(f"torch device: {default_device()}")
     for v, clip in zip(videos, _clips(videos, frames, tmp)):
@@ -118,9 +119,10 @@ def bench_videos(videos, frames, tmp, batch=32):
     """The torch backend on K clips, one at a time vs together (track_videos): pairs/s, calls, merges."""
     import time as _time
 
-    from lipcal.flow_torch import DenseBatcher, TorchLipFlow, default_device, dense_flow, track_videos
-    from lipcal.track import track_video
-    from lipcal.video import iter_frames
+    from lipcal.tracking.batch import track_videos
+    from lipcal.tracking.flow_torch import DenseBatcher, TorchLipFlow, default_device, dense_flow
+    from lipcal.tracking.track import track_video
+    from lipcal.tracking.video import iter_frames
 
     clips = _clips(videos, frames, tmp)
     dev = default_device()

@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _gestures(rng, fps, *, n=40, dur=0.3, xi=0.35, wn=40.0, noise=0.05):
-    from lipcal.identify import Trajectory, piecewise_response
+    from lipcal.identify import Trajectory
+    from lipcal.model.response import piecewise_response
 
     out = []
     for _ in range(n):
@@ -85,7 +86,7 @@ def bench_videos(folder=ROOT / "sample_videos", jobs=(0, 1, 2)):
     Also checks that every number of the profile is the same for every ``jobs``.
     """
     from lipcal.fit import available_cores, fit_videos
-    from lipcal.video import probe
+    from lipcal.tracking.video import probe
 
     labels = ("slow", "habitual", "fast")
     paths = [folder / lab / "video.mp4" for lab in labels]

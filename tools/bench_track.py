@@ -4,7 +4,7 @@ In one run, on the same videos: plain pyramidal Lucas-Kanade on the six points,
 DIS dense flow (OpenCV, presets FAST and MEDIUM) sampled at the six points, RLOF
 (``cv2.optflow``, dense on the mouth's crop, sampled at the six points: the sparse
 RLOF of the OpenCV 5.1 wheel does not move its points), and lipcal's tracker
-(:class:`lipcal.flow.LipFlow` inside :func:`lipcal.track.track_video`; also its
+(:class:`lipcal.tracking.flow.LipFlow` inside :func:`lipcal.tracking.track.track_video`; also its
 earlier design, DIS dense flow in every frame, for the speed-up); each
 starts from the true points of frame 0 and is scored by the RMS error (px) of
 each point against ``points.csv`` and by frames per second. Decoding alone
@@ -53,7 +53,7 @@ def load_truth(folder):
 
 
 def decode(path, limit):
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     t0 = time.perf_counter()
     frames = [f.image for f in iter_frames(path, gray=True, stop=limit)]
@@ -62,7 +62,7 @@ def decode(path, limit):
 
 def decode_only(path, limit, gray=True):
     """Frames per second of decoding alone: (wall clock, CPU time of this process)."""
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     t0, c0 = time.perf_counter(), time.process_time()
     n = sum(1 for _ in iter_frames(path, gray=gray, stop=limit))
@@ -137,10 +137,9 @@ def run_rlof(frames, p0, margin):
 
 def make_flow(every_frame=False):
     """lipcal's tracker; ``every_frame``: the earlier design, DIS in every frame (``dense_fallback = False``)."""
-    from lipcal.flow import LipFlow
+    from lipcal.tracking.flow import LipFlow
 
-    lf = LipFlow()
-    lf.dense_fallback = not every_frame
+    lf = LipFlow(dense_fallback=not every_frame)
     return lf
 
 
@@ -184,8 +183,8 @@ def run_lipflow_costs(frames, p0):
 
 
 def run_track_video(path, p0, limit, every_frame=False):
-    from lipcal.track import track_video
-    from lipcal.video import iter_frames, write_video
+    from lipcal.tracking.track import track_video
+    from lipcal.tracking.video import iter_frames, write_video
 
     src = path
     if limit is not None:
@@ -200,7 +199,7 @@ def run_track_video(path, p0, limit, every_frame=False):
 def synthetic_video(n, folder):
     from synthface import make_clip
 
-    from lipcal.video import write_video
+    from lipcal.tracking.video import write_video
 
     face, frames, truth, _ = make_clip(n, size=(640, 480), noise=2.5, seed=11)
     path = folder / "synthetic_640x480.mp4"

@@ -5,7 +5,7 @@ sample, another seed of the renderer's sensor noise and head motion moved the le
 corner's RMS error from 0.9 to 4.9 px before the corners' helpers were laid along the
 corner line. This benchmark renders the sample speaker (``tools/make_sample_videos.py``,
 the same profile, text, rates and settings) with other seeds, tracks each video with
-:func:`lipcal.track.track_video` from the true frame-0 points, and prints the RMS error
+:func:`lipcal.tracking.track.track_video` from the true frame-0 points, and prints the RMS error
 (px) of each point against the rendering's ``points.csv``, per video and pooled over all.
 
 Usage::
@@ -48,7 +48,7 @@ def render_set(k, out):
 
 
 def rms_per_point(folder):
-    from lipcal.track import track_video
+    from lipcal.tracking.track import track_video
 
     truth = load_truth(folder)
     return rms(track_video(folder / "video.mp4", init=truth[0]).points, truth)
@@ -74,7 +74,7 @@ def main(argv=None):
         rs = np.array(rs)
         pooled[label] = np.sqrt(np.mean(rs ** 2, axis=0))
         print(f"{label:9s} " + " ".join(f"{x:5.2f}" for x in pooled[label])
-              + f"   (worst rendering: " + " ".join(f"{x:5.2f}" for x in rs.max(axis=0)) + ")")
+              + "   (worst rendering: " + " ".join(f"{x:5.2f}" for x in rs.max(axis=0)) + ")")
     allp = np.sqrt(np.mean(np.array(list(pooled.values())) ** 2, axis=0))
     print(f"{'all':9s} " + " ".join(f"{x:5.2f}" for x in allp) + f"   largest {allp.max():.2f} px (goal 0.5)")
     if args.json:

@@ -79,7 +79,8 @@ def coverage(n_speakers=20, n_gestures=15, seed=0, rates=(117.0, 190.0, 286.0), 
             print(f"{name:<28}{p:>26.2f}{np.sqrt(p * (1 - p) / len(h)):>13.3f}")
         p = float(all_hits.mean())
         # one speaker's intervals share its data: the standard error over speakers (cluster)
-        per_speaker = np.mean(np.array([np.concatenate([np.asarray(v).reshape(n_speakers, -1)[i] for v in hits.values()])
+        per_speaker = np.mean(np.array([np.concatenate([np.asarray(v).reshape(n_speakers, -1)[i]
+                                                        for v in hits.values()])
                                         for i in range(n_speakers)]), axis=1)
         print(f"{'all':<28}{p:>26.3f}{per_speaker.std(ddof=1) / np.sqrt(n_speakers):>13.3f}   "
               f"({all_hits.size} intervals; se over the {n_speakers} speakers, whose intervals share data)")

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lipcal import viscoelastic as ve
+from lipcal.model import viscoelastic as ve
 from lipcal.profile import Estimate, Profile, atomic_write_bytes, default_profile, provenance, save_profile
 from lipcal.synth import animate
 from lipcal.synth.animation import Animation

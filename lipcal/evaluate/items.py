@@ -1,7 +1,7 @@
 """The VCMRT and DAM items: the paper's syllable pairs at three rates.
 
 The VCMRT's single-syllable items are the syllable pairs of the paper's figure 9
-(:data:`FIGURE9_PAIRS`, MODEL.md section 5). Double- and triple-syllable items
+(:data:`FIGURE9_PAIRS`, docs/model.md#vcmrt). Double- and triple-syllable items
 join two or three different pairs member by member (target ``zai dai``, foil
 ``zhai gai``), so that every syllable position differs by one pair's
 distance. Each item is given at every rate of :data:`PAPER_RATES` (slow 117,

@@ -17,7 +17,7 @@ displacement; so a frame's vertex error is max(|e_upper|, |e_lower|,
 |e_width| / 2).
 
 A real video's curves come from a tracks CSV (:func:`read_tracks_curves`: the
-columns of ``lipcal.track.Tracks.to_csv``, in px, scaled to mm) or from a
+columns of ``lipcal.tracking.track.Tracks.to_csv``, in px, scaled to mm) or from a
 sample video's ``points.csv`` (columns ``upper_lip_mm, lower_lip_mm,
 width_mm``, already in mm). A tracker measures the absolute mouth width, and a
 video's rest width is not observable in running speech (closed lips between
@@ -276,7 +276,7 @@ def _px_curves(t, up, lo, w, *, mm_per_px, mouth_width_mm, source):
 
 
 def curves_from_tracks(tracks, *, mm_per_px=None, mouth_width_mm=50.0):
-    """Lip curves (mm) of a :class:`lipcal.track.Tracks` result (see :func:`read_tracks_curves` for the scale).
+    """Lip curves (mm) of a :class:`lipcal.tracking.track.Tracks` result (see :func:`read_tracks_curves` for the scale).
 
     Returns
     -------
@@ -518,6 +518,6 @@ def machine_vcmrt(items, *, profile=None, carrier=DEFAULT_CARRIER, n_tokens=8, n
         cells.setdefault(key[0], {})[key[1]] = num[key] / den[key]
     for rate in cells:
         cells[rate] = dict(sorted(cells[rate].items(), key=lambda kv: int(kv[0])))
-    settings = {"carrier": carrier, "n_tokens": n_tokens, "noise_mm": noise_mm, "gain_sd": gain_sd, "rate_jitter": rate_jitter,
-                "fps": fps, "seed": seed}
+    settings = {"carrier": carrier, "n_tokens": n_tokens, "noise_mm": noise_mm, "gain_sd": gain_sd,
+                "rate_jitter": rate_jitter, "fps": fps, "seed": seed}
     return MachineVcmrt(tuple(results), cells, settings)

@@ -46,12 +46,12 @@ that DAM item's synthetic clip. Real clips are re-encoded to the stimulus size
 from __future__ import annotations
 
 import hashlib
-from fractions import Fraction
 import json
 import os
 import shutil
 import tempfile
 from dataclasses import dataclass
+from fractions import Fraction
 from importlib import resources
 from pathlib import Path
 

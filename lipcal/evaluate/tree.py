@@ -7,7 +7,7 @@ classes (``d t l | b p m | f | zh ch sh r | j q x | z c s | g k h``) and the
 distance of two initials is the height of their classes' lowest common
 ancestor (0 within a class: the same viseme). The paper prints only two
 distances (z c s to j q x is 1 level, z c s to b p m is 4 levels), not the
-tree. The default here is the reconstruction in MODEL.md that agrees with
+tree. The default here is the reconstruction of docs/model.md#confusion-tree that agrees with
 both::
 
     height 4  root
@@ -56,11 +56,11 @@ __all__ = ["TREE_FORMAT", "ConfusionTree", "default_tree", "tree_from_dict", "lo
 
 TREE_FORMAT = "lipcal-confusion-tree"
 
-#: MODEL.md's reconstruction (section 5), with ``n`` added to ``d t l``.
+#: The reconstruction of docs/model.md#confusion-tree, with ``n`` added to ``d t l``.
 DEFAULT_TREE = {
     "format": TREE_FORMAT,
     "version": 1,
-    "source": "MODEL.md section 5: reconstruction consistent with Zhou & Wang 2009 "
+    "source": "docs/model.md#confusion-tree: reconstruction consistent with Zhou & Wang 2009 "
               "(z c s - j q x: 1 level; z c s - b p m: 4 levels); n added to d t l",
     "classes": {
         "d t l": ["d", "t", "l", "n"],
@@ -211,7 +211,7 @@ def tree_from_dict(data):
 
 
 def default_tree():
-    """The default tree: MODEL.md's reconstruction (see the module docstring)."""
+    """The default tree: the reconstruction of docs/model.md#confusion-tree (see the module docstring)."""
     return tree_from_dict(DEFAULT_TREE)
 
 

@@ -71,12 +71,12 @@ True
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ..checks import positive_number
 from ..errors import ParameterError
-from ..viscoelastic import contraction_time
+from ..model.response import response_with_states
+from ..model.viscoelastic import contraction_time
 from . import visemes as vz
 from .animation import Animation, GestureTruth, RegionTruth
 from .coarticulation import coarticulate
@@ -119,7 +119,7 @@ def second_order_response(t, onsets, targets, *, xi, wn, x0=0.0, v0=0.0):
 
     Examples
     --------
-    >>> from lipcal.viscoelastic import step_response
+    >>> from lipcal.model.viscoelastic import step_response
     >>> x = second_order_response([0.05, 0.1], [0.0], [2.0], xi=0.35, wn=40.0)
     >>> bool(np.allclose(x, step_response([0.05, 0.1], xi=0.35, wn=40.0, final=2.0)))
     True
@@ -136,42 +136,11 @@ def second_order_response(t, onsets, targets, *, xi, wn, x0=0.0, v0=0.0):
     return _response(t, onsets, targets, float(xi), float(wn), float(x0), float(v0))
 
 
-def _free(e, v, dt, sigma, wd, wn):
-    """Exact free response of the error ``e = x - u`` and velocity after ``dt`` (arrays or floats)."""
-    ex = np.exp(-sigma * dt)
-    c, s = np.cos(wd * dt), np.sin(wd * dt)
-    return ex * (e * c + (v + sigma * e) / wd * s), ex * (v * c - (wn * wn * e + sigma * v) / wd * s)
-
-
 def _response(t, onsets, targets, xi, wn, x0, v0):
-    sigma = xi * wn
-    wd = wn * math.sqrt(1.0 - xi * xi)
+    """:func:`second_order_response` without its checks: the target is ``x0`` until ``onsets[0]``."""
     start = min(t[0] if t.size else 0.0, onsets[0] if onsets.size else 0.0)
-    # State at each onset, propagated exactly from onset to onset (k is small).
-    base_t = np.empty(onsets.size + 1)
-    base_x = np.empty(onsets.size + 1)
-    base_v = np.empty(onsets.size + 1)
-    base_u = np.empty(onsets.size + 1)
-    base_t[0], base_x[0], base_v[0], base_u[0] = start, x0, v0, x0
-    for j, (o, u) in enumerate(zip(onsets, targets), start=1):
-        e, v = _free(base_x[j - 1] - base_u[j - 1], base_v[j - 1], o - base_t[j - 1], sigma, wd, wn)
-        base_t[j], base_x[j], base_v[j], base_u[j] = o, base_u[j - 1] + e, v, u
-    # Every sample from the state at the last onset before it (no accumulation over frames).
-    k = np.searchsorted(onsets, t, side="right")
-    e, _ = _free(base_x[k] - base_u[k], base_v[k], t - base_t[k], sigma, wd, wn)
-    return base_u[k] + e
-
-
-def _check(name, value, *, positive=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value):
-        raise ParameterError(f"{name} must be a finite number, got {value!r}")
-    value = float(value)
-    if positive and value <= 0:
-        raise ParameterError(f"{name} must be > 0, got {value!r}")
-    if not positive and value < 0:
-        raise ParameterError(f"{name} must be >= 0, got {value!r}")
-    return value
+    return response_with_states(t, switch_times=np.r_[start, onsets], targets=np.r_[x0, targets], wn=wn, xi=xi,
+                                x0=x0, v0=v0).x
 
 
 MAX_SCALE_OVER_A = 2.0
@@ -277,12 +246,12 @@ def animate(text, *, profile=None, rate=None, fps=30.0, lead_in=0.4, lead_out=0.
     elif not isinstance(profile, Profile):
         raise ParameterError(f"profile must be a lipcal.profile.Profile (load_profile(path)), "
                              f"got {type(profile).__name__}")
-    rate = profile.reference_rate if rate is None else _check("rate (syllables/min)", rate)
-    fps = _check("fps", fps)
+    rate = profile.reference_rate if rate is None else positive_number("rate (syllables/min)", rate)
+    fps = positive_number("fps", fps)
     if fps > 10000:
         raise ParameterError(f"fps must be at most 10000, got {fps:g}")
-    lead_in = _check("lead_in (s)", lead_in, positive=False)
-    lead_out = _check("lead_out (s)", lead_out, positive=False)
+    lead_in = positive_number("lead_in (s)", lead_in, allow_zero=True)
+    lead_out = positive_number("lead_out (s)", lead_out, allow_zero=True)
     units = syllabify(text)
     kin = {name: profile.kinematics(name, rate) for name in ("upper_lip", "lower_lip")}
     tl = timeline(units, rate=rate, lead_in=lead_in, lead_out=lead_out)

@@ -436,11 +436,8 @@ def polygon_coverage(shape, polygon, *, supersample=COVERAGE_SUPERSAMPLE):
     averaged back over each pixel (``cv2.INTER_AREA``), so an edge lands where its
     vertices say to ``1 / supersample`` px (OpenCV's fill takes the fine pixels
     whose centres round onto an edge, so the right and bottom edges lie up to one
-    fine pixel, on average half of one, outward). (OpenCV's own anti-aliased fill,
-    ``cv2.fillPoly(..., cv2.LINE_AA)``, moves an edge by up to about 0.7 px and in
-    0.5 px steps: a polygon spanning rows 10.0-20.0 covers row 9 by 21% and row
-    21 by 23%, the same for 10.0-20.25; drawn with it, the oral cavity's edges
-    were up to 1 px from the inner points the sample videos give as truth.)
+    fine pixel, on average half of one, outward). OpenCV's own anti-aliased fill moves
+    an edge by up to about 0.7 px in 0.5 px steps (docs/design/renderer.md).
 
     Parameters
     ----------
@@ -670,7 +667,6 @@ def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, hea
     RenderResult
     """
     import av
-    import cv2
 
     _check_animation(animation)
     _check_common(fps, noise_sd, seed)

@@ -48,7 +48,7 @@ Examples
 >>> syllabify("zhongguo")
 Traceback (most recent call last):
 ...
-lipcal.errors.TextError: 'zhongguo' is not a pinyin syllable; separate toneless syllables with spaces or apostrophes (zhong guo, xi'an) or add tone digits (zhong1guo2)
+lipcal.errors.TextError: 'zhongguo' is not a pinyin syllable; separate toneless syllables with spaces or ...
 """
 
 from __future__ import annotations
@@ -410,7 +410,7 @@ def syllabify(text):
     >>> syllabify("，。")
     Traceback (most recent call last):
     ...
-    lipcal.errors.TextError: text '，。' holds no syllable (only punctuation or spaces); give Chinese characters or pinyin
+    lipcal.errors.TextError: text '，。' holds no syllable (only punctuation or spaces); ...
     """
     if not isinstance(text, str):
         raise TextError(f"text must be a string, got {type(text).__name__}")

@@ -1,7 +1,7 @@
 """Visemes: the lip targets of Mandarin initials and finals, as data tables.
 
 **Initials** fall into the 7 visual classes of the visual confusion tree
-(Wang, Cai & Ai 2005; MODEL.md section 5) plus the zero initial:
+(Wang, Cai & Ai 2005; docs/model.md#confusion-tree) plus the zero initial:
 
 =============== ================ =====================================================
 class           initials         lips
@@ -16,7 +16,7 @@ velar           g k h            free: follow the vowel, jaw fairly open
 zero            (y, w, none)     no consonant gesture: the final starts the syllable
 =============== ================ =====================================================
 
-MODEL.md lists ``d t l``; ``n`` is an alveolar with the same (lip-free) visible
+docs/model.md#confusion-tree lists ``d t l``; ``n`` is an alveolar with the same (lip-free) visible
 articulation and is put in that class.
 
 **Finals** are described by four lip features in [0, 1]: *openness* (jaw and

@@ -1,6 +1,6 @@
 """Speaking strategies: how a speaker's lip speed and amplitude follow the rate.
 
-When the rate rises the force per mass ``a(R)`` rises (:mod:`lipcal.force`), and
+When the rate rises the force per mass ``a(R)`` rises (:mod:`lipcal.model.force`), and
 eq. 11 ties ``a``, ``s`` and ``v`` together, leaving one degree of freedom that
 the speaker chooses (Kuehn & Moll 1976; Ostry & Munhall 1985):
 

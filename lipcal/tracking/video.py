@@ -16,7 +16,7 @@ with a one-line message; a file without an audio track raises
 Examples
 --------
 >>> import numpy as np, tempfile, os
->>> from lipcal.video import write_video, probe, iter_frames
+>>> from lipcal.tracking.video import write_video, probe, iter_frames
 >>> path = os.path.join(tempfile.mkdtemp(), "grey.mp4")
 >>> frames = (np.full((48, 64, 3), 10 * i, np.uint8) for i in range(15))
 >>> write_video(path, frames, fps=30.0)
@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_output
-from .errors import NoAudioError, ParameterError, VideoError
+from ..atomic import atomic_output
+from ..errors import NoAudioError, ParameterError, VideoError
 
 __all__ = ["VideoInfo", "Frame", "probe", "iter_frames", "read_audio", "write_video"]
 

@@ -20,7 +20,7 @@ out that most of the mouth region is clipped to white (the lips' edges are gone)
 is refused with an :class:`~lipcal.errors.ExposureError` that says by how much.
 
 Detection gives the points to a pixel or so; the tracker
-(:mod:`lipcal.flow`, :mod:`lipcal.track`) refines and follows them. Where
+(:mod:`lipcal.tracking.flow`, :mod:`lipcal.tracking.track`) refines and follows them. Where
 detection fails -- a face in profile, a beard, unusual lighting -- the six
 points of frame 0 can be given by hand (:func:`load_points`).
 
@@ -40,7 +40,7 @@ A list of six ``[x, y]`` pairs in :data:`POINT_NAMES` order is accepted for
 Examples
 --------
 >>> import numpy as np
->>> from lipcal.face import lip_points_from_mask
+>>> from lipcal.tracking.face import lip_points_from_mask
 >>> mask = np.zeros((60, 100), bool)
 >>> mask[20:27, 20:81] = True          # upper lip
 >>> mask[29:38, 20:81] = True          # lower lip, a 2-pixel opening between
@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ExposureError, NoFaceFoundError, ParameterError
+from ..errors import ExposureError, NoFaceFoundError, ParameterError
 
 __all__ = [
     "POINT_NAMES",
@@ -187,7 +187,7 @@ def load_points(path):
 
 def save_points(points, path):
     """Write six lip points as an ``--init`` JSON file (atomically)."""
-    from .profile import atomic_write_bytes
+    from ..atomic import atomic_write_bytes
 
     p = validate_points(points)
     data = {"frame": 0, "points": {n: [float(x), float(y)] for n, (x, y) in zip(POINT_NAMES, p)}}

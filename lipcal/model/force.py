@@ -4,7 +4,7 @@ Lip EMG amplitude grows with speech rate (Wohlert & Hammen 2000) and force is
 linear in EMG (eq. 1), so the force of a lip region is a (piecewise) linear
 function of rate ``R`` (syllables per minute): linear for the lower lip,
 piecewise linear with a knee ``R2`` for the upper lip (eq. 3). Kinematics fix
-only ``F/m`` (MODEL.md, "Identifiability"), so lipcal's coefficients are those
+only ``F/m`` (docs/model.md#identifiability), so lipcal's coefficients are those
 of the force per mass ``a(R) = F(R)/m`` in mm/s^2:
 
 * lower lip, :class:`LinearForce`:  ``a(R) = slope * R + intercept``
@@ -25,7 +25,7 @@ Examples
 >>> lower(400.0)
 Traceback (most recent call last):
 ...
-lipcal.errors.OutOfRangeError: rate 400 syllables/min is outside the force-rate fit's valid range [100, 300]; ask for a rate inside it, or allow extrapolation (--extrapolate; extrapolate=True) knowing the model was not fitted there
+lipcal.errors.OutOfRangeError: rate 400 syllables/min is outside the force-rate fit's valid range [100, 300]; ...
 >>> lower(400.0, extrapolate=True)
 13000.0
 """
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import OutOfRangeError, ParameterError
+from ..errors import OutOfRangeError, ParameterError
 
 __all__ = ["LinearForce", "PiecewiseLinearForce", "force_from_dict"]
 

@@ -1,15 +1,15 @@
 """Lip points over a whole video: the :class:`Tracks` result, its CSV, and the overlay video.
 
-:func:`track_video` streams a video (:mod:`lipcal.video`), finds the lips in the
-first frames (:mod:`lipcal.face`) or takes them from ``init``, follows the six
-points with the improved optical flow (:class:`lipcal.flow.LipFlow`), smooths
+:func:`track_video` streams a video (:mod:`lipcal.tracking.video`), finds the lips in the
+first frames (:mod:`lipcal.tracking.face`) or takes them from ``init``, follows the six
+points with the improved optical flow (:class:`lipcal.tracking.flow.LipFlow`), smooths
 them with an RTS smoother that bridges low-confidence frames, and expresses the
 lip motion in the face's frame (head motion removed). Where confidence stays low
 for a few frames the lips are searched again; frames without a trustworthy
 estimate keep a low ``conf`` -- they are flagged, never silently filled in.
 
 CSV columns (one row per frame): ``frame, t``, then ``<name>_x, <name>_y,
-<name>_conf`` for each of :data:`~lipcal.face.POINT_NAMES`, then
+<name>_conf`` for each of :data:`~lipcal.tracking.face.POINT_NAMES`, then
 ``upper_lip_disp_px, lower_lip_disp_px, width_px``.
 
 Displacements are measured along the mouth's vertical axis (perpendicular to
@@ -26,7 +26,7 @@ corner-to-corner distance in the face's frame.
 Examples
 --------
 >>> import numpy as np, tempfile, os
->>> from lipcal.track import Tracks
+>>> from lipcal.tracking.track import Tracks
 >>> n = 3
 >>> tr = Tracks(t=np.arange(n) / 30.0, frame=np.arange(n), points=np.zeros((n, 6, 2)) + 5.0,
 ...             conf=np.ones((n, 6)), upper_lip_px=np.zeros(n), lower_lip_px=np.array([0.0, 1.5, 3.0]),
@@ -47,11 +47,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ExposureError, LipcalError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
-from .face import (POINT_NAMES, check_exposure, exposure_ok, find_lips, load_points, match_level, measure_exposure,
-                   mouth_exposure, mouth_roi, validate_points)
+from ..errors import ExposureError, NoFaceFoundError, ParameterError, TrackingLostError, VideoError
+from ..textfile import read_text
+from .face import (
+    POINT_NAMES,
+    check_exposure,
+    exposure_ok,
+    find_lips,
+    load_points,
+    match_level,
+    measure_exposure,
+    mouth_exposure,
+    mouth_roi,
+    validate_points,
+)
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
-from .textfile import read_text
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
 
@@ -74,7 +84,7 @@ class Tracks:
     frame : ndarray of int (n,)
         Frame indices.
     points : ndarray (n, 6, 2)
-        Smoothed points in image pixels, :data:`~lipcal.face.POINT_NAMES` order.
+        Smoothed points in image pixels, :data:`~lipcal.tracking.face.POINT_NAMES` order.
     conf : ndarray (n, 6)
         Confidence in [0, 1]; below :data:`MIN_CONF` the point is an interpolation
         across frames that could not be tracked.
@@ -106,7 +116,7 @@ class Tracks:
 
     def to_csv(self, path):
         """Write the CSV (columns in :data:`CSV_COLUMNS`) atomically."""
-        from .profile import atomic_write_bytes
+        from ..atomic import atomic_write_bytes
 
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -174,9 +184,8 @@ confident outer height tracked so far (the lips at rest or closed).
 Argument: the outer height is the two lips' thickness plus the opening, so it is least with the lips
 closed; spreading the lips (a smile, /i/) stretches and thins them by about 20-30%, and pressing them
 together (a bilabial) flattens them a little more: 0.6 leaves room for both. A "mouth" thinner than
-that is one lip, or the opening alone, that the colour segmentation took for the lips (measured on
-the sample videos before find_lips knew open mouths: 12-15 px found on mouths 82-89 px open, 50 px
-at rest), and restarting the tracker on it would make every later point wrong with full confidence.
+that is one lip, or the opening alone, that the colour segmentation took for the lips, and restarting
+the tracker on it would make every later point wrong with full confidence.
 """
 
 WIDTH_RANGE = (0.6, 1.5)
@@ -189,7 +198,7 @@ Argument: rounding (/u/, /o/) narrows the mouth by up to ~30% and spreading wide
 
 
 def _face_around(points):
-    """The face box in which :func:`lipcal.face.find_lips` would search for this mouth.
+    """The face box in which :func:`lipcal.tracking.face.find_lips` would search for this mouth.
 
     A frontal mouth at rest is about 0.39 face-box widths wide with its centre about 0.8 box
     heights below the box's top (the synthetic face: 66 px in a 168 px box; the sample videos:
@@ -221,7 +230,7 @@ _MIN_CONTRAST = 0.01
 def _lip_contrast(frame, p):
     """Mean pseudo-hue R/(R+G) on the two lips' bodies minus on the skin above and below.
 
-    ``frame`` is a :class:`lipcal.video.Frame` (only the mouth's region is converted to
+    ``frame`` is a :class:`lipcal.tracking.video.Frame` (only the mouth's region is converted to
     colour) or a BGR image.
     """
     width = float(np.linalg.norm(p[1] - p[0]))
@@ -293,7 +302,7 @@ def _find_start(frames, search_frames, path):
     why = why.split("; give")[0] + (")" if "; give" in why else "")
     raise NoFaceFoundError(f"{path}: no face with clear lips in frames {searched[0]}-{searched[-1]}{why}; "
                            "give the six lip points of frame 0 with --init points.json "
-                           "(format: see lipcal.face)", frames=tuple(searched))
+                           "(format: see lipcal.tracking.face)", frames=tuple(searched))
 
 
 def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True, redetect=True,
@@ -305,8 +314,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     path : str or Path
         The video.
     init : array_like (6, 2), str or Path, optional
-        The six points of frame 0 (or a JSON file of them, :func:`lipcal.face.load_points`);
-        default: found by :func:`lipcal.face.find_lips` in the first ``search_frames`` frames.
+        The six points of frame 0 (or a JSON file of them, :func:`lipcal.tracking.face.load_points`);
+        default: found by :func:`lipcal.tracking.face.find_lips` in the first ``search_frames`` frames.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame (total is an estimate).
     search_frames : int, optional
@@ -324,7 +333,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         grey level matched to the start frame's where the light changed (all but the torch backend's).
     backend : {"opencv", "torch"}
         The dense step of the default tracker: OpenCV's DIS (default) or the batched torch port of DIS in
-        :mod:`lipcal.flow_torch` (needs ``lipcal[torch]``; reads the gray frames into memory first).
+        :mod:`lipcal.tracking.flow_torch` (needs ``lipcal[torch]``; reads the gray frames into memory first).
 
     Returns
     -------
@@ -363,12 +372,12 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
     if backend == "torch" and flow is None:
-        from .flow_torch import TorchLipFlow, _require
+        from .flow_torch import TorchLipFlow, require_torch
 
-        _require()
+        require_torch()
         flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
     tracker = flow if flow is not None else LipFlow()
-    # Frames whose light changed are rescaled to the reference's level (lipcal.face.match_level)
+    # Frames whose light changed are rescaled to the reference's level (lipcal.tracking.face.match_level)
     # for every tracker that takes them (LipFlow.takes_level_matched_frames; not the torch backend).
     level_match = tracker.takes_level_matched_frames
 
@@ -450,8 +459,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
                 badly_lit = True
             elif badly_lit:
                 # The first frame back: its flow step started from the badly lit frame, and the
-                # re-registration to the reference lips needs this frame to pull it back (measured
-                # on the bad-input dark stretch: upper_outer 3.3 px off here, 0.0 px one frame later).
+                # re-registration to the reference lips needs this frame to pull it back.
                 c = np.minimum(c, 0.5 * MIN_CONF)
                 badly_lit = False
             raw[k], conf[k], heads[k], head_conf[k] = step.points, c, H, step.head_conf

@@ -13,7 +13,7 @@ Conventions
 -----------
 * Lengths are millimetres, times seconds, speeds mm/s, the force per mass
   ``a = F/m`` is mm/s^2 (an acceleration: m and F are not separately
-  identifiable from kinematics, see MODEL.md "Identifiability").
+  identifiable from kinematics, see docs/model.md#identifiability).
 * Eq. 10, ``K = k (1 + s^2)^alpha``, adds 1 to ``s^2``, so ``s`` there is a pure
   number: ``s`` measured in a chosen length unit. That unit is the keyword
   ``nonlinear_unit_mm`` (millimetres per unit); lipcal's default is the
@@ -22,14 +22,14 @@ Conventions
   paper's formulas read with ``s`` in millimetres. Profiles record the unit.
 * ``s`` is the *final* value of the step response, not its first peak
   (see :func:`first_peak`).
-* Eq. 12 is implemented as corrected in MODEL.md, ``(1 - xi^2)^2`` in the
+* Eq. 12 is implemented as corrected (docs/model.md#eq-12), ``(1 - xi^2)^2`` in the
   denominator; ``printed=True`` gives the paper's printed form, for comparison
   only.
 
 Examples
 --------
 >>> import numpy as np
->>> from lipcal import viscoelastic as ve
+>>> from lipcal.model import viscoelastic as ve
 >>> v = ve.speed_from_displacement(5.0, force_per_mass=6000.0, xi=0.35)
 >>> round(float(v), 2)
 97.69
@@ -42,11 +42,12 @@ from __future__ import annotations
 import numpy as np
 from scipy import optimize
 
-from .errors import ModelDomainError, ParameterError
+from ..errors import ModelDomainError, ParameterError
 
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_NONLINEAR_UNIT_MM",
+    "XI_BOUNDS",
     "damped_frequency",
     "step_response",
     "period",
@@ -67,6 +68,10 @@ DEFAULT_ALPHA = 0.5
 
 DEFAULT_NONLINEAR_UNIT_MM = 10.0
 """Millimetres per unit of ``s`` inside eq. 10's ``1 + s^2`` (10: centimetres)."""
+
+XI_BOUNDS = (0.02, 0.98)
+"""Damping ratios lipcal fits and infers: underdamped (eq. 4), kept off 0 and 1, where
+the period or the oscillation that identifies ``wn`` vanishes."""
 
 
 # ----------------------------------------------------------------- validation
@@ -327,7 +332,7 @@ def speed_from_displacement(
     s : array_like
         Displacement (mm), >= 0.
     force_per_mass : array_like
-        ``F(R)/m`` (mm/s^2), > 0; see :mod:`lipcal.force`.
+        ``F(R)/m`` (mm/s^2), > 0; see :mod:`lipcal.model.force`.
     xi : float
         Damping ratio, in (0, 1).
     alpha : float
@@ -358,7 +363,7 @@ def speed_limit(*, force_per_mass, xi, alpha=DEFAULT_ALPHA, nonlinear_unit_mm=DE
     r"""Largest speed for which eq. 12 has a displacement (mm/s); ``inf`` if none.
 
     For ``alpha = 0.5``: ``v^2 < 4 (1 - xi^2) a L / pi^2`` with ``L`` the eq. 10
-    unit in mm (MODEL.md, "Limit"). For ``alpha > 0.5`` eq. 11 has a maximum
+    unit in mm (docs/model.md#eq-12-limit). For ``alpha > 0.5`` eq. 11 has a maximum
     speed, reached at ``s = L / sqrt(2 alpha - 1)``; for ``alpha < 0.5`` every
     speed has a displacement.
 
@@ -429,7 +434,7 @@ def displacement_from_speed(
     >>> displacement_from_speed(200.0, force_per_mass=6000.0, xi=0.35)
     Traceback (most recent call last):
     ...
-    lipcal.errors.ModelDomainError: speed 200 mm/s has no displacement in eq. 12: at F/m = 6000 mm/s^2 and xi = 0.35 the lip cannot move faster than 146.1 mm/s; lower the speed or raise the rate's force
+    lipcal.errors.ModelDomainError: speed 200 mm/s has no displacement in eq. 12: at F/m = 6000 mm/s^2 and xi = 0.35 ...
     """
     v = _positive("v (speed, mm/s)", v, allow_zero=True)
     a = _positive("force_per_mass (F/m, mm/s^2)", force_per_mass)

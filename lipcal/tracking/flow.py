@@ -51,57 +51,19 @@ each of these, each in a way that can be measured (``tools/bench_track.py``):
   pulls them sideways), and the vertical order (outer above inner, inner points
   never crossed) is enforced.
 
-Measured (``tools/bench_track.py --frames 150``, one core, 640x480, RMS px over
-the six points from the true frame-0 points; sample videos at 117/190/286
-syllables/min and a synthetic clip; frames/s in CPU time on a machine whose
-decoding alone runs at 1100-1350 frames/s; when the design was chosen the
-numbers were other, the order the same):
-
-* plain pyramidal LK: 19 / 8.6 / 42 px on slow / habitual / fast, 4.9 px synthetic,
-  1600-2000 frames/s;
-* DIS fast (sampled at the points): 13 / 12 / 11 px, 4.6 px, 690-1100 frames/s;
-* DIS medium: 10 / 8.9 / 5.0 px, 5.4 px, 170-230 frames/s;
-* RLOF (dense on the crop; the wheel's sparse RLOF does not move its points):
-  9.4 / 13 / 5.5 px over 60 frames, 4.5 px, 7-10 frames/s;
-* this tracker: 0.39 / 0.28 / 0.26 px (the corners 0.20-0.53 px, the outer points
-  0.14-0.27 px, the inner points 0.31-0.47 px), 0.37 px synthetic; 95-125 frames/s
-  end to end (0.08-0.09 of decoding; the speed goal of half the decoding speed is
-  9-10x out of reach, see the README).
-
-Each plain method drifts or loses the inner points within a few gestures. DIS
-follows the large, fast lip motion of the sample videos (tens of px per frame,
-teeth appearing) where LK's windows lose it; LK is more precise where it holds.
-So LK with the forward-backward check follows the lips where it holds, DIS
-medium on the mouth's crop predicts the motion where it does not (LK refines
-it), the reference registration removes drift, and DIS is also the fallback
-where the refined LK disagrees with it. Speed (CPU time, one core, 640x480,
-``tools/bench_track.py``): with DIS every frame, DIS medium was about half of
-the ~12 ms per frame, LK (chained, reference, skin points; forward and back) a
-quarter, decoding a twentieth (80 frames/s end to end). Running DIS only where
-LK from the motion model fails its check leaves the RMS error against the truth
-of every point on every sample video within 0.01 px of that and skips DIS in
-40-45% of the sample frames (~100 frames/s). On a crop under 2500 px (carphone's
-16 px mouth: ~800 px) DIS costs no more than the first LK pass, so it runs every
-frame there (carphone's valid frames are the earlier design's: with the fallback
-they were 89% instead of 94%).
-(OpenCV 5.1's Python binding takes no prebuilt pyramids for LK, so its six
-calls a frame cannot share them.) Other cuts of 5-10% were measured and not
-taken: fewer LK iterations (10, eps 0.03: the samples as good, but carphone 69%
-valid frames instead of 70%), the reference pass on one pyramid level (carphone
-68%), 20 skin points instead of 40 or accepting LK at confidence 0.4 (slow's
-left corner 0.15 px worse), DIS then LK only on the points that failed (slow's
-left corner 0.12 px worse), a smaller DIS crop margin (0.2 or 0.1 mouth widths
-instead of 0.3: slow's right corner 0.8-1.0 px worse).
-Cheaper DIS settings do not pay: a coarser finest scale (2 or 3) makes the
-points 0.3-5 px RMS worse against the truth on the sample videos; DIS on the
-failing points' own small crops makes slow's left corner 0.1 px worse;
-accepting LK at a lower confidence (0.3) the slow sample's upper inner point
-0.05 px worse.
+Each plain method (LK alone, DIS, RLOF) drifts or loses the inner points within a
+few gestures; DIS follows the large, fast lip motion of speech (tens of px per frame,
+teeth appearing) where LK's windows lose it, and LK is more precise where it holds.
+So LK with the forward-backward check follows the lips where it holds, DIS on the
+mouth's crop predicts the motion where it does not (LK refines it), and the reference
+registration removes drift. The tunables are in
+:class:`~lipcal.tracking.settings.LipFlowSettings`; the measurements behind the design
+are in docs/design/tracker.md, its accuracy and speed in docs/quality.md.
 
 Examples
 --------
 >>> import numpy as np, cv2
->>> from lipcal.flow import track_points
+>>> from lipcal.tracking.flow import track_points
 >>> rng = np.random.default_rng(0)
 >>> a = cv2.GaussianBlur((rng.random((80, 80)) * 255).astype(np.uint8), (0, 0), 1.5)
 >>> b = np.roll(a, (1, 2), axis=(0, 1))            # content moves 2 px right, 1 px down
@@ -116,7 +78,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
+from .settings import LipFlowSettings
 
 __all__ = [
     "PointTrack",
@@ -129,6 +92,7 @@ __all__ = [
     "rts_smooth",
     "refine_inner_edges",
     "LipFlow",
+    "LipFlowSettings",
 ]
 
 
@@ -238,8 +202,8 @@ def track_points(prev, nxt, points, *, init=None, win=15, levels=3, fb_max=1.0, 
         p1 = np.ascontiguousarray(np.asarray(init, np.float32).reshape(-1, 1, 2))
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
     p1, st1, err1 = cv2.calcOpticalFlowPyrLK(prev, nxt, p0, p1, flags=flags, **params)
-    pb = np.ascontiguousarray((np.asarray(back_init, np.float32).reshape(-1, 1, 2)
-                               if back_init is not None else p0.copy()))
+    pb = np.ascontiguousarray(np.asarray(back_init, np.float32).reshape(-1, 1, 2)
+                               if back_init is not None else p0.copy())
     pb, st2, _ = cv2.calcOpticalFlowPyrLK(nxt, prev, p1, pb, flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **params)
     p1 = p1.reshape(-1, 2).astype(np.float64)
     fb = np.linalg.norm(pb.reshape(-1, 2) - p0.reshape(-1, 2), axis=1).astype(np.float64)
@@ -291,7 +255,7 @@ def robust_displacement(displacements, ok, *, spread_scale=0.5):
     return med, float(conf)
 
 
-def _robust_groups(displacements, ok, cuts, *, spread_scale=0.5):
+def robust_groups(displacements, ok, cuts, *, spread_scale=0.5):
     """:func:`robust_displacement` of each group ``cuts[k]:cuts[k + 1]`` at once (the same numbers).
 
     Returns medians ``(G, 2)`` (NaN where a group has no accepted helper; the dtype of
@@ -602,11 +566,8 @@ def refine_inner_edges(gray, points, *, radius=3.0, min_step=6.0, half_width=2, 
 # Which side of each lip point its helper grid lies on (vertical offsets allowed):
 # +1 only below, -1 only above, 0 both; None: a row along the corner-to-corner line
 # (the corners). The inner points take helpers on their own lip only, so the mouth
-# opening never drags them. A corner's helpers lie on the line through both corners
-# only: a square of helpers around a corner has half of them on the lower lip, which
-# on the wide, fast openings of the slow sample dragged the corner down by 5-13 px
-# (RMS over three renderings of the sample videos, ``tools/bench_track_renderings.py``,
-# the left/right corner: 1.17/0.67 px with the square, 0.70/0.68 with the row).
+# opening never drags them; a corner's helpers lie on the corner line only, since a
+# square around it has half of them on the lower lip, which drags it down as the mouth opens.
 _SIDES = (None, None, 0, -1, 1, 0)
 
 
@@ -666,7 +627,7 @@ def _profile_shift(profile, template, step, min_ncc):
 
 
 def _corner_frame(p):
-    """``(u, n)``: unit vectors along the corner-to-corner line of ``p`` and across it (down for a level mouth), or None."""
+    """``(u, n)``: unit vectors along the corner line of ``p`` and across it (down for a level mouth), or None."""
     length = float(np.linalg.norm(p[1] - p[0]))
     if length <= 1e-6:
         return None
@@ -695,203 +656,66 @@ def _grow_span(lo, hi, size, limit):
 
 
 class LipFlow:
-    """Frame-by-frame tracker of the six lip points (the improved optical flow).
+    """Frame-by-frame tracker of the six lip points (the improved optical flow; see the module).
 
     Parameters
     ----------
-    win : int, optional
-        LK window (px); default: an eighth of the mouth width, odd, in [9, 21].
-    levels : int, optional
-        Pyramid levels (default 3).
-    fb_max : float, optional
-        Forward-backward threshold (px, default 0.7).
-    drift_correction : bool, optional
-        Re-register to the reference appearance every frame (default True).
-    head_compensation : bool, optional
-        Track rigid skin points and estimate the head's similarity transform (default True).
-    dense : bool, optional
-        Predict each frame's lip motion with DIS dense flow on the mouth's crop and
-        refine it with LK (default True); False: LK alone (pyramidal), faster but it
-        loses the lips when they move tens of px per frame.
-    corner_refine : bool, optional
-        Re-locate each corner every frame by matching the reference frame's intensity
-        profiles along and across the corner line (default True). A mouth corner is
-        where the lip contours meet, not a point of tissue: when the lips spread or
-        part, the tissue the flow follows slides away from it. The profile along the
-        line lies mostly outside the mouth (``corner_inside``, 0.25 of it inside): the
-        lips inside stretch as the mouth spreads, the skin outside much less.
-    outer_refine : bool, optional
-        Re-locate the two outer points every frame by matching the reference frame's
-        intensity profile across the corner line through each (skin to vermilion
-        border; default True; output only, like the corners). The chained flow of a
-        border is confidently wrong after a fast closure (on the slow sample the upper
-        outer point stayed 2-3 px high for 15 frames); over five renderings of the
-        sample videos the outer points' RMS is 0.20/0.16 px with it, 0.34/0.26 without.
-        Only on mouths at least ``outer_refine_min_width`` (40 px) wide.
-    edge_refine : bool, optional
-        Snap the two inner points to the inner lip edges (or the seam of closed lips)
-        on the mouth's middle column (default True); see :func:`refine_inner_edges`.
-        By default only the seam of closed lips is snapped (``edge_refine_open`` False):
-        open lips' edges are ambiguous (the lip's own dark inner line, the teeth's
-        edges, the dark gap), and over five renderings of the sample videos the inner
-        points' RMS is 0.36/0.37 px snapping the seam only, 0.30/0.46 snapping open
-        edges too; on the real carphone clip 96% of frames stay confident, 93% with
-        open edges. (Before the seam was told from a band of teeth, open edges were
-        what kept carphone's frames: 62% without them, over 70% with.)
-        With ``seam_gap`` set (mouth widths, e.g. 0.005; default None: off), where the
-        outer points are no further apart than at rest plus that the lips are taken
-        as closed, and a seam found next to one inner point takes both. Measured: the
-        samples' inner points 0.0-0.55 px RMS better, but on carphone the track is
-        lost at frame 77 and not found again (62% valid frames instead of 82%).
-        A seam found in the search takes the inner points from further than an open
-        edge does (``seam_snap_gate``, 0.02 mouth widths, against ``edge_gate``, 0.011,
-        both at least 1.5 px): a seam is one dark line, with no teeth to mistake.
+    settings : LipFlowSettings, optional
+        Its tunables (:class:`~lipcal.tracking.settings.LipFlowSettings`); default the measured defaults.
+    **changes
+        Fields of the settings to change, e.g. ``LipFlow(dense=False)``.
 
     Attributes
     ----------
-    dense_fallback : bool
-        True (default): the dense step runs only in frames where LK from the motion
-        model's prediction fails (a point whose helpers' confidence is under
-        ``fallback_conf``, 0.5) and DIS's crop is at least ``fallback_min_crop``
-        (2500 px: on smaller crops, e.g. carphone's 16 px mouth, DIS costs about what
-        the first LK pass does); False: DIS every frame (the earlier design, 15-25%
-        slower on the sample videos, the same accuracy against the truth).
-    midline : str
-        ``"head"`` (default): the four middle points are placed, along the
-        corner-to-corner line, where the head's motion takes their reference place
-        (the face's midline), in frames whose head estimate has at least
-        ``midline_head_conf`` (0.8) of the skin points as inliers (on the sample videos
-        nearly every frame; on carphone's small, compressed, tilting face the median share
-        is 0.43-0.5, and the head there moved the lower lip's track); otherwise, and with
-        ``"fraction"``, at their rest fraction of the corner-to-corner line (the earlier
-        design: a corner 4 px off moved them 2 px). Over three renderings of the sample
-        videos (``tools/bench_track_renderings.py``) the middle points' RMS error (upper
-        outer, upper inner, lower inner, lower outer) is 0.37 0.56 0.56 0.28 px against
-        0.41 0.64 0.68 0.44 with ``"fraction"``.
+    settings : LipFlowSettings
+    mouth_width_ : float
+        Corner-to-corner distance at :meth:`start` (px): the unit of the settings given in mouth widths.
     n_dense_ : int
         Frames since :meth:`start` in which the dense step ran.
     takes_level_matched_frames : bool
-        Class attribute: whether :func:`lipcal.track.track_video` may hand
+        Class attribute: whether :func:`lipcal.tracking.track.track_video` may hand
         :meth:`update` frames whose grey level it rescaled to the start frame's where
-        the light changed (:func:`lipcal.face.match_level`). True here.
+        the light changed (:func:`lipcal.tracking.face.match_level`). True here.
 
     Notes
     -----
     Call :meth:`start` with the first frame and its six points, then :meth:`update`
     with each following frame. All images are 2-D uint8 gray.
+
+    Examples
+    --------
+    >>> from lipcal.tracking.flow import LipFlow
+    >>> LipFlow(dense=False).settings.dense
+    False
     """
 
     takes_level_matched_frames = True
 
-    def __init__(self, *, win=None, levels=3, fb_max=0.7, drift_correction=True, head_compensation=True,
-                 edge_refine=True, dense=True, corner_refine=True, outer_refine=True):
-        self.win = win
-        self.dense = bool(dense)
+    def __init__(self, settings=None, **changes):
+        if settings is None:
+            settings = LipFlowSettings()
+        elif not isinstance(settings, LipFlowSettings):
+            raise ParameterError(f"settings must be a LipFlowSettings, got {type(settings).__name__}")
+        self.settings = settings.replace(**changes) if changes else settings
         self.dis_ = None
         self.dis_settings_ = None   # (neither is reset by start)
-        self.edge_refine = bool(edge_refine)
-        self.corner_refine = bool(corner_refine)
-        self.outer_refine = bool(outer_refine)
-        # Corner profiles: half-length, largest move along and across the corner line per
-        # frame (mouth widths), sampling step (px), least correlation accepted.
-        self.corner_radius = 0.08
-        # The gate along the line is 0.1 mouth widths: on the slow sample the corners spread by
-        # up to 8 px a frame as the lips close, DIS then follows the closing lips' tissue
-        # inward, and with a 0.05 gate the match could not reach the corner (11-15 px off for
-        # two frames in every rendering). RMS over five renderings of the sample videos,
-        # left/right corner: 0.61/0.65 px at 0.05, 0.36/0.49 at 0.08-0.12 (the same numbers);
-        # 0.15 let one rendering's corner match 32 px off.
-        self.corner_gate = 0.1
-        self.corner_perp_gate = 0.02
-        # The profile along the line reaches corner_inside of its half-length into the mouth (at
-        # least corner_inside_min px), all of it outward: inside, the lips stretch as the mouth
-        # spreads (on the slow sample 8 px a frame) and a profile half inside lands short of the
-        # corner. RMS over five renderings of the sample videos, left/right corner: 0.36/0.49 px
-        # at 1 (symmetric), 0.28/0.35 at 0.15, 0.28/0.36-0.37 at 0.25, 0.29/0.39 at 0.35, 0.39/0.43
-        # at 0. The floor keeps most of a small mouth's profile inside (carphone's 16 px mouth: 3
-        # of its 4 px; with 1 px the pristine clip's left corner lay 1.1 px, median, from the lip
-        # finder's, with 3 px 0.8, symmetric 0.6; a 4 px floor, the old profile there, made the
-        # samples' corners 0.29/0.40).
-        self.corner_inside = 0.25
-        self.corner_inside_min = 3.0
-        self.corner_step = 0.25
-        self.corner_min_ncc = 0.8
-        # Whether the re-located corners also feed the next frame's flow. Off: a wrong match
-        # stays in its frame (on the slow sample, feeding them back let one wrong match
-        # hold the left corner 9-16 px off for 100 frames under small setting changes).
-        self.corner_feedback = False
-        # Outer points' profiles (across the corner line, through each outer point): half-length
-        # outward (mouth widths), the share of it taken inward (the lip; further in the opening
-        # would change the profile), and the largest move per frame. The pooled RMS over five
-        # renderings is 0.19-0.22/0.16-0.17 px for half-lengths 0.05-0.12, inward shares
-        # 0.3-0.8 and gates 0.02-0.05 (0.20/0.16 here). Output only, as for the corners: fed
-        # back, the inner points were 0.01-0.05 px worse.
-        self.outer_radius = 0.08
-        # Only on mouths at least this wide (px): on carphone's 16 px mouth the profile spans
-        # 4 px, and there the match followed the compression's blocks (the distorted clip's lower
-        # lip 1.74 px median from the pristine clip's instead of under 1.5).
-        self.outer_refine_min_width = 40.0
-        self.outer_inside = 0.5
-        self.outer_gate = 0.03
-        # Edge search radius (mouth widths). The wider the search, the more often it takes
-        # another edge (the teeth's): upper inner point RMS over three renderings of the
-        # sample videos (tools/bench_track_renderings.py) 0.56 px at 0.025, 0.72 at 0.04
-        # (the slow sample's 0.56 -> 1.36 px in one rendering).
-        self.edge_radius = 0.025
-        self.edge_gate = 0.011
-        self.edge_refine_open = False
-        self.seam_gap = None
-        # A seam (closed lips) found in the edge search snaps both inner points from up to this
-        # far (mouth widths; the search radius is 0.025) where open edges are taken only within
-        # edge_gate: a seam is one dark line with no teeth or tongue to mistake for it, while the
-        # flow, carried from open to closed lips, lands 1-2 px inside a lip (on the slow sample
-        # 1.3-1.8 px above the seam for 5 frames, from where the next opening was lost by 8 px).
-        # Over five renderings of the sample videos the inner points' RMS is 0.30/0.46 px with
-        # it, 0.32/0.48 without.
-        self.seam_snap_gate = 0.02
-        self.dense_margin = 0.3
-        self.midline = "head"
-        self.midline_head_conf = 0.8
-        # Corner helpers in a row along the corner line only on mouths at least this wide
-        # (px). On carphone's 16 px mouth the corner's square of helpers spans +-2 px, all on
-        # the corner itself (no lower-lip majority to drag it), and the row made the pristine
-        # and the compressed clip's lower-lip tracks agree less (median 1.7 px apart, 1.3
-        # with the square).
-        self.corner_row_min_width = 40.0
-        self.dense_finest_scale = None
-        self.dense_conf = 0.5
-        self.dense_fallback = True
-        self.fallback_conf = 0.5
-        self.fallback_levels = 2
-        self.skin_levels = 2
-        # Below this crop area (px) DIS costs about what the first LK pass does (a 30x30 crop
-        # 0.28 ms, the first pass 0.34 ms; 50x50 ~1 ms): no frame to gain, DIS every frame.
-        self.fallback_min_crop = 2500
-        self.levels = int(levels)
-        self.fb_max = float(fb_max)
-        self.drift_correction = bool(drift_correction)
-        # A re-registration to the reference this confident replaces the chained estimate even
-        # when it lands far from it (the chain had drifted); measured on the sample videos.
-        self.reregister_conf = 0.8
-        self.head_compensation = bool(head_compensation)
 
     # -- set up
     def start(self, gray, points, *, skin_points=None):
         """Take ``gray`` as the reference frame with lip ``points`` (6, 2); returns self."""
-        import cv2
+        from .face import validate_points
 
         gray = _as_gray(gray, "gray")
-        from .face import validate_points
 
         p = validate_points(points, shape=gray.shape)
         width = float(np.linalg.norm(p[1] - p[0]))
         self.mouth_width_ = width
-        win = self.win if self.win is not None else max(9, min(21, int(round(width / 8.0)) | 1))
+        win = self.settings.win if self.settings.win is not None else max(9, min(21, int(round(width / 8.0)) | 1))
         self.win_ = int(win)
         radius = max(2.0, width / 12.0)
         step = max(1.0, radius / 2.0)
         line = (p[1] - p[0]) / max(width, 1e-9)
-        sides = _SIDES if width >= self.corner_row_min_width else (0,) * 2 + _SIDES[2:]
+        sides = _SIDES if width >= self.settings.corner_row_min_width else (0,) * 2 + _SIDES[2:]
         self.offsets_ = [_helper_offsets(radius, step, side, narrow=k in (2, 3, 4, 5), line=line)
                          for k, side in enumerate(sides)]
         # All helpers in one array: helper j belongs to point owner_[j]; point k's are cuts_[k]:cuts_[k + 1].
@@ -908,7 +732,7 @@ class LipFlow:
         self.rest_gap_ = float(p[5, 1] - p[2, 1])
         self.mid_frac_ = np.array([float((p[k] - p[0]) @ axis) / float(axis @ axis) for k in range(6)])
         # Rigid skin points: nose and upper cheeks, a band above the mouth.
-        if skin_points is None and self.head_compensation:
+        if skin_points is None and self.settings.head_compensation:
             skin_points = self._find_skin_points(gray, p)
         self.skin0_ = np.zeros((0, 2)) if skin_points is None else np.asarray(skin_points, np.float64)
         self.skin_ = self.skin0_.copy()
@@ -919,20 +743,22 @@ class LipFlow:
         self.n_dense_ = 0
         u = (p[1] - p[0]) / width
         n = np.array([-u[1], u[0]])
-        R = max(4.0, self.corner_radius * width)
-        self.corner_s_ = np.arange(-R, R + 1e-9, self.corner_step)
-        self.corner_along_s_ = np.arange(-min(R, max(self.corner_inside * R, self.corner_inside_min)), R + 1e-9,
-                                         self.corner_step)
+        R = max(4.0, self.settings.corner_radius * width)
+        self.corner_s_ = np.arange(-R, R + 1e-9, self.settings.corner_step)
+        inside = min(R, max(self.settings.corner_inside * R, self.settings.corner_inside_min))
+        self.corner_along_s_ = np.arange(-inside, R + 1e-9,
+                                         self.settings.corner_step)
         # Reference profiles: left corner outward (-u) and across (n), right corner outward (+u) and across.
         sa, sc = self.corner_along_s_, self.corner_s_
         self.corner_prof_ = [(_line_profile(gray, p[0], -u, sa), _line_profile(gray, p[0], n, sc)),
                              (_line_profile(gray, p[1], u, sa), _line_profile(gray, p[1], n, sc))]
         # Outer points: profiles across the corner line, mostly outward (skin to vermilion border):
         # upper outer from -Ro (above) to outer_inside * Ro, lower outer the mirror image.
-        Ro = max(4.0, self.outer_radius * width)
-        self.outer_s_ = (np.arange(-Ro, self.outer_inside * Ro + 1e-9, self.corner_step),
-                         np.arange(-self.outer_inside * Ro, Ro + 1e-9, self.corner_step))
-        self.outer_prof_ = (_line_profile(gray, p[2], n, self.outer_s_[0]), _line_profile(gray, p[5], n, self.outer_s_[1]))
+        Ro = max(4.0, self.settings.outer_radius * width)
+        self.outer_s_ = (np.arange(-Ro, self.settings.outer_inside * Ro + 1e-9, self.settings.corner_step),
+                         np.arange(-self.settings.outer_inside * Ro, Ro + 1e-9, self.settings.corner_step))
+        self.outer_prof_ = (_line_profile(gray, p[2], n, self.outer_s_[0]),
+                            _line_profile(gray, p[5], n, self.outer_s_[1]))
         return self
 
     def _match_profile(self, gray, p, k, direction, s0, template, gate):
@@ -941,21 +767,21 @@ class LipFlow:
         The search reaches ``gate`` mouth widths (at least 1 px) beyond either end of ``s0``
         (:func:`_profile_shift`; nothing moves where the match is weak or at the range's end).
         """
-        st = self.corner_step
+        st = self.settings.corner_step
         m = int(round(max(1.0, gate * self.mouth_width_) / st))
         s = np.arange(s0[0] - m * st, s0[-1] + m * st + 1e-9, st)
-        d, ok = _profile_shift(_line_profile(gray, p[k], direction, s), template, st, self.corner_min_ncc)
+        d, ok = _profile_shift(_line_profile(gray, p[k], direction, s), template, st, self.settings.corner_min_ncc)
         if ok:
             p[k] = p[k] + d * direction
 
     def _refine_outer(self, gray, p):
-        """Move the outer points of ``p`` (in place) across the corner line to where the reference profiles match best."""
+        """Move the outer points of ``p`` (in place) across the corner line to where the reference profiles match."""
         frame = _corner_frame(p)
         if frame is None:
             return
         _, n = frame
         for j, k in enumerate((2, 5)):
-            self._match_profile(gray, p, k, n, self.outer_s_[j], self.outer_prof_[j], self.outer_gate)
+            self._match_profile(gray, p, k, n, self.outer_s_[j], self.outer_prof_[j], self.settings.outer_gate)
 
     def _refine_corners(self, gray, p):
         """Move the corners of ``p`` (in place) to where the reference corner profiles match best."""
@@ -963,7 +789,7 @@ class LipFlow:
         if frame is None:
             return
         u, n = frame
-        for gate, dirs, which in ((self.corner_gate, (-u, u), 0), (self.corner_perp_gate, (n, n), 1)):
+        for gate, dirs, which in ((self.settings.corner_gate, (-u, u), 0), (self.settings.corner_perp_gate, (n, n), 1)):
             for k in (0, 1):
                 self._match_profile(gray, p, k, dirs[k], (self.corner_along_s_, self.corner_s_)[which],
                                     self.corner_prof_[k][which], gate)
@@ -975,7 +801,7 @@ class LipFlow:
         """
         w = self.mouth_width_
         h_img, w_img = shape
-        mx, my = self.dense_margin * w, (self.dense_margin + 0.1) * w
+        mx, my = self.settings.dense_margin * w, (self.settings.dense_margin + 0.1) * w
         x0 = int(max(0, helpers[:, 0].min() - mx))
         x1 = int(min(w_img, helpers[:, 0].max() + mx + 1))
         y0 = int(max(0, helpers[:, 1].min() - my))
@@ -996,8 +822,8 @@ class LipFlow:
 
         if self.dis_ is None:
             self.dis_ = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-            if self.dense_finest_scale is not None:
-                self.dis_.setFinestScale(int(self.dense_finest_scale))
+            if self.settings.dense_finest_scale is not None:
+                self.dis_.setFinestScale(int(self.settings.dense_finest_scale))
             self.dis_settings_ = (self.dis_.getFinestScale(), self.dis_.getPatchSize())
         x0, y0, x1, y1 = self._dense_crop(helpers, a.shape)
         fl = self.dis_.calc(np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1]), None)
@@ -1011,7 +837,7 @@ class LipFlow:
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
-        return _robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
+        return robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
 
     def _track(self, a, b, points, *, init=None, **kw):
         """track_points on the smallest crop that holds the points, their guesses and a margin."""
@@ -1052,7 +878,7 @@ class LipFlow:
         gray = _as_gray(gray, "gray")
         if gray.shape != self.ref_.shape:
             raise ParameterError(f"frame is {gray.shape}, the reference was {self.ref_.shape}")
-        kw = dict(win=self.win_, levels=self.levels, fb_max=self.fb_max)
+        kw = dict(win=self.win_, levels=self.settings.levels, fb_max=self.settings.fb_max)
         prev_img, ref_img = self.prev_, self.ref_
         # Head: chained, then re-registered to the reference.
         head_conf = 0.0
@@ -1061,15 +887,15 @@ class LipFlow:
             # Registered to the reference directly (from the last transform); chained
             # frame to frame only where that fails.
             guess = apply_similarity(self.head_, self.skin0_)
-            rf = self._track(ref_img, gray, self.skin0_, init=guess, win=self.win_, levels=self.skin_levels,
-                             fb_max=self.fb_max)
+            rf = self._track(ref_img, gray, self.skin0_, init=guess, win=self.win_, levels=self.settings.skin_levels,
+                             fb_max=self.settings.fb_max)
             skin, good = rf.points, rf.ok
             if good.mean() < 0.5:
                 ch = self._track(prev_img, gray, self.skin_, **kw)
                 skin = np.where(good[:, None], rf.points, ch.points)
                 good = good | ch.ok
             if good.sum() >= 3:
-                M, inl = fit_similarity(self.skin0_[good], skin[good], threshold=max(0.5, self.fb_max))
+                M, inl = fit_similarity(self.skin0_[good], skin[good], threshold=max(0.5, self.settings.fb_max))
                 head_conf = float(inl.sum()) / max(1, self.skin0_.shape[0])
                 if inl.sum() >= 3:
                     self.head_ = M
@@ -1082,47 +908,48 @@ class LipFlow:
         dense_d = None
         all_init = pred[owner] + offs
         ch = None
-        if self.dense and self.dense_fallback and self._dense_area(all_prev, gray.shape) >= self.fallback_min_crop:
+        cfg = self.settings
+        if cfg.dense and cfg.dense_fallback and self._dense_area(all_prev, gray.shape) >= cfg.fallback_min_crop:
             # First pyramidal LK from a motion model's prediction (the head's motion and the
             # lips' own last motion); DIS only where it fails the check below.
             vpred = pred + self.vel_
             ch = self._track(prev_img, gray, all_prev, init=vpred[owner] + offs, win=self.win_,
-                             levels=self.fallback_levels, fb_max=self.fb_max)
-            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+                             levels=self.settings.fallback_levels, fb_max=self.settings.fb_max)
+            meds, confs = robust_groups(ch.points - all_prev, ch.ok, cuts)
             with np.errstate(invalid="ignore"):
-                lk_ok = bool(np.all(np.isfinite(meds)) and np.all(confs >= self.fallback_conf))
+                lk_ok = bool(np.all(np.isfinite(meds)) and np.all(confs >= self.settings.fallback_conf))
             if not lk_ok:
                 ch = None
-        if ch is None and self.dense:
+        if ch is None and self.settings.dense:
             # DIS on the mouth's crop predicts the motion (it follows tens of px per frame,
             # where LK's windows lose track, e.g. when teeth appear); LK refines it.
             dense_d = self._dense_displacements(prev_img, gray, all_prev, cuts)
             self.n_dense_ += 1
             all_init = (self.points_ + dense_d)[owner] + offs
             ch = self._track(prev_img, gray, all_prev, init=all_init, win=self.win_, levels=1,
-                             fb_max=self.fb_max)
-            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+                             fb_max=self.settings.fb_max)
+            meds, confs = robust_groups(ch.points - all_prev, ch.ok, cuts)
         elif ch is None:
             ch = self._track(prev_img, gray, all_prev, init=all_init, **kw)
-            meds, confs = _robust_groups(ch.points - all_prev, ch.ok, cuts)
+            meds, confs = robust_groups(ch.points - all_prev, ch.ok, cuts)
         finite = np.all(np.isfinite(meds), axis=1)
         if dense_d is not None:
             # LK disagrees or lost it: the dense flow, at half confidence.
             with np.errstate(invalid="ignore"):
                 off = ~finite | (confs < 0.5) | (np.sqrt(((meds - dense_d) ** 2).sum(axis=1)) > 1.0)
             meds = np.where(off[:, None], dense_d, meds)
-            confs = np.where(off, self.dense_conf, confs)
+            confs = np.where(off, self.settings.dense_conf, confs)
             finite = np.all(np.isfinite(meds), axis=1)
         chain_pos = np.where(finite[:, None], self.points_ + np.where(finite[:, None], meds, 0.0), pred)
         chain_conf = np.where(finite, confs, 0.0)
         new, conf = chain_pos.copy(), chain_conf.copy()
         corrected = np.zeros(6, bool)
-        if self.drift_correction:
+        if self.settings.drift_correction:
             ref_h = self.helpers0_all_
             init = chain_pos[owner] + offs
-            rf = self._track(ref_img, gray, ref_h, init=init, win=self.win_, levels=min(2, self.levels),
-                             fb_max=self.fb_max)
-            meds, confs = _robust_groups(rf.points - ref_h, rf.ok, cuts)
+            rf = self._track(ref_img, gray, ref_h, init=init, win=self.win_, levels=min(2, self.settings.levels),
+                             fb_max=self.settings.fb_max)
+            meds, confs = robust_groups(rf.points - ref_h, rf.ok, cuts)
             pos = self.ref_points_ + meds
             # Accept the drift-free registration when it is at least half as
             # confident as the chained one and lands within a few px of it, or when it is
@@ -1130,7 +957,7 @@ class LipFlow:
             with np.errstate(invalid="ignore"):
                 corrected = (np.all(np.isfinite(meds), axis=1) & (confs >= 0.5 * chain_conf) & (confs > 0.2)
                              & ((np.sqrt(((pos - chain_pos) ** 2).sum(axis=1)) < max(1.5, 0.25 * self.win_))
-                                | (confs >= self.reregister_conf)))
+                                | (confs >= self.settings.reregister_conf)))
             new[corrected] = pos[corrected]
             conf[corrected] = np.maximum(confs, chain_conf)[corrected]
         # The four middle points stay on the face's midline: along the corner-to-corner line,
@@ -1142,28 +969,29 @@ class LipFlow:
         if length > 1e-6:
             u = axis / length
             along = (new[2:6] - new[0]) @ u
-            if self.midline == "head" and self.skin0_.shape[0] >= 3 and head_conf >= self.midline_head_conf:
+            if (self.settings.midline == "head" and self.skin0_.shape[0] >= 3
+                    and head_conf >= self.settings.midline_head_conf):
                 target = (apply_similarity(self.head_, self.ref_points_[2:6]) - new[0]) @ u
             else:
                 target = self.mid_frac_[2:6] * length
             new[2:6] += ((target - along)[:, None]) * u
-        if self.edge_refine:
-            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, self.edge_radius * self.mouth_width_),
+        if self.settings.edge_refine:
+            ui, li, ok = refine_inner_edges(gray, new, radius=max(2.0, self.settings.edge_radius * self.mouth_width_),
                                             closed_gap=max(2.5, 0.04 * self.mouth_width_))
             # Taken only where it moves a point by little: the flow is right to a pixel or
             # so, and a bigger jump means the search found another edge (teeth, tongue).
-            gate = max(1.5, self.edge_gate * self.mouth_width_)
+            gate = max(1.5, self.settings.edge_gate * self.mouth_width_)
             # Open lips' edges only with ``edge_refine_open`` (see the class docstring): the
             # lower one is often the teeth's, 1-2 px above the lip's.
-            ok = ok and (self.edge_refine_open or ui == li)
-            if ok and ui == li and self.seam_snap_gate is not None:
-                gate = max(gate, self.seam_snap_gate * self.mouth_width_)
+            ok = ok and (self.settings.edge_refine_open or ui == li)
+            if ok and ui == li and self.settings.seam_snap_gate is not None:
+                gate = max(gate, self.settings.seam_snap_gate * self.mouth_width_)
             near_u, near_l = abs(ui - new[3, 1]) <= gate, abs(li - new[4, 1]) <= gate
-            if ok and ui == li and self.seam_gap is not None and (near_u or near_l):
+            if ok and ui == li and self.settings.seam_gap is not None and (near_u or near_l):
                 # Closed lips (the outer points no further apart than at rest, frame 0) and the
                 # seam found next to one inner point: both lie on it. An inner point the flow
                 # left inside its lip when the lips closed comes back.
-                if new[5, 1] - new[2, 1] <= self.rest_gap_ + self.seam_gap * self.mouth_width_:
+                if new[5, 1] - new[2, 1] <= self.rest_gap_ + self.settings.seam_gap * self.mouth_width_:
                     near_u = near_l = True
             if ok and near_u:
                 new[3, 1] = ui
@@ -1178,11 +1006,11 @@ class LipFlow:
         new[2, 1] = min(new[2, 1], new[3, 1])
         new[5, 1] = max(new[5, 1], new[4, 1])
         out = new.copy()
-        if self.outer_refine and self.mouth_width_ >= self.outer_refine_min_width:
+        if self.settings.outer_refine and self.mouth_width_ >= self.settings.outer_refine_min_width:
             self._refine_outer(gray, out)
-        if self.corner_refine:
+        if self.settings.corner_refine:
             self._refine_corners(gray, out)
-            if self.corner_feedback:
+            if self.settings.corner_feedback:
                 new = out
         self.vel_ = new - pred  # the lips' own motion this frame (head motion is in ``pred``)
         self.points_ = new

@@ -1,16 +1,13 @@
 """A torch backend for the tracker's dense step (the optional extra ``lipcal[torch]``).
 
-The default tracker (:class:`lipcal.flow.LipFlow`) predicts each frame's lip
+The default tracker (:class:`lipcal.tracking.flow.LipFlow`) predicts each frame's lip
 motion with OpenCV's DIS dense flow (``PRESET_MEDIUM``) on a crop around the
 mouth and refines it with LK. The later steps (forward-backward checked LK,
 median flow, the fall-back to the dense value where LK disagrees by over 1 px,
 the re-registration to frame 0) take the dense prediction as it is, so two dense
-methods that differ by a pixel give tracks that differ by a pixel. Measured on
-the fast sample: a dense Lucas-Kanade (this module's first version) differed
-from DIS by up to 19 px at the lip points and the tracks by up to 34 px; even
-OpenCV's own DIS run on a crop 2 px off moved the tracker's points by more than
-0.1 px on 27% of the frames (up to 3.6 px in one step). A backend that agrees
-with the default one must compute the same field on the same crop.
+methods that differ by a pixel give tracks that differ by a pixel: a backend that
+agrees with the default one must compute the same field on the same crop
+(docs/design/torch-backend.md).
 
 :func:`dense_flow` is DIS written in torch, step for step as OpenCV 5 computes
 it (Kroeger et al. 2016): an INTER_AREA pyramid (coarsest and finest scale from
@@ -36,7 +33,7 @@ of those frames (the crop follows the lips: the batch doubles while it stays put
 and restarts at one when it moves; a frame rescaled to the reference's light is
 computed alone from the frame given).
 
-:func:`track_videos` tracks several videos at once, one thread each, and a
+:func:`~lipcal.tracking.batch.track_videos` tracks several videos at once, one thread each, and a
 :class:`DenseBatcher` computes the dense requests of all of them together: once
 every tracker is waiting on it (or done) it concatenates the requests of one crop
 size into one :func:`dense_flow` call. A pair's field does not depend on what else
@@ -56,11 +53,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
-from .flow import LipFlow, _robust_groups
+from ..errors import ParameterError
+from .flow import LipFlow, robust_groups
 
-__all__ = ["available", "default_device", "dense_flow", "dis_scales", "DISScales", "DenseBatcher", "TorchLipFlow",
-           "track_video", "track_videos"]
+__all__ = ["available", "require_torch", "default_device", "dense_flow", "dis_scales", "DISScales", "DenseBatcher",
+           "BatchCancelled", "check_batch_options", "TorchLipFlow"]
 
 
 def available():
@@ -72,7 +69,7 @@ def available():
     return True
 
 
-def _require():
+def require_torch():
     if not available():
         raise ParameterError("the torch backend needs torch: pip install 'lipcal[torch]'")
     import torch
@@ -82,7 +79,7 @@ def _require():
 
 def default_device():
     """``cuda`` when a GPU is visible to torch, else ``cpu``."""
-    torch = _require()
+    torch = require_torch()
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
@@ -94,7 +91,7 @@ torch = F = None  # bound by _load() on first use (torch stays optional)
 
 def _load():
     global torch, F
-    torch = _require()
+    torch = require_torch()
     import torch.nn.functional as F_
 
     F = F_
@@ -211,7 +208,9 @@ def inverse_search(I0, I1, I0x, I0y, Ux, Uy, n_iter=12, psz=PSZ):
     dev = I0.device
     ws, hs = 1 + (w - psz) // PSTR, 1 + (h - psz) // PSTR
     I1e = F.pad(I1[:, None], (BSZ, BSZ, BSZ, BSZ), mode="replicate")[:, 0]
-    unf = lambda x: F.unfold(x[:, None], psz, stride=PSTR).view(B, psz, psz, hs, ws).permute(0, 3, 4, 1, 2)
+    def unf(x):
+        return F.unfold(x[:, None], psz, stride=PSTR).view(B, psz, psz, hs, ws).permute(0, 3, 4, 1, 2)
+
     P0, Px, Py = unf(I0), unf(I0x), unf(I0y)      # (B, hs, ws, 8, 8)
     xx = (Px.double() ** 2).sum(dim=(3, 4)).float()
     yy = (Py.double() ** 2).sum(dim=(3, 4)).float()
@@ -298,7 +297,6 @@ def densify(Sx, Sy, I0, I1, psz=PSZ):
     ix, okx = (torch.as_tensor(v, device=dev) for v in _overlaps(w, psz))
     ii = torch.arange(h, device=dev, dtype=torch.float32)[:, None]
     jj = torch.arange(w, device=dev, dtype=torch.float32)[None, :]
-    bidx = torch.arange(B, device=dev)[:, None, None]
     sum_u = torch.zeros(B, h, w, device=dev)
     sum_v = torch.zeros(B, h, w, device=dev)
     sum_c = torch.zeros(B, h, w, device=dev)
@@ -312,7 +310,9 @@ def densify(Sx, Sy, I0, I1, psz=PSZ):
             im = torch.clamp(ii + sy, 0.0, h - 1.0 - EPS)
             jl, il = jm.long(), im.long()
             ju, iu = jl + 1, il + 1
-            g = lambda r, c: torch.gather(I1f, 1, (r * w + c).reshape(B, -1)).reshape(B, h, w)
+            def g(r, c):
+                return torch.gather(I1f, 1, (r * w + c).reshape(B, -1)).reshape(B, h, w)
+
             jlf, ilf, juf, iuf = jl.float(), il.float(), ju.float(), iu.float()
             diff = ((jm - jlf) * (im - ilf) * g(iu, ju) + (juf - jm) * (im - ilf) * g(iu, jl)
                     + (jm - jlf) * (iuf - im) * g(il, ju) + (juf - jm) * (iuf - im) * g(il, jl) - I0)
@@ -622,8 +622,8 @@ def dense_flow(prev, nxt, *, finest_scale=1, patch_size=PSZ, device=None):
                                  f"integer, got {v!r}")
     scales = dis_scales(a.shape, finest_scale=int(finest_scale), patch_size=int(patch_size))
     dev = default_device() if device is None else device
-    # On the CPU the work is thousands of small operations: torch's intra-op threads only contend (measured on 2
-    # cores: 0.6 s per pair with 1 thread, 2.5 s with 2), so it runs on one thread and batches instead.
+    # On the CPU the work is thousands of small operations: torch's intra-op threads only contend, so it runs on
+    # one thread and batches instead (docs/design/torch-backend.md#threads).
     threads = torch.get_num_threads()
     try:
         if str(dev).startswith("cpu"):
@@ -636,8 +636,8 @@ def dense_flow(prev, nxt, *, finest_scale=1, patch_size=PSZ, device=None):
         torch.set_num_threads(threads)
 
 
-class _Cancelled(Exception):
-    """Raised in a tracker's thread when :func:`track_videos` stops the others after a failure."""
+class BatchCancelled(Exception):
+    """Raised in a tracker's thread when :func:`lipcal.tracking.batch.track_videos` stops the others after a failure."""
 
 
 class _Request:
@@ -690,12 +690,9 @@ class DenseBatcher:
     of its requests is computed again alone, so an error reaches only the request that causes it (the others get
     their fields). Calls are made one at a time, in the thread that completes the round.
 
-    Between two rounds the members run side by side. (They used to take turns there because
-    :func:`lipcal.face.find_lips` shared one OpenCV Haar cascade, which is not thread-safe, among all threads; it
-    now has one per thread, and nothing else a tracker touches is shared between trackers. Measured without the
-    turns, lips found by each tracker: three synthetic 10-frame videos together gave the tracks of each alone in
-    20 of 20 runs (0 of 5 with the shared cascade), the three sample clips of 30 frames in 2 of 2; the time
-    outside :func:`dense_flow` fell from 1.04 s to 0.77 s, of 3.2 s and 2.8 s in all, on 2 cores.)
+    Between two rounds the members run side by side: nothing a tracker touches is shared between trackers
+    (:func:`lipcal.tracking.face.find_lips` keeps one OpenCV Haar cascade per thread, as the cascade is not
+    thread-safe).
 
     Examples
     --------
@@ -747,7 +744,7 @@ class DenseBatcher:
             self._members -= 1
             self._cond.notify_all()
 
-    def _open(self, n):
+    def open(self, n):
         """A new set of ``n`` members (``track_videos``): refused while other members are in; clears a cancel."""
         with self._cond:
             if self._members:
@@ -756,12 +753,12 @@ class DenseBatcher:
             self._cancelled = False
             self._members = int(n)
 
-    def _cancel(self):
-        """Every waiting and later :meth:`compute` raises ``_Cancelled`` (``track_videos`` after a failure)."""
+    def cancel(self):
+        """Every waiting and later :meth:`compute` raises ``BatchCancelled`` (``track_videos`` after a failure)."""
         with self._cond:
             self._cancelled = True
             for r in self._pending:
-                r.error, r.done = _Cancelled(), True
+                r.error, r.done = BatchCancelled(), True
             self._pending = []
             self._cond.notify_all()
 
@@ -785,7 +782,7 @@ class DenseBatcher:
         req = _Request(a, b, int(finest_scale), int(patch_size))
         with self._cond:
             if self._cancelled:
-                raise _Cancelled()
+                raise BatchCancelled()
             self._pending.append(req)
             while not req.done:
                 if not self._busy and len(self._pending) >= self._members:
@@ -854,13 +851,13 @@ class DenseBatcher:
         finally:
             for r in batch:
                 if r.out is None and r.error is None:  # (an error that is no Exception, e.g. KeyboardInterrupt)
-                    r.error = _Cancelled()
+                    r.error = BatchCancelled()
                 r.done = True
             self.requests_ += len(batch)
 
 
-def _check_batch_options(batch, batcher, device):
-    """The checks :class:`TorchLipFlow` and :func:`track_videos` make of their ``batch``, ``batcher`` and ``device``."""
+def check_batch_options(batch, batcher, device):
+    """The checks :class:`TorchLipFlow` and :func:`~lipcal.tracking.batch.track_videos` make of their options."""
     if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
         raise ParameterError(f"batch must be a positive integer, got {batch!r}")
     if batcher is not None and not isinstance(batcher, DenseBatcher):
@@ -870,7 +867,7 @@ def _check_batch_options(batch, batcher, device):
 
 
 class TorchLipFlow(LipFlow):
-    """:class:`lipcal.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` (torch) in batches.
+    """:class:`~lipcal.tracking.flow.LipFlow` with its dense prediction computed by :func:`dense_flow` in batches.
 
     Parameters
     ----------
@@ -884,9 +881,10 @@ class TorchLipFlow(LipFlow):
     batcher : DenseBatcher, optional
         Send the dense requests to this batcher (shared with other trackers, each in its own thread; it computes
         them on its own device) instead of calling :func:`dense_flow` here. The tracker must be one of its members
-        while it runs (:meth:`DenseBatcher.enter`, :meth:`DenseBatcher.leave`); :func:`track_videos` does that.
+        while it runs (:meth:`DenseBatcher.enter`, :meth:`DenseBatcher.leave`);
+        :func:`~lipcal.tracking.batch.track_videos` does that.
     **options
-        Of :class:`lipcal.flow.LipFlow`.
+        Of :class:`lipcal.tracking.flow.LipFlow`.
 
     Attributes
     ----------
@@ -896,12 +894,12 @@ class TorchLipFlow(LipFlow):
         ``(finest_scale, patch_size)`` every field is computed with, set at the first dense step
         (``dense_finest_scale``, PRESET_MEDIUM's patch of 8), as the OpenCV backend's DIS object has them before
         each call: on a crop too small for them OpenCV chooses others for that call (:func:`dis_scales`) and keeps
-        them in the object, and :class:`~lipcal.flow.LipFlow` sets them back after the call, so each field
+        them in the object, and :class:`~lipcal.tracking.flow.LipFlow` sets them back after the call, so each field
         depends on its own crop only.
     takes_level_matched_frames : bool
-        True, as :class:`~lipcal.flow.LipFlow`: :meth:`update` takes the frames of ``frames`` in order, each as
-        read or rescaled to the reference's light by :func:`lipcal.track.track_video`
-        (:func:`lipcal.face.match_level`). A pair computed ahead is used only where the frames given are the
+        True, as :class:`~lipcal.tracking.flow.LipFlow`: :meth:`update` takes the frames of ``frames`` in order, each as
+        read or rescaled to the reference's light by :func:`lipcal.tracking.track.track_video`
+        (:func:`lipcal.tracking.face.match_level`). A pair computed ahead is used only where the frames given are the
         ones it was computed on (their crops compared); a rescaled pair is computed alone from the frames given.
         So this backend computes the fields the OpenCV one does (within 0.1 px of its tracks).
     """
@@ -910,7 +908,7 @@ class TorchLipFlow(LipFlow):
 
     def __init__(self, frames, *, batch=32, device=None, batcher=None, **options):
         super().__init__(**options)
-        _check_batch_options(batch, batcher, device)
+        check_batch_options(batch, batcher, device)
         self.frames = list(frames)
         self.batch = batch
         self.device = device
@@ -942,7 +940,7 @@ class TorchLipFlow(LipFlow):
         return out
 
     def update(self, gray):
-        # the frame after the last one (as read, or rescaled to the reference's level by lipcal.track)
+        # the frame after the last one (as read, or rescaled to the reference's level by lipcal.tracking.track)
         if self.cursor_ + 1 >= len(self.frames):
             raise ParameterError(f"TorchLipFlow was given more frames than its frame list holds "
                                  f"({len(self.frames)}); build it with the video's frames")
@@ -956,14 +954,15 @@ class TorchLipFlow(LipFlow):
         crop = self._dense_crop(helpers, a.shape)
         x0, y0, x1, y1 = crop
         if self.dis_settings_ is None:
-            self.dis_settings_ = (1 if self.dense_finest_scale is None else int(self.dense_finest_scale), PSZ)
+            fs = self.settings.dense_finest_scale
+            self.dis_settings_ = (1 if fs is None else int(fs), PSZ)
         settings = self.dis_settings_
         pa, pb = np.ascontiguousarray(a[y0:y1, x0:x1]), np.ascontiguousarray(b[y0:y1, x0:x1])
         as_read = (np.array_equal(pa, self.frames[i][y0:y1, x0:x1])
                    and np.array_equal(pb, self.frames[i + 1][y0:y1, x0:x1]))
         fl = self.flows_.pop((i, crop, settings), None) if as_read else None
         if fl is None and not as_read:
-            # a frame rescaled to the reference's light (lipcal.face.match_level): this pair alone, from the
+            # a frame rescaled to the reference's light (lipcal.tracking.face.match_level): this pair alone, from the
             # frames given (the pairs computed ahead stay for frames that come as read)
             fl = self._dense(pa[None], pb[None], settings)[0]
             self.pairs_computed_ += 1
@@ -972,7 +971,7 @@ class TorchLipFlow(LipFlow):
             j = min(len(self.frames) - 1, i + self.run_)
             prev = np.stack([f[y0:y1, x0:x1] for f in self.frames[i:j]])
             nxt = np.stack([f[y0:y1, x0:x1] for f in self.frames[i + 1:j + 1]])
-            # The next pairs on the same crop, with the same settings (LipFlow sets its DIS object back after each call).
+            # The next pairs on the same crop, with the same settings (LipFlow sets its DIS object back after a call).
             out = self._dense(prev, nxt, settings)
             self.pairs_computed_ += j - i
             self.flows_ = {(i + n, crop, settings): out[n] for n in range(1, j - i)}
@@ -982,168 +981,4 @@ class TorchLipFlow(LipFlow):
         q = (helpers - [x0, y0]).astype(np.float32)
         v = cv2.remap(fl, q[:, 0].reshape(-1, 1), q[:, 1].reshape(-1, 1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)
-        return _robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
-
-
-def track_video(path, *, batch=32, device=None, **options):
-    """:func:`lipcal.track.track_video` with the torch dense backend (reads the gray frames first).
-
-    Parameters
-    ----------
-    path : str or Path
-    batch : int
-        Most frame pairs per dense-flow batch.
-    device : str, optional
-        ``cuda`` or ``cpu`` (default: the GPU when there is one).
-    **options
-        Of :func:`lipcal.track.track_video` (``flow`` and ``backend`` excepted).
-
-    Returns
-    -------
-    lipcal.track.Tracks
-    """
-    _require()
-    from . import track as T
-    from .video import iter_frames
-
-    if "flow" in options or "backend" in options:
-        raise ParameterError("track_video of the torch backend builds its own flow; do not pass flow= or backend=")
-    frames = [fr.image for fr in iter_frames(path, gray=True)]
-    return T.track_video(path, flow=TorchLipFlow(frames, batch=batch, device=device), **options)
-
-
-def track_videos(paths, *, batch=32, device=None, init=None, errors="raise", progress=None, batcher=None,
-                 **options):
-    """Track several videos together with the torch dense backend, their dense requests computed in shared batches.
-
-    Each video is tracked by :func:`lipcal.track.track_video` in its own thread, with a :class:`TorchLipFlow`
-    whose dense requests go to one :class:`DenseBatcher`: once every tracker is waiting on it or done, the
-    requests of one crop size are computed in one :func:`dense_flow` call. Each tracker keeps its own speculation (the next frame pairs on its current crop, the
-    batch doubling while the crop stays put), so every video's tracks are the ones :func:`track_video` gives it
-    alone (a pair's field does not depend on what else is in its batch: tested equal). The trackers go in lock
-    step: the dense requests wait for the slowest tracker to make its own; between two rounds of dense requests
-    the trackers run side by side (each finds its lips with its own thread's face cascade: see
-    :class:`DenseBatcher`).
-
-    Parameters
-    ----------
-    paths : sequence of str or Path
-        The videos (at least one).
-    batch : int
-        Most frame pairs per video in one request (:class:`TorchLipFlow`'s ``batch``).
-    device : str, optional
-        ``cuda`` or ``cpu`` (default: the GPU when there is one).
-    init : sequence, optional
-        One entry per video: its frame-0 points (as :func:`lipcal.track.track_video`'s ``init``) or None to find
-        the lips. Default: found in every video.
-    errors : {"raise", "return"}
-        ``"raise"`` (default): the first video to fail stops the others (at their next frame) and its exception is
-        raised once every thread has ended. ``"return"``: the others are tracked to the end and a failed video's
-        exception takes its place in the list.
-    progress : callable, optional
-        ``progress(index, done, total)`` after each frame of video ``index``; the calls come from the trackers'
-        threads, one at a time.
-    batcher : DenseBatcher, optional
-        The batcher to use (to read its counters afterwards); default a new one on ``device``.
-    **options
-        Of :func:`lipcal.track.track_video`, for every video (``flow``, ``backend`` and ``progress`` excepted).
-
-    Returns
-    -------
-    list of lipcal.track.Tracks
-        In the order of ``paths`` (with ``errors="return"``: an exception where a video failed).
-
-    Raises
-    ------
-    ParameterError
-        No videos, a bad ``batch``, ``init`` or ``errors``.
-    LipcalError
-        With ``errors="raise"``: the first video's failure (e.g. :class:`~lipcal.errors.VideoError`).
-
-    Examples
-    --------
-    >>> from lipcal.flow_torch import DenseBatcher, track_videos
-    >>> b = DenseBatcher(device="cpu")
-    >>> tracks = track_videos(["slow.mp4", "fast.mp4"], batcher=b)      # doctest: +SKIP
-    >>> b.calls_ <= b.requests_, b.merged_ / b.requests_                # doctest: +SKIP
-    (True, 0.04)
-    """
-    _require()
-    from . import track as T
-    from .video import iter_frames
-
-    if isinstance(paths, (str, bytes)) or not hasattr(paths, "__len__"):
-        raise ParameterError(f"paths must be a list of videos, got {paths!r} (one video: track_video)")
-    paths = list(paths)
-    if not paths:
-        raise ParameterError("track_videos needs at least one video, got an empty list")
-    _check_batch_options(batch, batcher, device)
-    if errors not in ("raise", "return"):
-        raise ParameterError(f"errors must be 'raise' or 'return', got {errors!r}")
-    if init is None:
-        init = [None] * len(paths)
-    elif not isinstance(init, (list, tuple)) or len(init) != len(paths):
-        raise ParameterError(f"init must be a list with one entry per video ({len(paths)}), or None")
-    bad = {"flow", "backend"} & set(options)
-    if bad:
-        raise ParameterError(f"track_videos builds its own flows; do not pass {' or '.join(sorted(bad))}=")
-    if batcher is None:
-        batcher = DenseBatcher(device=device)
-
-    n = len(paths)
-    results = [None] * n
-    first = []          # (with errors="raise") the failure that stopped the others
-    stop = threading.Event()
-    lock = threading.Lock()
-
-    def check():
-        if stop.is_set():
-            raise _Cancelled()
-
-    def work(i):
-        try:
-            frames = [fr.image for fr in iter_frames(paths[i], gray=True)]
-            check()
-
-            def cb(done, total):
-                check()
-                if progress is not None:
-                    with lock:
-                        progress(i, done, total)
-
-            flow = TorchLipFlow(frames, batch=batch, batcher=batcher)
-            results[i] = T.track_video(paths[i], init=init[i], flow=flow, progress=cb, **options)
-        except _Cancelled:
-            results[i] = None
-        except BaseException as exc:  # noqa: BLE001 -- handed to the caller below
-            results[i] = exc
-            if errors == "raise":
-                with lock:
-                    if not first:
-                        first.append(exc)
-                stop.set()
-                batcher._cancel()
-        finally:
-            batcher.leave()
-
-    batcher._open(n)
-    threads = [threading.Thread(target=work, args=(i,), name=f"track_videos-{i}", daemon=True) for i in range(n)]
-    started = 0
-    try:
-        for th in threads:
-            th.start()
-            started += 1
-        for th in threads:
-            while th.is_alive():
-                th.join(0.1)
-    except BaseException:   # Ctrl-C: stop every tracker at its next frame, then let it go up
-        stop.set()
-        batcher._cancel()
-        for _ in range(n - started):   # threads that never started never leave
-            batcher.leave()
-        for th in threads[:started]:
-            th.join()
-        raise
-    if first:
-        raise first[0]
-    return results
+        return robust_groups(v, np.ones(v.shape[0], bool), cuts)[0]
