@@ -76,7 +76,8 @@ def test_model_user_errors_exit_2(args, needle):
 def test_import_lipcal_is_light():
     # `import lipcal` (and the model/profile core) must never import torch, kornia, dask or matplotlib;
     # nor may the corpus and population modules before a corpus is fitted.
-    code = ("import sys, lipcal, lipcal.viscoelastic, lipcal.profile, lipcal.cli, lipcal.corpus, lipcal.population; "
+    code = ("import sys, lipcal, lipcal.model.viscoelastic, lipcal.profile, lipcal.cli, lipcal.corpus, "
+            "lipcal.population; "
             "lipcal.cli.build_parser(); "
             "bad = [m for m in ('torch', 'kornia', 'matplotlib', 'dask', 'distributed') if m in sys.modules]; "
             "print(bad)")
@@ -105,13 +106,13 @@ def test_missing_output_folder_is_refused_before_any_work(tmp_path, monkeypatch,
     # A fit takes tens of seconds: an output it cannot write must be refused before the video
     # is even opened (found first at the end, it threw the whole computation away).
     import lipcal.fit
-    import lipcal.track
+    import lipcal.tracking.track
 
     def must_not_run(*a, **k):
         raise AssertionError("the long work started before the output folder was checked")
 
     monkeypatch.setattr(lipcal.fit, "fit_videos", must_not_run)
-    monkeypatch.setattr(lipcal.track, "track_video", must_not_run)
+    monkeypatch.setattr(lipcal.tracking.track, "track_video", must_not_run)
     video = tmp_path / "v.mp4"
     video.write_bytes(b"")
     args = [a.format(video=video, missing=tmp_path / "nope", tmp=tmp_path) for a in argv]

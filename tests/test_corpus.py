@@ -20,10 +20,10 @@ import pytest
 
 pytest.importorskip("distributed", reason="fit-corpus needs the optional extra lipcal[corpus] (dask[distributed])")
 
-from lipcal import viscoelastic as ve  # noqa: E402
 from lipcal.cli import main  # noqa: E402
 from lipcal.corpus import fit_corpus, fit_speaker, read_manifest  # noqa: E402
 from lipcal.errors import ParameterError  # noqa: E402
+from lipcal.model import viscoelastic as ve  # noqa: E402
 from lipcal.profile import Estimate, Profile, default_profile  # noqa: E402
 
 TEXT = "八百标兵奔北坡，炮兵并排北边跑。"

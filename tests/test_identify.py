@@ -5,8 +5,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from lipcal.errors import NotEnoughDataError, NotFittedError, ParameterError
-from lipcal.identify import LipDynamicsIdentifier, Trajectory, compare_libraries, piecewise_response
-from lipcal import viscoelastic as ve
+from lipcal.identify import LipDynamicsIdentifier, Trajectory, compare_libraries
+from lipcal.model import viscoelastic as ve
+from lipcal.model.response import piecewise_response
 
 
 def gestures(rng, fps, *, n=30, dur=0.3, xi=0.35, wn=40.0, noise=0.1):

@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 
 from lipcal.errors import ConvergenceError, NotEnoughDataError, ParameterError
-from lipcal.infer import (Observation, classify_strategy, infer, observations_from_profile,
-                          predict_kinematics, sample_prior_profile)
+from lipcal.infer import (
+    Observation,
+    classify_strategy,
+    infer,
+    observations_from_profile,
+    predict_kinematics,
+    sample_prior_profile,
+)
+from lipcal.model.strategy import kinematics
 from lipcal.profile import Profile, default_profile
-from lipcal.strategy import kinematics
 
 RATES = [117.0, 190.0, 286.0]
 

@@ -1,7 +1,6 @@
 """Tests of tools/make_sample_videos.py and of the committed sample videos."""
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
@@ -20,10 +19,9 @@ TRUTH_KEYS = {"rate", "text", "fps", "size", "mm_per_px", "profile", "regions", 
 
 
 def _load_tool():
-    spec = importlib.util.spec_from_file_location("make_sample_videos", ROOT / "tools" / "make_sample_videos.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    import tools.make_sample_videos
+
+    return tools.make_sample_videos
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lipcal import profile as prof
-from lipcal import viscoelastic as ve
 from lipcal.errors import LipcalError, ProfileError
+from lipcal.model import viscoelastic as ve
 from lipcal.profile import Estimate, Profile, default_profile, load_profile, loads_profile, save_profile
 
 
@@ -157,7 +157,8 @@ def test_undetermined_strategy_needs_single_rate(good):
         Profile.from_dict(d)
 
 
-@pytest.mark.parametrize("text,what", [("", "empty"), ("   \n", "empty"), ('{"format": "lipcal-profile", ', "truncated"),
+@pytest.mark.parametrize("text,what", [("", "empty"), ("   \n", "empty"),
+                                       ('{"format": "lipcal-profile", ', "truncated"),
                                        ("[1, 2]", "JSON object"), ("\xff\xfe", "not valid JSON")])
 def test_unreadable_text(text, what):
     with pytest.raises(ProfileError, match=what):

@@ -159,7 +159,7 @@ def test_alignment_merges_sentences_spoken_without_a_pause():
 @pytest.fixture(scope="session")
 def files(tmp_path_factory, speech):
     """A WAV of three utterances, a silent video, and the same video with the WAV as its audio."""
-    from lipcal.video import write_video
+    from lipcal.tracking.video import write_video
 
     tmp = tmp_path_factory.mktemp("rate_files")
     x, spans = _join(speech[175][:3], [0.5, 1.0, 1.0, 0.5])

@@ -11,8 +11,9 @@ import pytest
 
 from lipcal.errors import ParameterError
 from lipcal.fit import fit_observations
-from lipcal.identify import LipDynamicsIdentifier, Trajectory, compare_libraries, piecewise_response
+from lipcal.identify import LipDynamicsIdentifier, Trajectory, compare_libraries
 from lipcal.infer import observations_from_profile
+from lipcal.model.response import piecewise_response
 from lipcal.profile import default_profile
 from lipcal.report import write_report
 

@@ -8,7 +8,6 @@ the ones a user sees.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -20,14 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("make_badinput", ROOT / "tools" / "make_badinput.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-make_badinput = _tool()
+from tools import make_badinput  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -81,7 +73,7 @@ def corpus(tmp_path_factory):
 @pytest.fixture(scope="session")
 def base_tracks(corpus, tmp_path_factory):
     """Tracks of the clean face video, through the CLI: the reference for the degraded ones."""
-    from lipcal.track import Tracks
+    from lipcal.tracking.track import Tracks
 
     out = tmp_path_factory.mktemp("base_tracks") / "base.csv"
     run = lipcal("track", corpus["base"], "-o", out)
@@ -100,7 +92,7 @@ def sentinel(tmp_path):
 @pytest.fixture(scope="session")
 def track(corpus, tmp_path_factory):
     """``track(case)`` -> (Run, Tracks or None): ``lipcal track`` on a corpus case, run once per session."""
-    from lipcal.track import Tracks
+    from lipcal.tracking.track import Tracks
 
     cache = {}
     folder = tmp_path_factory.mktemp("tracked")

@@ -89,7 +89,7 @@ def test_extreme_lighting_refused_or_accurate(track, base_tracks, case, word):
     # a confident frame must be as right as on the clean video.
     run, tr, _ = track(case)
     if run.rc == 2:
-        # The refusal names the problem, the measured number against its bound (lipcal.face's
+        # The refusal names the problem, the measured number against its bound (lipcal.tracking.face's
         # MIN_GREY_SPAN / MAX_CLIPPED) and what to do.
         line = assert_user_error(run, word, "at least" if case == "dark" else "at most", "record again")
         assert re.search(r"only \d+ grey levels|\d+% of the mouth", line), line
@@ -111,10 +111,11 @@ def light_changes(corpus, tmp_path_factory):
 def test_light_changing_mid_video(light_changes, base_tracks, tmp_path, name):
     # x0.08 for 0.4 s (the mouth's region spans ~11 grey levels, under MIN_GREY_SPAN): those
     # frames are flagged, not the whole video refused. x0.5 (span ~65 levels) is only a
-    # gain, which lipcal.face.match_level undoes for the flow: tracked as the clean video.
+    # gain, which lipcal.tracking.face.match_level undoes for the flow: tracked as the clean video.
     # Either way every confident frame is within the 3 px bound.
+    from lipcal.tracking.track import Tracks
+
     from .conftest import lipcal
-    from lipcal.track import Tracks
 
     out = tmp_path / "tracks.csv"
     run = lipcal("track", light_changes[name], "-o", out)
@@ -132,7 +133,7 @@ def test_light_changing_mid_video(light_changes, base_tracks, tmp_path, name):
 @pytest.fixture(scope="session")
 def clean_init(base_tracks, tmp_path_factory):
     """The clean video's frame-0 points as an --init file (the lights do not move the lips)."""
-    from lipcal.face import save_points
+    from lipcal.tracking.face import save_points
 
     path = tmp_path_factory.mktemp("init") / "init.json"
     save_points(base_tracks.points[0], path)

@@ -47,7 +47,7 @@ def test_model_rate_outside_the_valid_range_and_extrapolation():
 
 
 def test_model_speed_beyond_eq12_limit():
-    # At the reference rate the default lower lip's limit is 153.4 mm/s (MODEL.md, eq. 12).
+    # At the reference rate the default lower lip's limit is 153.4 mm/s (docs/model.md#eq-12-limit).
     line = assert_user_error(lipcal("model", "--speed", "1000"), "speed 1000", "eq. 12", "153.4")
     assert "lower the speed" in line
 

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from lipcal.errors import ParameterError
-from lipcal.evaluate.distance import (final_distance, final_features, item_weight, split_syllable,
-                                      syllable_distance)
+from lipcal.evaluate.distance import final_distance, final_features, item_weight, split_syllable, syllable_distance
 from lipcal.evaluate.items import FIGURE9_PAIRS, PAPER_RATES, parse_rates, vcmrt_items
 from lipcal.evaluate.tree import tree_from_dict
 

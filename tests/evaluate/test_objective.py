@@ -7,8 +7,14 @@ import pytest
 
 from lipcal.errors import ParameterError
 from lipcal.evaluate.items import VcmrtItem
-from lipcal.evaluate.objective import (Curves, curves_from_animation, dtw, machine_vcmrt, read_tracks_curves,
-                                       trajectory_agreement)
+from lipcal.evaluate.objective import (
+    Curves,
+    curves_from_animation,
+    dtw,
+    machine_vcmrt,
+    read_tracks_curves,
+    trajectory_agreement,
+)
 from lipcal.synth import animate
 
 POINTS = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
@@ -62,7 +68,7 @@ def anim():
 
 
 def write_tracks_csv(path, curves, *, mm_per_px, rest_width_px, t_offset=0.0):
-    """A tracks CSV in lipcal.track's column layout (CONTRACTS.md), from curves in mm."""
+    """A tracks CSV in lipcal.tracking.track's column layout (CONTRACTS.md), from curves in mm."""
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["frame", "t"] + [f"{p}_{k}" for p in POINTS for k in ("x", "y", "conf")]

@@ -8,12 +8,11 @@ import pytest
 
 from lipcal.errors import ParameterError
 from lipcal.evaluate.distance import final_features
-from lipcal.evaluate.score import (COLUMNS, format_responses, paper_table, read_responses,
-                                   score_responses)
+from lipcal.evaluate.score import COLUMNS, format_responses, paper_table, read_responses, score_responses
 
 HEADER = ",".join(COLUMNS)
 
-# Weights by hand (default tree, MODEL.md): b p m - d t l = 4 levels (root), z c s - zh ch sh r = 2,
+# Weights by hand (default tree, docs/model.md#confusion-tree): b p m - d t l = 4 levels (root), z c s - zh ch sh r = 2,
 # d t l - g k h = 1, s - b = 4, t - k = 1, b - p = 0 (one class); same finals add 0.
 RESPONSES = """\
 viewer,test,item,rate,syllables,target,foil,chosen,rating,feature

@@ -128,7 +128,8 @@ def test_real_folder_layout(tmp_path):
     dam, vc = find_real(tmp_path, rates={"habitual": 190.0, "fast": 286.0})
     assert dam["habitual"][1:] == ("八百标兵", 185.0)
     assert set(vc) == {("habitual", "ban")}
-    plan = plan_study(vcmrt=[VcmrtItem("v1-habitual-ban-dan", "habitual", 190.0, 1, "ban", "dan")], dam=dam_items(rates={"habitual": 190.0, "fast": 286.0}),
+    plan = plan_study(vcmrt=[VcmrtItem("v1-habitual-ban-dan", "habitual", 190.0, 1, "ban", "dan")],
+                      dam=dam_items(rates={"habitual": 190.0, "fast": 286.0}),
                       real_dam=dam, real_vcmrt=vc)
     m = plan.manifest
     assert m["vcmrt"][0]["reference_kind"] == "real"

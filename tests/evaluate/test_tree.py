@@ -10,7 +10,7 @@ from lipcal.evaluate.tree import DEFAULT_TREE, default_tree, load_tree, tree_fro
 
 def test_default_tree_matches_the_paper():
     t = default_tree()
-    # the two distances the paper prints (MODEL.md section 5)
+    # the two distances the paper prints (docs/model.md#confusion-tree)
     assert t.distance("z", "j") == 1.0
     assert t.distance("c", "q") == 1.0
     assert t.distance("s", "m") == 4.0

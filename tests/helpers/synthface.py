@@ -12,9 +12,8 @@ uses a fixed-point inversion of the (smooth, monotone) deformation.
 
 from __future__ import annotations
 
-import numpy as np
-
 import cv2
+import numpy as np
 
 POINT_NAMES = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
 

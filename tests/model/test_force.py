@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from lipcal.errors import OutOfRangeError, ParameterError
-from lipcal.force import LinearForce, PiecewiseLinearForce, force_from_dict
+from lipcal.model.force import LinearForce, PiecewiseLinearForce, force_from_dict
 
 
 def test_linear_values_and_range():

@@ -1,12 +1,10 @@
 """Speaking strategies: the speed-share family between keep_velocity and keep_amplitude."""
 
-import copy
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
 
-from lipcal import viscoelastic as ve
+from lipcal.model import viscoelastic as ve
 from lipcal.profile import Estimate, Profile, default_profile
 
 RATES = np.array([117.0, 190.0, 286.0])

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from lipcal import viscoelastic as ve
 from lipcal.errors import ModelDomainError, ParameterError
+from lipcal.model import viscoelastic as ve
 
 XI_WN = [(0.1, 20.0), (0.35, 40.0), (0.6, 25.0), (0.9, 60.0)]
 
@@ -57,7 +57,7 @@ def test_first_peak_matches_response(xi):
 
 
 def test_first_peak_overshoot_at_035_is_31_percent():
-    # MODEL.md: "31% above s at xi = 0.35".
+    # docs/model.md#s-final-value: "31% above s at xi = 0.35".
     assert_allclose(ve.first_peak(xi=0.35), 1.31, atol=0.005)
 
 
@@ -103,7 +103,7 @@ def test_inverse_holds_for_other_alpha(alpha):
 
 
 def test_printed_eq12_differs_from_inverse():
-    # MODEL.md: the printed eq. 12 (with (1 - xi^2) where algebra gives its square)
+    # docs/model.md#eq-12: the printed eq. 12 (with (1 - xi^2) where algebra gives its square)
     # disagrees with eq. 11 by several percent at xi = 0.3.
     xi, a = 0.3, 6000.0
     s = np.array([2.0, 4.0, 6.0])
@@ -124,7 +124,7 @@ def test_printed_eq12_differs_from_inverse():
 def test_existence_limit_raises_just_above_and_works_just_below():
     a, xi = 6000.0, 0.35
     limit = ve.speed_limit(force_per_mass=a, xi=xi)
-    # MODEL.md's bound with L = 10 mm: v^2 < 4 (1 - xi^2) a L / pi^2.
+    # docs/model.md#eq-12-limit: the bound with L = 10 mm: v^2 < 4 (1 - xi^2) a L / pi^2.
     assert_allclose(limit**2, 4 * (1 - xi**2) * a * 10.0 / np.pi**2, rtol=1e-12)
     s_below = ve.displacement_from_speed(limit * (1 - 1e-6), force_per_mass=a, xi=xi)
     assert np.isfinite(s_below) and s_below > 100.0  # the asymptote: s grows without bound

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lipcal import viscoelastic as ve
 from lipcal.errors import OutOfRangeError, ParameterError, TextError
+from lipcal.model import viscoelastic as ve
 from lipcal.profile import Profile, default_profile
 from lipcal.synth import animate
 from lipcal.synth import dynamics as dyn

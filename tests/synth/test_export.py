@@ -10,8 +10,15 @@ import pytest
 from lipcal.errors import ParameterError
 from lipcal.synth import animate
 from lipcal.synth import visemes as vz
-from lipcal.synth.export import (ARKIT_NAMES, LIVE_LINK_ROTATIONS, arkit_weights, mouth_cues,
-                                 write_arkit_csv, write_curves_csv, write_rhubarb_json)
+from lipcal.synth.export import (
+    ARKIT_NAMES,
+    LIVE_LINK_ROTATIONS,
+    arkit_weights,
+    mouth_cues,
+    write_arkit_csv,
+    write_curves_csv,
+    write_rhubarb_json,
+)
 
 TEXT = "八百标兵奔北坡，炮兵并排北边跑。五女。飞"
 

@@ -5,6 +5,7 @@ import pytest
 
 from lipcal.errors import ParameterError
 from lipcal.synth.muscles import (
+    JAW_SHARE,
     POINT_NAMES,
     SIDE_BOTH,
     SIDE_LOWER,
@@ -12,7 +13,6 @@ from lipcal.synth.muscles import (
     FaceGeometry,
     LinearMuscle,
     MuscleModel,
-    JAW_SHARE,
     SphincterMuscle,
     default_muscles,
     jaw_displacement,

@@ -1,4 +1,4 @@
-"""Tests of lipcal.face: the face box, lip segmentation to six points, and --init files."""
+"""Tests of lipcal.tracking.face: the face box, lip segmentation to six points, and --init files."""
 
 import json
 
@@ -7,10 +7,24 @@ import numpy as np
 import pytest
 
 from lipcal.errors import ExposureError, NoFaceFoundError, ParameterError
-from lipcal.face import (LEVEL_TOLERANCE, MAX_CLIPPED, MIN_GREY_SPAN, POINT_NAMES, Exposure, check_exposure,
-                         detect_faces, exposure_ok, find_lips, load_points, match_level, measure_exposure,
-                         mouth_exposure, save_points)
-from synthface import SynthFace
+from lipcal.tracking.face import (
+    LEVEL_TOLERANCE,
+    MAX_CLIPPED,
+    MIN_GREY_SPAN,
+    POINT_NAMES,
+    Exposure,
+    check_exposure,
+    detect_faces,
+    exposure_ok,
+    find_lips,
+    load_points,
+    match_level,
+    measure_exposure,
+    mouth_exposure,
+    save_points,
+)
+from tests.helpers import SAMPLE_VIDEOS
+from tests.helpers.synthface import SynthFace
 
 
 def test_find_lips_on_a_synthetic_face():
@@ -61,13 +75,8 @@ def test_grey_texture_that_fools_the_cascade_has_no_lips(tmp_path):
     # scale-free, passed: grey pixels have R = G, so the pseudo-hue R/(R+G+1) only wobbles by
     # ~1e-4 with brightness. Real lips exceed the skin around them by 0.03-0.1
     # (MIN_HUE_CONTRAST's docstring): every frame of the grey video must be refused.
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-    from make_badinput import make_no_face
-
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
+    from tools.make_badinput import make_no_face
 
     video = make_no_face(tmp_path, seconds=1.0)
     frames = 0
@@ -164,9 +173,9 @@ def test_match_level_undoes_a_change_of_light():
 def open_mouth():
     """The synthesizer's face at 320x240: frame 0 at rest and frame 18, the widest-open 'a' of 八
     (outer height 46.8 px against 24.8 px at rest). Returns [(bgr image, true points), ...]."""
-    from lipcal.synth import animate, render_frames
-
     from itertools import islice
+
+    from lipcal.synth import animate, render_frames
 
     frames = render_frames(animate("八百标兵", fps=30.0), size=(320, 240), noise_sd=1.5, seed=3)
     got = {f.index: (np.ascontiguousarray(f.image[..., ::-1]), f.points) for f in islice(frames, 19)}
@@ -203,11 +212,10 @@ def test_find_lips_corners_not_inside_the_mouth(open_mouth):
 @pytest.fixture(scope="module")
 def sample_faces():
     """Frame 40 of each sample video at half size (320x240 BGR): three faces, found in ~0.1 s each."""
-    from pathlib import Path
 
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
-    root = Path(__file__).resolve().parents[1] / "sample_videos"
+    root = SAMPLE_VIDEOS
     return [cv2.resize(next(f.image for f in iter_frames(root / name / "video.mp4") if f.index == 40), (320, 240),
                        interpolation=cv2.INTER_AREA) for name in ("slow", "fast", "habitual")]
 

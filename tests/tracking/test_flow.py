@@ -1,12 +1,12 @@
-"""Tests of lipcal.flow on synthetic images and clips with exact ground truth (tests/synthface.py), and on sample video frames."""
+"""Tests of lipcal.tracking.flow on synthetic clips with exact truth (tests/helpers/synthface.py) and sample frames."""
 
 import cv2
 import numpy as np
 import pytest
 
-from lipcal.flow import LipFlow, fit_similarity, refine_inner_edges, rts_smooth, track_points
-from conftest import SAMPLE_VIDEOS, sample_truth
-from synthface import make_clip
+from lipcal.tracking.flow import LipFlow, fit_similarity, refine_inner_edges, rts_smooth, track_points
+from tests.helpers import SAMPLE_VIDEOS, sample_truth
+from tests.helpers.synthface import make_clip
 
 
 @pytest.fixture(scope="session")
@@ -128,14 +128,14 @@ def test_grouped_median_flow_equals_the_per_point_one(rng):
     # the tracker's one-call median flow over the six helper groups must give exactly the
     # numbers of robust_displacement per group (a speed-up, not a new estimator), also for
     # groups with no accepted helper and for single helpers
-    from lipcal.flow import _robust_groups, robust_displacement
+    from lipcal.tracking.flow import robust_displacement, robust_groups
 
     for _ in range(50):
         sizes = rng.integers(1, 30, 6)
         cuts = np.r_[0, np.cumsum(sizes)]
         d = rng.normal(0.0, 3.0, (cuts[-1], 2))
         ok = rng.random(cuts[-1]) < rng.random()
-        med, conf = _robust_groups(d, ok, cuts)
+        med, conf = robust_groups(d, ok, cuts)
         for k in range(6):
             m1, c1 = robust_displacement(d[cuts[k]:cuts[k + 1]], ok[cuts[k]:cuts[k + 1]])
             np.testing.assert_array_equal(med[k], m1)
@@ -152,7 +152,7 @@ def test_grouped_median_flow_equals_the_per_point_one(rng):
 def test_dense_crop_is_grown_to_what_dis_accepts(span, limit, expected):
     # Regression: a collapsed mouth (a mistaken detection) gave DIS a crop under 12 px and
     # OpenCV raised "The input image must have either width or height >= 12".
-    from lipcal.flow import MIN_DENSE_CROP, _grow_span
+    from lipcal.tracking.flow import MIN_DENSE_CROP, _grow_span
 
     lo, hi = _grow_span(*span, MIN_DENSE_CROP, limit)
     assert (lo, hi) == expected
@@ -166,8 +166,7 @@ def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
     # LK-like precision; 0.5 px as above). Re-registration is off (never confident enough),
     # so the match alone brings them back; it does not feed the flow (corner_feedback off).
     _, grays, truth, _ = clip
-    lf = LipFlow(edge_refine=False).start(grays[0], truth[0])
-    lf.reregister_conf = 2.0
+    lf = LipFlow(edge_refine=False, reregister_conf=2.0).start(grays[0], truth[0])
     w = lf.mouth_width_
     u = (truth[0][1] - truth[0][0]) / w
     shift = 0.07 * w
@@ -178,7 +177,7 @@ def test_corner_relocation_reaches_a_corner_the_flow_left_behind(clip):
     step = lf.update(grays[0])
     err = np.linalg.norm(step.points[:2] - truth[0][:2], axis=1)
     assert np.all(err < 0.5), err
-    lf.corner_gate = 0.05               # the former gate: the match cannot reach them
+    lf.settings = lf.settings.replace(corner_gate=0.05)   # the former gate: the match cannot reach them
     lf.points_ = truth[0].copy()
     lf.points_[0] += shift * u
     lf.points_[1] -= shift * u
@@ -194,7 +193,7 @@ def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth(sampl
     # inside are stretched, the skin outside much less. With a quarter of the profile inside
     # the match lands nearer each corner (by 0.6-1.5 px in these frames; 0.3 px asked) and the
     # full profile stays over 1.5 px off (the stretch it cannot follow).
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     folder = sample_videos / "slow"
     truth = sample_truth(folder)
@@ -204,8 +203,7 @@ def test_corner_profile_mostly_outside_the_mouth_follows_a_spreading_mouth(sampl
     for i in want:
         err = {}
         for inside in (0.25, 1.0):
-            lf = LipFlow()
-            lf.corner_inside = inside
+            lf = LipFlow(corner_inside=inside)
             lf.start(frames[0], truth[0])
             p = truth[i].copy()
             u = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
@@ -225,8 +223,8 @@ def test_outer_relocation_finds_a_border_the_flow_missed(clip):
     _, grays, truth, _ = clip
     for refine in (True, False):
         lf = LipFlow(edge_refine=False, drift_correction=False, outer_refine=refine).start(grays[0], truth[0])
-        off = min(2.5, 0.8 * lf.outer_gate * lf.mouth_width_)
-        assert off > 1.5 and lf.mouth_width_ >= lf.outer_refine_min_width   # (smaller mouths: no match, see
+        off = min(2.5, 0.8 * lf.settings.outer_gate * lf.mouth_width_)
+        assert off > 1.5 and lf.mouth_width_ >= lf.settings.outer_refine_min_width   # (smaller mouths: no match, see
         # tests/badinput/test_pictures.py::test_heavy_compression_tracks_with_flags)
         lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, -off], [0, 0], [0, 0], [0, off]])
         step = lf.update(grays[0])
@@ -246,8 +244,7 @@ def test_confident_reregistration_undoes_a_drifted_chain(clip):
     _, grays, truth, _ = clip
     # (corner_refine off: the corners' own re-location would bring them back too, see below.)
     for conf, back in ((0.8, True), (2.0, False)):   # 2.0: never confident enough (the old rule)
-        lf = LipFlow(edge_refine=False, corner_refine=False).start(grays[0], truth[0])
-        lf.reregister_conf = conf
+        lf = LipFlow(edge_refine=False, corner_refine=False, reregister_conf=conf).start(grays[0], truth[0])
         lf.points_ = truth[0] + [5.0, 0.0]
         step = lf.update(grays[0])
         err = np.linalg.norm(step.points[:2] - truth[0][:2], axis=1)
@@ -312,8 +309,7 @@ def test_middle_points_stay_on_the_face_midline_when_a_corner_is_off(clip):
     _, grays, truth, _ = clip
     for midline, head, moved in (("head", True, False), ("fraction", True, True), ("head", False, True)):
         lf = LipFlow(drift_correction=False, corner_refine=False, edge_refine=False,
-                     head_compensation=head).start(grays[0], truth[0])
-        lf.midline = midline
+                     head_compensation=head, midline=midline).start(grays[0], truth[0])
         lf.points_ = truth[0] + np.array([[-4.0, 0], [0, 0], [0, 0], [0, 0], [0, 0], [0, 0]])
         step = lf.update(grays[0])
         dx = np.abs(step.points[2:6, 0] - truth[0][2:6, 0])
@@ -332,8 +328,7 @@ def test_closed_lips_bring_a_stray_inner_point_back_to_the_seam(clip):
     # darkest-row estimate under sensor noise sd 2). Without the rule the stray point stays.
     _, grays, truth, _ = clip
     for gap, back in ((0.005, True), (None, False)):
-        lf = LipFlow(drift_correction=False, corner_refine=False).start(grays[0], truth[0])
-        lf.seam_gap = gap
+        lf = LipFlow(drift_correction=False, corner_refine=False, seam_gap=gap).start(grays[0], truth[0])
         lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, 0], [0, -2.2], [0, 0], [0, 0]])
         step = lf.update(grays[0])
         err = abs(step.points[3, 1] - truth[0][3, 1])
@@ -381,8 +376,7 @@ def test_a_seam_takes_both_inner_points_from_beyond_the_open_edge_gate():
     gray = cv2.cvtColor(frames[0], cv2.COLOR_BGR2GRAY)
     assert truth[0][4, 1] - truth[0][3, 1] < 0.05                      # closed
     for gate, back in ((0.02, True), (None, False)):
-        lf = LipFlow(drift_correction=False, corner_refine=False).start(gray, truth[0])
-        lf.seam_snap_gate = gate
+        lf = LipFlow(drift_correction=False, corner_refine=False, seam_snap_gate=gate).start(gray, truth[0])
         assert 1.5 < 2.2 < 0.02 * lf.mouth_width_
         lf.points_ = truth[0] + np.array([[0, 0], [0, 0], [0, 0], [0, -2.2], [0, -2.2], [0, 0]])
         err = np.abs(lf.update(gray).points[3:5, 1] - truth[0][3:5, 1])
@@ -399,8 +393,7 @@ def test_dense_step_only_where_lk_fails_and_as_accurate(clip):
     _, grays, truth, _ = clip
     runs = {}
     for fallback in (True, False):
-        lf = LipFlow().start(grays[0], truth[0])
-        lf.dense_fallback = fallback
+        lf = LipFlow(dense_fallback=fallback).start(grays[0], truth[0])
         est = np.concatenate([truth[:1], np.stack([lf.update(g).points for g in grays[1:]])])
         runs[fallback] = (_rms(est, truth), lf.n_dense_)
     assert runs[False][1] == len(grays) - 1
@@ -415,7 +408,7 @@ def test_small_mouths_run_the_dense_step_every_frame(clip):
     small = [cv2.resize(g, (g.shape[1] // 4, g.shape[0] // 4), interpolation=cv2.INTER_AREA) for g in grays[:8]]
     lf = LipFlow().start(small[0], (truth[0] + 0.5) / 4 - 0.5)
     x0, y0, x1, y1 = lf._dense_crop(lf.helpers0_all_, small[0].shape)
-    assert (x1 - x0) * (y1 - y0) < lf.fallback_min_crop
+    assert (x1 - x0) * (y1 - y0) < lf.settings.fallback_min_crop
     for g in small[1:]:
         lf.update(g)
     assert lf.n_dense_ == len(small) - 1

@@ -9,12 +9,13 @@ pytest.importorskip("torch", reason="the torch backend needs the optional extra 
 
 import cv2  # noqa: E402
 
-from lipcal import flow_torch as FT  # noqa: E402
 from lipcal.errors import ParameterError  # noqa: E402
-from lipcal.flow import LipFlow  # noqa: E402
-from lipcal.flow_torch import TorchLipFlow, default_device, dense_flow  # noqa: E402
+from lipcal.tracking import batch  # noqa: E402
+from lipcal.tracking import flow_torch as FT  # noqa: E402
+from lipcal.tracking.flow import LipFlow  # noqa: E402
+from lipcal.tracking.flow_torch import TorchLipFlow, default_device, dense_flow  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FAST = ROOT / "sample_videos" / "fast" / "video.mp4"
 
 
@@ -40,7 +41,8 @@ def test_pyramid_and_warp_are_opencvs(rng):
         assert np.array_equal(gx[0].numpy(), rx) and np.array_equal(gy[0].numpy(), ry)
     src = (rng.random((30, 40)) * 255).astype(np.float32)
     yy, xx = np.mgrid[0:30, 0:40].astype(np.float32)
-    mx, my = xx + rng.uniform(-3, 3, src.shape).astype(np.float32), yy + rng.uniform(-3, 3, src.shape).astype(np.float32)
+    mx = xx + rng.uniform(-3, 3, src.shape).astype(np.float32)
+    my = yy + rng.uniform(-3, 3, src.shape).astype(np.float32)
     ours = FT.remap_replicate(torch.tensor(src[None]), torch.tensor(mx[None]), torch.tensor(my[None]))[0].numpy()
     assert np.allclose(ours, cv2.remap(src, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), atol=1e-4)
 
@@ -78,7 +80,7 @@ def test_dense_flow_is_opencvs_dis(rng):
 
 def test_dense_flow_is_opencvs_dis_over_scales():
     # a crop of the fast sample's mouth in motion (up to ~10 px): 3 pyramid scales, so also the upscaling between them
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     fr = [np.ascontiguousarray(f.image[230:401, 230:411]) for f in iter_frames(FAST, gray=True) if f.index in (30, 31)]
     ours = dense_flow(fr[0][None], fr[1][None], device="cpu")[0]
@@ -155,7 +157,7 @@ def test_dense_flow_is_opencvs_dis_on_small_real_crops():
     # The fast sample's moving mouth (frames 30-31) at a quarter, a sixth and an eighth of its size (a mouth of
     # ~34, 23 and 17 px, like carphone's 16): crops of 43x45, 28x30 and 21x22 px, OpenCV's field to float rounding
     # (as on the full-size crop: 99% of the pixels within 1e-3 px, all within 0.01 px).
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     fr = [np.ascontiguousarray(f.image) for f in iter_frames(FAST, gray=True) if f.index in (30, 31)]
     for k in (4, 6, 8):
@@ -207,11 +209,12 @@ def test_backends_agree_on_a_small_mouth(clip):
 
 
 def test_backends_agree_on_frames_whose_light_changed(clip):
-    # lipcal.track rescales the frames whose light changed to the reference's level (lipcal.face.match_level) for
-    # both backends: TorchLipFlow computes a rescaled pair from the frames it is given, not from its own copies
-    # (before, it took only frames as read, and on carphone, whose light changes from frame 59, the backends' tracks
-    # went up to 6.8 px apart). Here frames 5-7 come 15% brighter, as match_level would give them: the points still
-    # agree within 0.1 px, and the pairs computed ahead are used again once the frames come as read.
+    # lipcal.tracking.track rescales the frames whose light changed to the reference's level
+    # (lipcal.tracking.face.match_level) for both backends: TorchLipFlow computes a rescaled pair from the frames it
+    # is given, not from its own copies (taking only frames as read, on carphone, whose light changes from frame 59,
+    # the backends' tracks went up to 6.8 px apart). Here frames 5-7 come 15% brighter, as match_level would give
+    # them: the points still agree within 0.1 px, and the pairs computed ahead are used again once the frames come
+    # as read.
     small, cv_, th = _small_mouth_backends(clip)
     given = [cv2.convertScaleAbs(g, alpha=1.15) if 5 <= k <= 7 else g for k, g in enumerate(small)]
     worst = _worst_gap(cv_, th, given[1:])
@@ -244,7 +247,7 @@ def test_bad_arguments():
 def clip():
     """Frames 12-23 of the fast sample (its first opening gestures, up to ~10 px per frame; where the old dense LK
     backend was furthest from OpenCV's) and the true points of frame 12."""
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     frames = [fr.image for fr in iter_frames(FAST, gray=True) if fr.index < 24][12:]
     rows = np.loadtxt(ROOT / "sample_videos" / "fast" / "points.csv", delimiter=",", skiprows=1, max_rows=13)
@@ -270,7 +273,7 @@ def test_backends_agree_on_a_moving_mouth(clip):
 
 
 def test_track_video_backend_switch():
-    from lipcal.track import track_video
+    from lipcal.tracking.track import track_video
 
     with pytest.raises(ParameterError, match="backend"):
         track_video(FAST, backend="cuda")
@@ -281,12 +284,8 @@ def test_track_video_backend_switch():
 def small_videos(tmp_path_factory):
     """Three 10-frame synthetic talking mouths at 160x120 (their DIS crops are under LipFlow.fallback_min_crop, so
     the dense step runs every frame) and their true frame-0 points."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "tests"))
-    from synthface import make_clip
-
-    from lipcal.video import write_video
+    from lipcal.tracking.video import write_video
+    from tests.helpers.synthface import make_clip
 
     folder = tmp_path_factory.mktemp("torch_videos")
     paths, inits = [], []
@@ -300,9 +299,9 @@ def small_videos(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def alone(small_videos):
-    """Each video tracked alone with TorchLipFlow (the torch backend of lipcal.track.track_video)."""
-    from lipcal.track import track_video
-    from lipcal.video import iter_frames
+    """Each video tracked alone with TorchLipFlow (the torch backend of lipcal.tracking.track.track_video)."""
+    from lipcal.tracking.track import track_video
+    from lipcal.tracking.video import iter_frames
 
     out = []
     for p, init in zip(*small_videos):
@@ -317,7 +316,7 @@ def test_videos_together_give_the_tracks_of_each_alone(small_videos, alone):
     paths, inits = small_videos
     batcher = FT.DenseBatcher(device="cpu")
     seen = []
-    together = FT.track_videos(paths, init=inits, batcher=batcher, progress=lambda i, d, t: seen.append(i))
+    together = batch.track_videos(paths, init=inits, batcher=batcher, progress=lambda i, d, t: seen.append(i))
     for a, b in zip(alone, together):
         assert np.array_equal(a.points, b.points) and np.array_equal(a.conf, b.conf)
         assert np.array_equal(a.lower_lip_px, b.lower_lip_px)
@@ -327,17 +326,16 @@ def test_videos_together_give_the_tracks_of_each_alone(small_videos, alone):
 
 
 def test_videos_together_find_the_lips_as_each_alone(small_videos):
-    # Without init every tracker first finds the lips (lipcal.face.find_lips with OpenCV's Haar cascade, which is
-    # not thread-safe). With one cascade for the process and the trackers side by side, the lips moved by up to
-    # 1 px and this failed 5 of 5 runs. lipcal.face now gives each thread its own cascade (the trackers no longer
-    # take turns outside the shared dense calls, the earlier workaround), and the tracks are those found alone.
-    from lipcal.track import track_video
-    from lipcal.video import iter_frames
+    # Without init every tracker first finds the lips (lipcal.tracking.face.find_lips with OpenCV's Haar cascade,
+    # which is not thread-safe). With one cascade for the process and the trackers side by side, the lips moved by up
+    # to 1 px. lipcal.tracking.face gives each thread its own cascade, and the tracks are those found alone.
+    from lipcal.tracking.track import track_video
+    from lipcal.tracking.video import iter_frames
 
     paths, _ = small_videos
     alone = [track_video(p, flow=TorchLipFlow([fr.image for fr in iter_frames(p, gray=True)], device="cpu"))
              for p in paths]
-    for a, b in zip(alone, FT.track_videos(paths, device="cpu")):
+    for a, b in zip(alone, batch.track_videos(paths, device="cpu")):
         assert np.array_equal(a.points, b.points) and np.array_equal(a.conf, b.conf)
 
 
@@ -353,7 +351,7 @@ def test_a_failing_video_does_not_hang_the_others(small_videos, alone, tmp_path)
         if i == 0 and done == 5:
             raise RuntimeError("stopped at frame 5")
 
-    out = FT.track_videos([paths[0], bad, paths[1], paths[2]], init=[inits[0], None, inits[1], inits[2]],
+    out = batch.track_videos([paths[0], bad, paths[1], paths[2]], init=[inits[0], None, inits[1], inits[2]],
                           device="cpu", errors="return", progress=progress)
     assert isinstance(out[0], RuntimeError) and isinstance(out[1], VideoError)
     for a, b in zip(alone[1:], out[2:]):
@@ -361,8 +359,8 @@ def test_a_failing_video_does_not_hang_the_others(small_videos, alone, tmp_path)
     # errors="raise" (default): the first failure stops the others and is raised; the batcher serves again after
     batcher = FT.DenseBatcher(device="cpu")
     with pytest.raises(VideoError, match="bad.mp4"):
-        FT.track_videos([paths[0], bad], init=[inits[0], None], batcher=batcher)
-    again = FT.track_videos(paths[1:2], init=inits[1:2], batcher=batcher)
+        batch.track_videos([paths[0], bad], init=[inits[0], None], batcher=batcher)
+    again = batch.track_videos(paths[1:2], init=inits[1:2], batcher=batcher)
     assert np.array_equal(again[0].points, alone[1].points)
 
 
@@ -426,7 +424,7 @@ def test_track_videos_bad_arguments(small_videos):
                     (dict(paths=paths, flow=LipFlow()), "do not pass flow="),
                     (dict(paths=paths, device="cpu", batcher=FT.DenseBatcher()), "not both")]:
         with pytest.raises(ParameterError, match=msg):
-            FT.track_videos(**kw)
+            batch.track_videos(**kw)
     with pytest.raises(ParameterError, match="max_pairs"):
         FT.DenseBatcher(max_pairs=0)
     with pytest.raises(ParameterError, match="enter first"):
@@ -438,15 +436,15 @@ def test_track_videos_bad_arguments(small_videos):
 def test_fit_tracks_the_videos_together_with_the_torch_backend(small_videos, monkeypatch, tmp_path):
     # lipcal fit --backend torch: one track_videos call in this process for all the videos (unsmoothed, as the
     # gesture fits take them), its time split over the videos, progress per video; then the other stages
-    from lipcal import fit
     from lipcal.errors import VideoError
-    from lipcal.track import track_video
+    from lipcal.fit import fit_videos, workers
+    from lipcal.tracking.track import track_video
 
     paths, _ = small_videos
     seen, calls = [], []
-    real = FT.track_videos
-    monkeypatch.setattr(FT, "track_videos", lambda p, **kw: seen.append(kw) or real(p, **kw))
-    out = fit._track_together(paths, fit._Progress(lambda *c: calls.append(c), len(paths)))
+    real = batch.track_videos
+    monkeypatch.setattr(batch, "track_videos", lambda p, **kw: seen.append(kw) or real(p, **kw))
+    out = workers.track_together(paths, workers.StageProgress(lambda *c: calls.append(c), len(paths)))
     assert len(seen) == 1 and seen[0]["smooth"] is False
     for p, (tr, wall, cpu) in zip(paths, out):
         assert np.array_equal(tr.points, track_video(p, smooth=False, backend="torch").points) and wall > 0
@@ -456,4 +454,4 @@ def test_fit_tracks_the_videos_together_with_the_torch_backend(small_videos, mon
     bad.write_bytes(b"not a video")
     for jobs in (0, 2):
         with pytest.raises(VideoError, match="bad.mp4"):
-            fit.fit_videos([paths[0], bad], backend="torch", jobs=jobs)
+            fit_videos([paths[0], bad], backend="torch", jobs=jobs)

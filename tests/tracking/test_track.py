@@ -1,4 +1,4 @@
-"""Tests of lipcal.track: whole videos in, Tracks and CSV out, overlay, CLI and bad input."""
+"""Tests of lipcal.tracking.track: whole videos in, Tracks and CSV out, overlay, CLI and bad input."""
 
 import importlib.util
 from pathlib import Path
@@ -8,11 +8,10 @@ import pytest
 
 from lipcal.cli import main
 from lipcal.errors import NoFaceFoundError
-from lipcal.track import CSV_COLUMNS, Tracks, track_video, write_overlay
-from lipcal.video import probe, write_video
-from conftest import sample_truth
-from synthface import make_clip
-
+from lipcal.tracking.track import CSV_COLUMNS, Tracks, track_video, write_overlay
+from lipcal.tracking.video import probe, write_video
+from tests.helpers import SAMPLE_VIDEOS, sample_truth
+from tests.helpers.synthface import make_clip
 
 
 @pytest.fixture(scope="session")
@@ -63,7 +62,7 @@ def test_csv_round_trip_and_columns(synth_tracks, tmp_path):
 
 def test_overlay_and_cli(synth_video, tmp_path):
     path, truth, _ = synth_video
-    from lipcal.face import save_points
+    from lipcal.tracking.face import save_points
 
     init = tmp_path / "init.json"
     save_points(truth[0], init)
@@ -103,12 +102,12 @@ def _carphone():
 def test_carphone_real_face(tmp_path):
     # A real 176x144 talking head (mouth ~16 px wide) that nods and, in its last fifth,
     # tilts by ~30 degrees: there the Haar cascade finds no face, and a lost track is searched
-    # for where the mouth last was (lipcal.track._face_around). Measured: 96% of the frames with
+    # for where the mouth last was (lipcal.tracking.track._face_around). Measured: 96% of the frames with
     # confident lips (76-82% when the re-search needed a frontal face, which the tilt ends);
     # at least 80% must stay so (below, the tracker has regressed).
     from lipcal.errors import NoFaceFoundError
-    from lipcal.face import find_lips
-    from lipcal.video import iter_frames
+    from lipcal.tracking.face import find_lips
+    from lipcal.tracking.video import iter_frames
 
     tr = track_video(_carphone())
     assert tr.n_frames == 120
@@ -130,13 +129,13 @@ def test_carphone_real_face(tmp_path):
     write_overlay(_carphone(), tr, tmp_path / "carphone_overlay.mp4")
 
 
-_HAVE_SAMPLES = (Path(__file__).parents[1] / "sample_videos" / "habitual").is_dir()
+_HAVE_SAMPLES = (SAMPLE_VIDEOS / "habitual").is_dir()
 
 
 @pytest.fixture(scope="session")
 def sample_tracks(sample_videos, tmp_path_factory):
     """The first 3 s of the habitual-rate sample video, tracked from the true frame-0 points."""
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     folder = sample_videos / "habitual"
     truth = sample_truth(folder)[:90]
@@ -177,7 +176,7 @@ def test_whole_slow_sample_rms_goal_all_points(sample_videos):
     # corners spread 8 px a frame): every point under 0.5 px RMS. Met since the inner edges'
     # search tells a band of teeth from the seam, only the seam is snapped, and the corners'
     # profile lies mostly outside the mouth (measured: 0.39 0.46 0.23 0.30 0.35 0.20).
-    from lipcal.track import track_video
+    from lipcal.tracking.track import track_video
 
     folder = sample_videos / "slow"
     truth = sample_truth(folder)
@@ -191,7 +190,7 @@ def test_occlusion_is_flagged_and_tracking_recovers(tmp_path):
     # (confidence below MIN_CONF), never filled with confident garbage, and once the mouth
     # is visible again the lips are found again: the outer points within 2 px (detection
     # places edges to ~1.5 px, see test_face).
-    from lipcal.track import MIN_CONF
+    from lipcal.tracking.track import MIN_CONF
 
     face, frames, truth, _ = make_clip(50, size=(320, 240), amp=4.0, noise=2.0, seed=9)
     x0, y0 = int(face.cx - 45), int(face.y0 - 25)
@@ -212,10 +211,10 @@ def test_a_configured_tracker_gets_level_matched_frames(tmp_path):
     # (it used to get the frames as read: carphone kept 0.625 instead of 0.833 valid frames).
     # Frames 20-39 are dimmed to x0.6, a 40% change, well beyond LEVEL_TOLERANCE (10%): the
     # tracker must see them brought back to frame 0's level, so their mouth region's median
-    # (which lipcal.face.match_level matches) within a few grey levels of frame 0's
+    # (which lipcal.tracking.face.match_level matches) within a few grey levels of frame 0's
     # (rounding and the 8-bit saturation of a gain), not 0.6 of it.
-    from lipcal.face import mouth_exposure
-    from lipcal.flow import LipFlow
+    from lipcal.tracking.face import mouth_exposure
+    from lipcal.tracking.flow import LipFlow
 
     face, frames, truth, _ = make_clip(40, size=(320, 240), amp=4.0, noise=1.0, seed=5)
     for i in range(20, 40):
@@ -232,7 +231,7 @@ def test_a_configured_tracker_gets_level_matched_frames(tmp_path):
 
     spy = Spy()
     tr = track_video(path, init=truth[0], flow=spy)
-    from lipcal.video import iter_frames
+    from lipcal.tracking.video import iter_frames
 
     level0 = mouth_exposure(next(iter_frames(path, gray=True)).image, truth[0]).level
     levels = np.array([mouth_exposure(g, truth[i + 1]).level for i, g in enumerate(spy.seen)])
@@ -274,7 +273,7 @@ RESTART_TOL_PX = 6.0
 
 
 def test_re_search_on_an_open_mouth_restarts_right(occluded_open):
-    from lipcal.track import MIN_CONF
+    from lipcal.tracking.track import MIN_CONF
 
     path, truth = occluded_open
     tr = track_video(path)
@@ -291,8 +290,8 @@ def test_a_collapsed_re_detection_is_not_taken(occluded_open, monkeypatch):
     # wrong restart. (On this clip the tracker's lip-colour check refuses this one too; the guard
     # is the line that holds where the colour passes, as it did for the old detector on the sample
     # videos: its bounds are tested in test_plausible_redetection_bounds.)
-    import lipcal.track as track_module
-    from lipcal.face import LipDetection
+    import lipcal.tracking.track as track_module
+    from lipcal.tracking.face import LipDetection
 
     real = track_module.find_lips
 
@@ -313,7 +312,7 @@ def test_a_collapsed_re_detection_is_not_taken(occluded_open, monkeypatch):
 
 
 def test_plausible_redetection_bounds():
-    from lipcal.track import MIN_HEIGHT_RATIO, WIDTH_RANGE, _plausible_redetection
+    from lipcal.tracking.track import MIN_HEIGHT_RATIO, WIDTH_RANGE, _plausible_redetection
 
     rest = np.array([[0.0, 10.0], [60.0, 10.0], [30.0, 0.0], [30.0, 10.0], [30.0, 10.0], [30.0, 20.0]])
 

@@ -1,4 +1,4 @@
-"""Tests of lipcal.video: streamed frames, timestamps, rotation, VFR, audio and bad files."""
+"""Tests of lipcal.tracking.video: streamed frames, timestamps, rotation, VFR, audio and bad files."""
 
 from fractions import Fraction
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lipcal.errors import NoAudioError, VideoError
-from lipcal.video import iter_frames, probe, read_audio, write_video
+from lipcal.tracking.video import iter_frames, probe, read_audio, write_video
 
 
 def _pattern(i, h=48, w=64):
