@@ -1,6 +1,5 @@
 """The documentation: generated pages up to date, commands that parse, links that resolve."""
 
-import importlib.util
 import json
 import re
 import shlex
@@ -20,10 +19,9 @@ DOC_PAGES = sorted([README, ROOT / "CHANGELOG.md", ROOT / "tools" / "README.md",
 
 
 def _load_make_docs():
-    spec = importlib.util.spec_from_file_location("make_docs", ROOT / "tools" / "make_docs.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    import tools.make_docs
+
+    return tools.make_docs
 
 
 @pytest.fixture(scope="module")

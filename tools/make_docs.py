@@ -215,13 +215,17 @@ def draw_pipeline(path=PIPELINE_PNG):
     boxes = {
         # name: (x, y, title, detail, colour)
         "video": (0.8, 4.0, "speech video(s)", "MP4/MOV, one per rate\nor one with pauses", "#dddddd"),
-        "track": (3.2, 5.0, "lipcal track", "Haar face + lip colour,\noptical flow, RTS smoother\n-> 6 lip points (px)", "#cfe2f3"),
+        "track": (3.2, 5.0, "lipcal track", "Haar face + lip colour,\n"
+                                            "optical flow, RTS smoother\n-> 6 lip points (px)", "#cfe2f3"),
         "rate": (3.2, 3.0, "lipcal rate", "audio syllable nuclei\nor transcript\n-> rate R per utterance", "#cfe2f3"),
-        "gestures": (5.7, 5.0, "gestures", "px -> mm (mouth width),\npiecewise 2nd-order fit\n-> s, v = s/(T/4) per gesture", "#d9ead3"),
+        "gestures": (5.7, 5.0, "gestures", "px -> mm (mouth width),\n"
+                                           "piecewise 2nd-order fit\n-> s, v = s/(T/4) per gesture", "#d9ead3"),
         "identify": (5.7, 3.0, "identify", "SINDy / step-response\nleast squares\n-> wn, xi per lip", "#d9ead3"),
-        "infer": (8.2, 4.0, "infer (emcee)", "posterior of xi, F(R)/m\n(R1..R3, C, D), strategy\n(speed share lambda)", "#d9ead3"),
+        "infer": (8.2, 4.0, "infer (emcee)", "posterior of xi, F(R)/m\n"
+                                             "(R1..R3, C, D), strategy\n(speed share lambda)", "#d9ead3"),
         "profile": (10.6, 4.0, "profile.json", "every number:\nmean, sd, 95% interval\n+ HTML report", "#fff2cc"),
-        "synth": (10.6, 1.6, "lipcal synth", "text + rate -> visemes,\ncoarticulation, eq. 12 s,\nmuscles -> MP4 / curves", "#f4cccc"),
+        "synth": (10.6, 1.6, "lipcal synth", "text + rate -> visemes,\n"
+                                             "coarticulation, eq. 12 s,\nmuscles -> MP4 / curves", "#f4cccc"),
         "eval": (8.2, 1.6, "lipcal eval", "VCMRT + DAM study,\nscores vs Table 1,\nobjective DTW agreement", "#f4cccc"),
         "model": (10.6, 6.4, "lipcal model", "eqs. 5-12 calculator\n(s from v, v from s)", "#fff2cc"),
     }
