@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ExposureError, NoFaceFoundError, ParameterError
+from .points import POINT_NAMES
 
 __all__ = [
     "POINT_NAMES",
@@ -81,7 +82,6 @@ __all__ = [
     "validate_points",
 ]
 
-POINT_NAMES = ("left_corner", "right_corner", "upper_outer", "upper_inner", "lower_inner", "lower_outer")
 
 
 @dataclass(frozen=True)
