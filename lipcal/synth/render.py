@@ -58,7 +58,9 @@ from .animation import Animation
 from .muscles import POINT_NAMES, FaceGeometry, MuscleModel
 
 __all__ = ["POINT_NAMES", "RenderResult", "Frame", "render_frames", "render_video", "face_layout",
-           "head_motion", "demo_animation", "write_gif", "write_png_frames", "polygon_coverage"]
+           "head_motion", "demo_animation", "write_gif", "write_png_frames", "polygon_coverage", "FacePhoto",
+           "astronaut_photo",
+           "polygon_distance", "polyline_distance", "edge_profile"]
 
 # The astronaut photograph: her mouth centre and corner-to-corner width (source px)
 _SRC_MOUTH = (224.5, 145.0)
@@ -72,6 +74,54 @@ _INVERSE_TOL_MM = 0.03
 _LIP_RGB = np.array([186.0, 100.0, 102.0])
 _CAVITY_RGB = np.array([52.0, 14.0, 18.0])
 _TEETH_RGB = np.array([228.0, 224.0, 210.0])
+
+
+@dataclass(frozen=True, eq=False)
+class FacePhoto:
+    """The face photograph a video is rendered over (default: scikit-image's astronaut, :func:`astronaut_photo`).
+
+    Attributes
+    ----------
+    image : ndarray (h, w, 3) uint8 RGB
+        The photograph, its mouth level (the corners on one row).
+    mouth : (float, float)
+        Its mouth's centre (px): midway between the corners, on the lips' contact line.
+    mouth_width : float
+        Its mouth's corner-to-corner width (px): the painted mouth at rest is scaled to it.
+    crop_height : float
+        Height (px of the photograph) that fills the output's height.
+    crop_centre_y : float
+        Row of the photograph at the output's middle (the output is centred on the mouth across).
+    own_mouth : ndarray (k, 2) or None
+        A polygon (photograph px) around the photograph's own lips, painted out before the rendered
+        lips are painted in; None: an ellipse 58 x 25 mm around the rest mouth (the astronaut's smile).
+
+    Examples
+    --------
+    >>> from lipcal.synth.render import astronaut_photo
+    >>> astronaut_photo().mouth_width
+    43.0
+    """
+
+    image: np.ndarray
+    mouth: tuple
+    mouth_width: float
+    crop_height: float
+    crop_centre_y: float
+    own_mouth: np.ndarray | None = None
+
+
+def astronaut_photo():
+    """The default :class:`FacePhoto`: scikit-image's astronaut (cached)."""
+    return _astronaut()
+
+
+@lru_cache(maxsize=1)
+def _astronaut():
+    from skimage import data as skdata
+
+    return FacePhoto(image=skdata.astronaut(), mouth=_SRC_MOUTH, mouth_width=_SRC_MOUTH_WIDTH_PX,
+                     crop_height=_SRC_CROP_HEIGHT, crop_centre_y=_SRC_CROP_CENTRE_Y)
 
 
 @dataclass(frozen=True)
@@ -152,7 +202,7 @@ def _check_size(size):
     return w, h
 
 
-def face_layout(size=(640, 480), geometry=None):
+def face_layout(size=(640, 480), geometry=None, photo=None):
     """The :class:`FaceLayout` of an output size (pure geometry, no image work).
 
     Examples
@@ -163,14 +213,18 @@ def face_layout(size=(640, 480), geometry=None):
     """
     w, h = _check_size(size)
     geometry = geometry if geometry is not None else FaceGeometry()
-    scale = h / _SRC_CROP_HEIGHT
+    if photo is None:
+        mouth, width, crop_h, crop_cy = _SRC_MOUTH, _SRC_MOUTH_WIDTH_PX, _SRC_CROP_HEIGHT, _SRC_CROP_CENTRE_Y
+    else:
+        mouth, width, crop_h, crop_cy = photo.mouth, photo.mouth_width, photo.crop_height, photo.crop_centre_y
+    scale = h / crop_h
     crop_w = w / scale
-    x0 = _SRC_MOUTH[0] - crop_w / 2.0
-    y0 = _SRC_CROP_CENTRE_Y - _SRC_CROP_HEIGHT / 2.0
-    origin = ((_SRC_MOUTH[0] - x0) * scale, (_SRC_MOUTH[1] - y0) * scale)
-    px_per_mm = _SRC_MOUTH_WIDTH_PX * scale / geometry.mouth_width_mm
+    x0 = mouth[0] - crop_w / 2.0
+    y0 = crop_cy - crop_h / 2.0
+    origin = ((mouth[0] - x0) * scale, (mouth[1] - y0) * scale)
+    px_per_mm = width * scale / geometry.mouth_width_mm
     return FaceLayout((w, h), (float(origin[0]), float(origin[1])), float(px_per_mm), None,
-                      (float(x0), float(y0), float(crop_w), _SRC_CROP_HEIGHT))
+                      (float(x0), float(y0), float(crop_w), float(crop_h)))
 
 
 # --------------------------------------------------------------- the face
@@ -185,12 +239,13 @@ def _smooth_noise(rng, shape, sigma, amp):
 class _Face:
     """Everything that does not change between frames of one size."""
 
-    def __init__(self, size, geometry):
+    def __init__(self, size, geometry, photo=None):
         import cv2
-        from skimage import data as skdata
 
+        photo = photo if photo is not None else astronaut_photo()
+        self.photo = photo
         self.model = MuscleModel(geometry)
-        lay = face_layout(size, geometry)
+        lay = face_layout(size, geometry, photo)
         w, h = lay.size
         k = lay.px_per_mm
         mesh = self.model.mesh
@@ -201,16 +256,19 @@ class _Face:
         y1 = min(h, int(np.ceil(lay.origin[1] + k * gy[-1])) + 1)
         self.layout = FaceLayout(lay.size, lay.origin, lay.px_per_mm, (x0, y0, x1, y1), lay.crop)
         # the photograph, cropped and scaled (inter-area down, cubic up)
-        photo = skdata.astronaut()
         cx0, cy0, cw, ch = lay.crop
         scale = h / ch
         M = np.array([[scale, 0.0, -cx0 * scale], [0.0, scale, -cy0 * scale]])
-        base = cv2.warpAffine(photo, M, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+        base = cv2.warpAffine(photo.image, M, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
         rng = np.random.default_rng(1987)
         # paint out the photo's own mouth, then paint closed lips at the mesh's rest shape
         mask = np.zeros((h, w), np.uint8)
-        cv2.ellipse(mask, (int(round(lay.origin[0])), int(round(lay.origin[1] - 1.0 * k))),
-                    (int(round(29 * k)), int(round(12.5 * k))), 0, 0, 360, 255, -1)
+        if photo.own_mouth is None:
+            cv2.ellipse(mask, (int(round(lay.origin[0])), int(round(lay.origin[1] - 1.0 * k))),
+                        (int(round(29 * k)), int(round(12.5 * k))), 0, 0, 360, 255, -1)
+        else:
+            own = (np.asarray(photo.own_mouth, np.float64) - [cx0, cy0]) * scale
+            cv2.fillPoly(mask, [np.round(own).astype(np.int32)], 255)
         base = cv2.inpaint(base, mask, max(3, int(round(3 * k))), cv2.INPAINT_TELEA)
         base = self._paint_lips(base, rng)
         self.base = np.ascontiguousarray(base)
@@ -273,30 +331,17 @@ class _Face:
                             - self.cavity_rgb).astype(np.float32)
 
     def _paint_lips(self, base, rng):
-        import cv2
-
         h, w = base.shape[:2]
         mesh = self.model.mesh
-        layout = face_layout((w, h), self.model.geometry)
+        layout = face_layout((w, h), self.model.geometry, self.photo)
         k = layout.px_per_mm
         ct = mesh.contours
-        shift = 4
-        scale = float(1 << shift)
-
-        def poly(a, b):
-            p = np.vstack([layout.to_px(a), layout.to_px(b[::-1])])
-            return np.round(p * scale).astype(np.int32)
-
-        # The painted lips of the rest face keep OpenCV's anti-aliased fill (about half a pixel
-        # fuller than their contours; blurred below). Filled by area (polygon_coverage), their
-        # outer edges lay 0.4-0.5 px nearer the truth for the lip finder, but the lips' tips
-        # at the corners thinned to below half contrast 1.3-1.5 px inside the mesh's corner
-        # points (the finder's corners, and with them the mouth-width mm scale, 2% short).
-        masks = []
-        for outer, inner in (("upper_outer", "upper_inner"), ("lower_outer", "lower_inner")):
-            m = np.zeros((h, w), np.uint8)
-            cv2.fillPoly(m, [poly(ct[outer], ct[inner])], 255, cv2.LINE_AA, shift)
-            masks.append(m)
+        # The lips' edge is the outline (the outer contours; closed at rest) with the profile of
+        # a step blurred by 0.35 mm, centred on it: half the lip colour lies exactly on the
+        # contours, at the corners' tips too (a blurred fill's tips recede), so the truth points
+        # are where the painted edges are (docs/design/renderer.md).
+        outline = np.vstack([layout.to_px(ct["upper_outer"]), layout.to_px(ct["lower_outer"][::-1])])
+        alpha = edge_profile(polygon_distance((h, w), outline, margin=4.0 * 0.35 * k), 0.35 * k)
         Y, X = np.mgrid[0:h, 0:w].astype(np.float32)
         xmm = (X - layout.origin[0]) / k
         ymm = (Y - layout.origin[1]) / k
@@ -309,13 +354,12 @@ class _Face:
         shade = shade * (1.0 - 0.35 * np.exp(-(ymm / 1.3) ** 2))            # darker at the contact line
         shade = shade * (1.0 - 0.10 * wrinkles)
         lips = _LIP_RGB[None, None, :] * shade[..., None] + tex[..., None]
-        alpha = cv2.GaussianBlur(np.maximum(masks[0], masks[1]).astype(np.float32) / 255.0, (0, 0), 0.35 * k)
         out = base.astype(np.float32) * (1 - alpha[..., None]) + lips * alpha[..., None]
-        # the contact line of the closed lips
-        line = np.zeros((h, w), np.uint8)
-        pl = np.round(layout.to_px(ct["upper_inner"]) * scale).astype(np.int32)
-        cv2.polylines(line, [pl], False, 255, max(1, int(round(0.45 * k))), cv2.LINE_AA, shift)
-        la = line.astype(np.float32)[..., None] / 255.0 * 0.7
+        # the contact line of the closed lips: a dark line centred on the inner contour (a
+        # Gaussian profile as wide at half height as 0.45 mm, at least 1 px), inside the lips only
+        width = max(1.0, 0.45 * k)
+        dist = polyline_distance((h, w), layout.to_px(ct["upper_inner"]), margin=2.0 * width)
+        la = (0.7 * np.exp(-0.5 * (dist / (width / 2.3548)) ** 2) * alpha)[..., None]
         out = out * (1 - la) + np.array([88.0, 36.0, 40.0]) * la
         return np.clip(out, 0, 255).astype(np.uint8)
 
@@ -479,9 +523,103 @@ def polygon_coverage(shape, polygon, *, supersample=COVERAGE_SUPERSAMPLE):
     return out
 
 
+def _segment_distance(q, a, b):
+    """Distance (n,) of points ``q`` (n, 2) to the nearest of the segments ``a[i]``-``b[i]`` (m, 2)."""
+    best = np.full(len(q), np.inf)
+    d = b - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    for i in range(len(a)):       # m is a contour's few dozen segments; q is vectorised
+        t = np.clip(((q - a[i]) @ d[i]) / dd[i], 0.0, 1.0)
+        e = q - (a[i] + t[:, None] * d[i])
+        best = np.minimum(best, np.einsum("ij,ij->i", e, e))
+    return np.sqrt(best)
+
+
+def _box(shape, points, margin):
+    h, w = int(shape[0]), int(shape[1])
+    x0, y0 = max(0, int(np.floor(points[:, 0].min() - margin))), max(0, int(np.floor(points[:, 1].min() - margin)))
+    x1 = min(w, int(np.ceil(points[:, 0].max() + margin)) + 1)
+    y1 = min(h, int(np.ceil(points[:, 1].max() + margin)) + 1)
+    return x0, y0, x1, y1
+
+
+def polyline_distance(shape, polyline, *, margin):
+    """Distance (px, float32) of each pixel centre to an open polyline; ``inf`` beyond ``margin`` of its box.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = polyline_distance((5, 8), [[1.0, 2.0], [6.0, 2.0]], margin=3)
+    >>> d[:, 3].tolist(), float(d[2, 7])
+    ([2.0, 1.0, 0.0, 1.0, 2.0], 1.0)
+    """
+    p = np.asarray(polyline, np.float64).reshape(-1, 2)
+    out = np.full((int(shape[0]), int(shape[1])), np.inf, np.float32)
+    x0, y0, x1, y1 = _box(shape, p, margin)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    Y, X = np.mgrid[y0:y1, x0:x1]
+    q = np.column_stack([X.ravel(), Y.ravel()]).astype(np.float64)
+    out[y0:y1, x0:x1] = _segment_distance(q, p[:-1], p[1:]).reshape(y1 - y0, x1 - x0)
+    return out
+
+
+def polygon_distance(shape, polygon, *, margin):
+    """Signed distance (px, float32) of each pixel centre to a closed polygon's boundary: negative inside.
+
+    Computed within ``margin`` px of the polygon's box; ``inf`` (outside) beyond it.
+    Pixel centres at integers (OpenCV's convention).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = polygon_distance((8, 8), [[1.5, 2.0], [5.5, 2.0], [5.5, 4.5], [1.5, 4.5]], margin=2)
+    >>> d[1:7, 3].tolist()       # rows 1-6 on column 3: the edges at y = 2 and 4.5
+    [1.0, -0.0, -1.0, -0.5, 0.5, 1.5]
+    """
+    p = np.asarray(polygon, np.float64).reshape(-1, 2)
+    out = np.full((int(shape[0]), int(shape[1])), np.inf, np.float32)
+    x0, y0, x1, y1 = _box(shape, p, margin)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    Y, X = np.mgrid[y0:y1, x0:x1]
+    q = np.column_stack([X.ravel(), Y.ravel()]).astype(np.float64)
+    a, b = p, np.roll(p, -1, axis=0)
+    dist = _segment_distance(q, a, b)
+    inside = np.zeros(len(q), bool)
+    for i in range(len(a)):       # even-odd rule: crossings of a ray to the right
+        (ax, ay), (bx, by) = a[i], b[i]
+        if ay == by:
+            continue
+        cross = (ay > q[:, 1]) != (by > q[:, 1])
+        xs = ax + (q[:, 1] - ay) * (bx - ax) / (by - ay)
+        inside ^= cross & (q[:, 0] < xs)
+    out[y0:y1, x0:x1] = np.where(inside, -dist, dist).reshape(y1 - y0, x1 - x0)
+    return out
+
+
+def edge_profile(signed_distance, sigma):
+    """Coverage (float32 in [0, 1]) of a shape with a blurred edge, from its signed distance (negative inside).
+
+    The profile across a straight edge is that of a step blurred by a Gaussian of sd ``sigma`` px,
+    and it is 1/2 exactly on the boundary, also at a convex corner's tip (a blurred fill's tip
+    recedes inside it).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> edge_profile(np.array([-2.0, 0.0, 2.0, np.inf]), 1.0).round(3).tolist()
+    [0.977, 0.5, 0.023, 0.0]
+    """
+    from scipy.special import erfc
+
+    d = np.asarray(signed_distance, np.float64)
+    return (0.5 * erfc(np.where(np.isfinite(d), d, 1e9) / (np.sqrt(2.0) * float(sigma)))).astype(np.float32)
+
+
 @lru_cache(maxsize=4)
-def _face(size, geometry):
-    return _Face(size, geometry)
+def _face(size, geometry, photo=None):
+    return _Face(size, geometry, photo)
 
 
 # ------------------------------------------------------------ head, noise
@@ -571,6 +709,12 @@ def _check_animation(animation):
             raise ParameterError(f"animation.{name} must be {animation.n_frames} finite numbers (mm)")
 
 
+def _check_photo(photo):
+    if photo is not None and not isinstance(photo, FacePhoto):
+        raise ParameterError(f"photo must be a lipcal.synth.render.FacePhoto, got {type(photo).__name__}")
+    return photo
+
+
 def _check_common(fps, noise_sd, seed):
     if fps is not None and (not np.isfinite(fps) or not 1.0 <= fps <= 240.0):
         raise ParameterError(f"fps must be within 1-240, got {fps!r}")
@@ -580,10 +724,10 @@ def _check_common(fps, noise_sd, seed):
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
 
 
-def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
+def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry, photo=None):
     import cv2
 
-    face = _face(tuple(size), geometry)
+    face = _face(tuple(size), geometry, photo)
     t, curves, fps = _resample(animation, fps)
     model = face.model
     contr = model.contractions(curves[:, 0], curves[:, 1], curves[:, 2], curves[:, 3])
@@ -609,7 +753,7 @@ def _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry):
 
 
 def render_frames(animation, *, size=(640, 480), fps=None, head_motion_px=0.0, noise_sd=0.0, seed=0,
-                  geometry=None):
+                  geometry=None, photo=None):
     """Rendered frames of an animation, one at a time (for GIF/PNG and tests).
 
     Parameters
@@ -627,6 +771,8 @@ def render_frames(animation, *, size=(640, 480), fps=None, head_motion_px=0.0, n
         Seeds head motion and noise.
     geometry : FaceGeometry, optional
         Rest mouth (default 50 mm wide).
+    photo : FacePhoto, optional
+        The face photograph (default scikit-image's astronaut).
 
     Yields
     ------
@@ -636,12 +782,12 @@ def render_frames(animation, *, size=(640, 480), fps=None, head_motion_px=0.0, n
     _check_common(fps, noise_sd, seed)
     size = _check_size(size)
     geometry = geometry if geometry is not None else FaceGeometry()
-    gen, *_ = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry)
+    gen, *_ = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry, _check_photo(photo))
     return gen
 
 
 def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, head_motion_px=0.0, noise_sd=0.0,
-                 crf=23, seed=0, progress=None, geometry=None, preset="medium", threads=1):
+                 crf=23, seed=0, progress=None, geometry=None, preset="medium", threads=1, photo=None):
     """Render an animation to an H.264 MP4 (atomically: a temp file beside ``path``, renamed at the end).
 
     Parameters
@@ -649,7 +795,7 @@ def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, hea
     animation : Animation
     path : str or Path
         Output ``.mp4``.
-    size, fps, head_motion_px, noise_sd, seed, geometry
+    size, fps, head_motion_px, noise_sd, seed, geometry, photo
         As :func:`render_frames`.
     audio : bool
         Add the Mandarin speech track (espeak-ng, :mod:`lipcal.synth.audio`) as AAC.
@@ -688,7 +834,8 @@ def render_video(animation, path, *, size=(640, 480), fps=None, audio=False, hea
         from .audio import synthesize_speech
 
         speech = synthesize_speech(animation)          # raises if espeak-ng is missing
-    gen, points, head, fps_out, layout = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry)
+    gen, points, head, fps_out, layout = _frames(animation, size, fps, head_motion_px, noise_sd, seed, geometry,
+                                                 _check_photo(photo))
     n = len(points)
     temps = []
 

@@ -76,6 +76,46 @@ def test_lip_edges_are_where_the_points_say(clean):
             assert yc == pytest.approx(fr.points[k, 1], abs=1.0)
 
 
+def _half_blend(img, p, d, inside, outside):
+    """Where the colour along ``p + s d`` (s in px, outward) is half-way from its value ``inside`` px in to
+    its value ``outside`` px out: the edge of a blend of two colours (linear in the blend)."""
+    s = np.arange(-inside, outside + 1e-9, 0.05)
+    q = p + s[:, None] * d
+    prof = cv2.remap(img.astype(np.float32), q[:, 0:1].astype(np.float32), q[:, 1:2].astype(np.float32),
+                     cv2.INTER_LINEAR)[:, 0].astype(np.float64)
+    lip, skin = prof[0], prof[-1]
+    rel = ((prof - skin) @ (lip - skin)) / ((lip - skin) @ (lip - skin))
+    j = int(np.nonzero(rel < 0.5)[0][0])
+    return s[j - 1] + 0.05 * (rel[j - 1] - 0.5) / (rel[j - 1] - rel[j])
+
+
+def test_painted_lips_edges_lie_on_the_truth_points():
+    # The painted lips' edge (half the lip colour blended into the skin's) lies on the truth contour:
+    # the outer points on the middle column within 0.3 px (measured 0.04-0.25: the upper point sits
+    # in the Cupid's bow's dip, whose blurred edge reads a little high) and the corners along the
+    # corner line within 0.45 px (measured 0.25-0.37: the contact line darkens the tip, so its
+    # colour is no blend of two). OpenCV's anti-aliased fill, used before, painted the lips
+    # 0.84-1.05 px fuller at the outer points and 0.56-0.67 px at the corners. 640x480, no noise or motion.
+    frames = list(render_frames(demo_animation(0.5), size=(640, 480)))
+    for fr in frames[::3]:
+        p = fr.points
+        u = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+        down = np.array([-u[1], u[0]])
+        edges = [_half_blend(fr.image, p[2], -down, 4.0, 6.0), _half_blend(fr.image, p[5], down, 4.0, 6.0),
+                 _half_blend(fr.image, p[0], -u, 4.0, 5.0), _half_blend(fr.image, p[1], u, 4.0, 5.0)]
+        assert np.all(np.abs(edges[:2]) <= 0.3) and np.all(np.abs(edges[2:]) <= 0.45), (fr.index, np.round(edges, 2))
+
+
+def test_edge_profile_is_half_on_the_boundary_also_at_a_tip():
+    from lipcal.synth.render import edge_profile, polygon_distance
+
+    tri = np.array([[5.0, 10.0], [30.0, 4.0], [30.0, 16.0]])       # a sharp tip at (5, 10)
+    a = edge_profile(polygon_distance((20, 40), tri, margin=4.0), 1.0)
+    assert a[10, 5] == pytest.approx(0.5, abs=1e-6)
+    assert a[10, 4] < 0.5 < a[10, 6]
+    assert a[10, 20] == pytest.approx(1.0, abs=1e-3) and a[0, 0] == 0.0
+
+
 @pytest.mark.parametrize("y0, x0", [(10.0, 5.0), (10.25, 5.5), (10.4, 4.8), (10.5, 5.3), (10.9, 6.1)])
 def test_polygon_coverage_is_the_area_inside(y0, x0):
     # A rectangle 20.5 px wide, 7.75 px tall at sub-pixel offsets: each pixel's value is the
