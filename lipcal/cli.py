@@ -454,9 +454,10 @@ def _add_track(sub):
     p = sub.add_parser(
         "track", help="track six lip points through a video -> CSV",
         description=("Find the lips (or take them from --init), track the six lip points with the "
-                     "improved optical flow and write one CSV row per frame: frame, t, <point>_x/_y/_conf "
-                     "for left_corner, right_corner, upper_outer, upper_inner, lower_inner, lower_outer, "
-                     "and the head-compensated upper/lower lip displacement and mouth width (px)."))
+                     "improved optical flow, checked against the face-landmark model, and write one CSV row "
+                     "per frame: frame, t, <point>_x/_y/_conf for left_corner, right_corner, upper_outer, "
+                     "upper_inner, lower_inner, lower_outer, and the head-compensated upper/lower lip "
+                     "displacement and mouth width (px)."))
     p.add_argument("video", help="video file (MP4, MOV, MKV, ...)")
     p.add_argument("-o", "--output", required=True, help="tracks CSV to write")
     p.add_argument("--overlay", metavar="OUT.mp4", help="also write a video with the points and lip contour drawn")
@@ -466,6 +467,10 @@ def _add_track(sub):
     p.add_argument("--backend", choices=("opencv", "torch"), default="opencv",
                    help="dense flow of the tracker: OpenCV DIS (default) or the same DIS in batched torch "
                         "(lipcal[torch])")
+    p.add_argument("--finder", choices=("landmarks", "colour"), default="landmarks",
+                   help=("where the lips come from: the face-landmark model (MediaPipe Face Mesh), which also "
+                         "checks the flow in every frame (default), or the face box and lip colour of earlier "
+                         "releases (faces the model cannot see, e.g. drawn ones)"))
 
 
 def _run_track(args):
@@ -482,7 +487,7 @@ def _run_track(args):
             bar.update(task, completed=done, total=total)
 
         tracks = track_video(args.video, init=args.init, progress=progress, smooth=not args.no_smooth,
-                             backend=args.backend)
+                             backend=args.backend, finder=args.finder)
         tracks.to_csv(args.output)
         if args.overlay:
             otask = bar.add_task("overlay", total=tracks.n_frames)

@@ -31,6 +31,7 @@ __all__ = [
     "NoFaceFoundError",
     "ExposureError",
     "TrackingLostError",
+    "ModelFileError",
     "TextError",
     "NotEnoughDataError",
     "ConvergenceError",
@@ -148,6 +149,22 @@ class ExposureError(NoFaceFoundError):
 
 class TrackingLostError(LipcalError):
     """Tracking confidence stayed too low for too much of the video."""
+
+
+class ModelFileError(LipcalError):
+    """A model file that lipcal needs is missing or unreadable (the message names the package to reinstall).
+
+    Parameters
+    ----------
+    message : str
+        Which file, and what to reinstall.
+    path : Path or None
+        The file, where one is known.
+    """
+
+    def __init__(self, message: str, *, path=None):
+        super().__init__(message)
+        self.path = path
 
 
 class TextError(ParameterError):

@@ -22,7 +22,8 @@ def test_unknown_name_is_an_attribute_error():
 
 
 def test_import_lipcal_loads_no_heavy_module():
-    code = ("import sys, lipcal; heavy = ('cv2', 'torch', 'matplotlib', 'av', 'scipy', 'emcee', 'pysindy'); "
+    code = ("import sys, lipcal; heavy = ('cv2', 'torch', 'matplotlib', 'av', 'scipy', 'emcee', 'pysindy', "
+            "'mediapipe'); "
             "print([m for m in heavy if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -305,8 +305,19 @@ def _find_start(frames, search_frames, path):
                            "(format: see lipcal.tracking.face)", frames=tuple(searched))
 
 
+FINDERS = ("landmarks", "colour")
+"""Where the lips come from: the learned landmark model (:mod:`lipcal.tracking.landmarks`, anchoring
+the flow every frame; the default) or the Haar face box and the lip colour (:func:`lipcal.tracking.face.find_lips`,
+at the start and when the track is lost: for faces the model cannot see, such as painted ones)."""
+
+MIN_MOUTH_PX = 10.0
+"""Smallest mouth (corner to corner, px) the landmark path tracks: the landmark model still finds
+faces with 6-8 px mouths, but the flow's helpers then lie on a few pixels of compressed colour
+(carphone's 16 px mouth is the smallest measured to track)."""
+
+
 def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True, redetect=True,
-                lost_frames=3, flow=None, backend="opencv"):
+                lost_frames=3, flow=None, backend="opencv", finder="landmarks", anchor=None):
     """Track the six lip points through a video.
 
     Parameters
@@ -315,7 +326,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         The video.
     init : array_like (6, 2), str or Path, optional
         The six points of frame 0 (or a JSON file of them, :func:`lipcal.tracking.face.load_points`);
-        default: found by :func:`lipcal.tracking.face.find_lips` in the first ``search_frames`` frames.
+        default: found by ``finder`` in the first ``search_frames`` frames.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame (total is an estimate).
     search_frames : int, optional
@@ -324,16 +335,24 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     smooth : bool, optional
         RTS-smooth the points (default True).
     redetect : bool, optional
-        After ``lost_frames`` frames of low confidence the track is lost: every frame is
-        flagged (confidence below :data:`MIN_CONF`) and the lips are searched again every
-        third frame until found (default True). Lips found thinner or narrower than the speaker's
-        can be (:data:`MIN_HEIGHT_RATIO`, :data:`WIDTH_RANGE`) are not taken: the search goes on.
+        Start the flow again where the track is lost (default True). With the landmark
+        finder, lost is what :func:`lipcal.tracking.anchor.is_lost` says, and the flow restarts
+        on the anchors at once. With the colour finder, lost is ``lost_frames`` frames of low
+        confidence; every frame is then flagged and the lips are searched again every third
+        frame until found; lips found thinner or narrower than the speaker's can be
+        (:data:`MIN_HEIGHT_RATIO`, :data:`WIDTH_RANGE`) are not taken.
     flow : LipFlow, optional
         A configured (unstarted) tracker; default ``LipFlow()``. It is fed the frames with their
         grey level matched to the start frame's where the light changed (all but the torch backend's).
     backend : {"opencv", "torch"}
         The dense step of the default tracker: OpenCV's DIS (default) or the batched torch port of DIS in
         :mod:`lipcal.tracking.flow_torch` (needs ``lipcal[torch]``; reads the gray frames into memory first).
+    finder : {"landmarks", "colour"}
+        Where the lips come from (:data:`FINDERS`): the landmark model, which anchors the flow
+        in every frame (:mod:`lipcal.tracking.anchor`; default), or the Haar face box and lip colour
+        of :func:`lipcal.tracking.face.find_lips`, used only at the start and where the track is lost.
+    anchor : AnchorSettings, optional
+        How the landmarks anchor the flow (:class:`lipcal.tracking.anchor.AnchorSettings`).
 
     Returns
     -------
@@ -344,42 +363,345 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     VideoError
         Not a readable video.
     NoFaceFoundError
-        No lips in the frames searched (the error lists them); give ``init``.
+        No face (or no lips, or a mouth under :data:`MIN_MOUTH_PX`) in the frames searched (the error
+        lists them); give ``init``.
+    ModelFileError
+        The landmark model is missing or unreadable (the error names the package to reinstall).
     TrackingLostError
         Fewer than a fifth of the frames could be tracked.
     """
+    from .anchor import AnchorSettings
     from .video import iter_frames, probe
 
+    if finder not in FINDERS:
+        raise ParameterError(f"finder must be one of {', '.join(FINDERS)}, got {finder!r}")
+    if anchor is not None and not isinstance(anchor, AnchorSettings):
+        raise ParameterError(f"anchor must be an AnchorSettings, got {type(anchor).__name__}")
     info = probe(path)
     if init is not None and isinstance(init, (str, Path)):
         init = load_points(init)
     if not isinstance(search_frames, (int, np.integer)) or search_frames < 1:
         raise ParameterError(f"search_frames must be a positive integer, got {search_frames!r}")
-    frames = iter_frames(path, gray=True)
-    if init is not None:
-        first = next(frames, None)
-        if first is None:
-            raise VideoError(f"{path}: no frames to track")
-        start_points = validate_points(init, shape=first.image.shape, name="init points")
-        try:  # too dark or clipped: the flow cannot follow the lips' edges even from given points
-            check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)))
-        except ExposureError as exc:
-            raise _in_video(exc, path, [first.index]) from None
-        start, buffered = 0, [first]
-    else:
-        start, start_points, buffered = _find_start(frames, search_frames, path)
-    total = max(info.n_frames, 1)
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
-    if backend == "torch" and flow is None:
-        from .flow_torch import TorchLipFlow, require_torch
+    mesh = None
+    if finder == "landmarks":
+        from .landmarks import FaceMesh
 
-        require_torch()
-        flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
-    tracker = flow if flow is not None else LipFlow()
+        mesh = FaceMesh()          # the model files checked before any work
+    try:
+        frames = iter_frames(path, gray=True)
+        landmarks0 = None
+        if init is not None:
+            first = next(frames, None)
+            if first is None:
+                raise VideoError(f"{path}: no frames to track")
+            start_points = validate_points(init, shape=first.image.shape, name="init points")
+            try:  # too dark or clipped: the flow cannot follow the lips' edges even from given points
+                check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)))
+            except ExposureError as exc:
+                raise _in_video(exc, path, [first.index]) from None
+            start, buffered = 0, [first]
+        elif mesh is not None:
+            start, start_points, landmarks0, buffered = _find_start_landmarks(mesh, frames, search_frames, path)
+        else:
+            start, start_points, buffered = _find_start(frames, search_frames, path)
+        if backend == "torch" and flow is None:
+            from .flow_torch import TorchLipFlow, require_torch
+
+            require_torch()
+            flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
+        tracker = flow if flow is not None else LipFlow()
+
+        def frames_all():
+            yield from buffered
+            yield from frames
+
+        run = dict(path=path, info=info, frames=frames_all(), start=start, start_points=start_points,
+                   tracker=tracker, progress=progress, redetect=redetect)
+        if mesh is not None:
+            out = _track_landmarks(**run, mesh=mesh, landmarks0=landmarks0, from_init=init is not None,
+                                   settings=anchor if anchor is not None else AnchorSettings())
+        else:
+            out = _track_colour(**run, lost_frames=lost_frames)
+    finally:
+        if mesh is not None:
+            mesh.close()
+    return _finish(path, info, out, smooth=smooth)
+
+
+@dataclass(frozen=True)
+class _Raw:
+    """What a tracking loop measured, frame by frame, before smoothing."""
+
+    t: np.ndarray
+    frame: np.ndarray
+    start: int
+    points: np.ndarray          # (n, 6, 2) the output before smoothing
+    conf: np.ndarray            # (n, 6)
+    weight: np.ndarray          # (n, 6) the smoother's weight of each point
+    heads: np.ndarray           # (n, 2, 3)
+    head_conf: np.ndarray       # (n,)
+    flow: np.ndarray | None = None         # (n, 6, 2) the flow's own points (landmark path)
+    landmarks: np.ndarray | None = None    # (n, 6, 2) the landmark model's, NaN without a face
+    disagreement: np.ndarray | None = None  # (n, 6), NaN without a face
+    restarts: tuple = ()
+
+
+def _smoother_weight(conf):
+    """Confident points count fully; a point the flow was unsure of, in a frame whose other points
+    are fine, counts a little (bridging it across fast motion would be worse than its own estimate);
+    frames lost as a whole are bridged."""
+    good = conf >= MIN_CONF
+    frame_ok = np.median(conf, axis=1) >= MIN_CONF
+    return np.where(good, 1.0, np.where(frame_ok[:, None] & (conf > 0), 0.3, 0.0))
+
+
+def _finish(path, info, r, *, smooth):
+    """Smoothing, the head-compensated displacements and the checks common to both finders."""
+    raw, conf, heads, head_conf = r.points, r.conf.copy(), r.heads, r.head_conf
+    n = raw.shape[0]
+    if n == 0:
+        raise VideoError(f"{path}: no frames to track")
+    good = conf >= MIN_CONF
+    if good.all(axis=1).mean() < 0.2 and n >= 10:
+        raise TrackingLostError(f"{path}: the lips could be tracked in only {good.all(axis=1).mean():.0%} of "
+                                f"{n} frames; check the overlay, or give --init points.json on a clearer frame 0")
+    pts = raw.copy()
+    if smooth and n >= 3:
+        dt = 1.0  # per frame
+        # All twelve coordinates in one call (columns x0, y0, x1, ...; each point's weight on both).
+        pts = rts_smooth(raw.reshape(n, 12), dt=dt, meas_sd=0.15,
+                         weights=np.repeat(r.weight, 2, axis=1)).reshape(n, 6, 2)
+        hp = np.stack([heads[:, 0, 0], heads[:, 1, 0], heads[:, 0, 2], heads[:, 1, 2]], axis=1)
+        hw = np.where(head_conf > 0.2, 1.0, 0.0)
+        if hw.any():
+            hs = rts_smooth(hp, dt=dt, meas_sd=0.1, weights=np.repeat(hw[:, None], 4, 1))
+            heads = np.stack([np.stack([hs[:, 0], -hs[:, 1], hs[:, 2]], 1),
+                              np.stack([hs[:, 1], hs[:, 0], hs[:, 3]], 1)], axis=1)
+    bad = ~np.all(np.isfinite(pts), axis=(1, 2))
+    if bad.any():  # a point with no confident frame at all: keep the raw estimate, flagged
+        pts[bad] = raw[bad]
+        conf[bad] = 0.0
+    up, lo, width = _displacements(pts, heads, start_index=int(np.searchsorted(r.frame, r.start)))
+    return Tracks(t=r.t, frame=np.asarray(r.frame, int), points=pts, conf=np.clip(conf, 0.0, 1.0),
+                  upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(info.fps))
+
+
+def _find_start_landmarks(mesh, frames, search_frames, path):
+    """The first frame where the landmark model finds a face: (index, refined points, its landmarks, buffered)."""
+    from .refine import refine_points
+
+    searched, buffered, small = [], [], None
+    for fr in frames:
+        buffered.append(fr)
+        searched.append(fr.index)
+        lips = mesh.find(fr.rgb())
+        if lips is not None and lips.mouth_width < MIN_MOUTH_PX:
+            small, lips = lips.mouth_width, None
+        if lips is not None:
+            try:
+                validate_points(lips.points, shape=fr.image.shape)
+            except ParameterError:   # a face partly outside the picture
+                lips = None
+        if lips is not None:
+            start_points = refine_points(fr.bgr(), fr.image, lips).points
+            try:
+                check_exposure(measure_exposure(fr.image, mouth_roi(start_points, fr.image.shape)))
+            except ExposureError as exc:
+                raise _in_video(exc, path, searched) from None
+            return fr.index, start_points, lips, buffered
+        if len(searched) >= search_frames:
+            break
+    if not searched:
+        raise VideoError(f"{path}: no frames to track")
+    what = (f"a face, but its mouth is only {small:.0f} px wide (at least {MIN_MOUTH_PX:.0f} px needed)"
+            if small is not None else "no face the landmark model can find")
+    raise NoFaceFoundError(f"{path}: {what} in frames {searched[0]}-{searched[-1]}; "
+                           "give the six lip points of frame 0 with --init points.json "
+                           "(format: see lipcal.tracking.face)", frames=tuple(searched))
+
+
+def _flow_step(tracker, fr, last, ref):
+    """One flow step on a frame level-matched to the reference where the light changed."""
+    exposure = mouth_exposure(fr.image, last)
+    img = match_level(fr.image, exposure, ref) if tracker.takes_level_matched_frames else fr.image
+    return tracker.update(img), exposure
+
+
+def _track_landmarks(*, path, info, frames, start, start_points, tracker, progress, redetect, mesh, landmarks0,
+                     from_init, settings):
+    """The landmark path: the flow anchored by the landmark model in every frame (:mod:`lipcal.tracking.anchor`)."""
+    from .anchor import agreed, anchor_points, blend, confidence, disagreement, is_lost, learn_offset, offset_sample
+    from .refine import refine_points
+
+    S = settings
+    total = max(info.n_frames, 1)
+    eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    nan6 = np.full((6, 2), np.nan)
+    ts, idxs, flow_pts, fconf, lms, heads, head_conf, fixed = [], [], [], [], [], [], [], []
+    seen, limits = [], []
+    samples, restarts = [], []
+    base_head = eye.copy()
+    rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
+    badly_lit, lost_run, started, unsure = False, 0, False, False
+    last = start_points
+    k = 0
+    for fr in frames:
+        ts.append(fr.t)
+        idxs.append(fr.index)
+        if fr.index < start:           # before the lips were found: flagged, filled in later
+            flow_pts.append(start_points)
+            fconf.append(np.zeros(6))
+            limits.append(0.0)
+            lms.append(nan6)
+            heads.append(eye)
+            head_conf.append(0.0)
+            fixed.append(True)
+            k += 1
+            if progress is not None:
+                progress(k, total)
+            continue
+        # The landmarks every frame on a small mouth; on a wide one (where they seldom move the
+        # flow's points) every S.wide_every frames, and in any frame after one the flow was unsure of.
+        wide = float(np.linalg.norm(last[1] - last[0])) > (S.widen_from if S.widen_from is not None else np.inf)
+        looked = (not started or not wide or lost_run > 0 or unsure
+                  or (fr.index - start) % S.wide_every == 0)
+        if not started:
+            lips = landmarks0 if landmarks0 is not None else mesh.find(fr.rgb())
+        else:
+            lips = mesh.find(fr.rgb()) if looked else None
+        if lips is not None and lips.mouth_width < 0.5 * MIN_MOUTH_PX:
+            lips = None
+        m = lips.points if lips is not None else None
+        if not started:
+            tracker.start(fr.image, start_points)
+            started = True
+            ref_contrast = _lip_contrast(fr, start_points)
+            ref_exposure = mouth_exposure(fr.image, start_points)
+            span_ok = exposure_ok(ref_exposure)
+            if m is not None:
+                if from_init:
+                    samples.append(offset_sample(start_points, m))
+                else:
+                    ref = refine_points(fr.bgr(), fr.image, lips)
+                    samples.append(offset_sample(ref.points, m, which=ref.refined))
+            flow_pts.append(start_points)
+            fconf.append(np.ones(6))
+            limits.append(1.0)
+            heads.append(eye)
+            head_conf.append(1.0)
+            fixed.append(True)
+        else:
+            step, exposure = _flow_step(tracker, fr, last, ref_exposure)
+            H = _compose(base_head, step.head)
+            f, own = step.points, step.conf.copy()
+            # What the picture allows, whatever the flow and the landmarks say (an upper bound):
+            lim = 1.0
+            if not _plausible(f, rest_width):
+                lim = 0.05
+            if ref_contrast > _MIN_CONTRAST:
+                # The lips must still look like lips: redder than the skin above and below them
+                # (a hand in front of the mouth is not; the landmark model would draw lips on it).
+                lim *= float(np.clip(_lip_contrast(fr, f) / ref_contrast / 0.5, 0.0, 1.0))
+            if not exposure_ok(exposure, grey_span=span_ok):
+                lim = min(lim, 0.05)      # too dark or blown out to trust; the flow goes on
+                badly_lit = True
+            elif badly_lit:
+                lim = min(lim, 0.5 * MIN_CONF)   # the first frame back (see lipcal.tracking.face)
+                badly_lit = False
+            c = np.minimum(own, lim)
+            restarted = False
+            if m is not None:
+                if len(samples) < S.offset_frames:
+                    if from_init and not restarts:
+                        samples.append(offset_sample(f, m))
+                    else:
+                        ref = refine_points(fr.bgr(), fr.image, lips)
+                        samples.append(offset_sample(ref.points, m, which=ref.refined))
+                a = anchor_points(m, learn_offset(samples))
+                D = disagreement(f, a, S)
+                lost_run = lost_run + 1 if is_lost(D, c, S) else 0
+                if redetect and lost_run >= S.lost_frames:
+                    # Lost: the flow starts again on the anchors, each moved to the lip edges where
+                    # the image shows them.
+                    ref = refine_points(fr.bgr(), fr.image, lips)
+                    p_new = np.where(ref.refined[:, None], ref.points, a)
+                    try:
+                        p_new = validate_points(p_new, shape=fr.image.shape)
+                    except ParameterError:
+                        p_new = None
+                    if (p_new is not None and ref_contrast > _MIN_CONTRAST
+                            and _lip_contrast(fr, p_new) < 0.5 * ref_contrast):
+                        p_new = None    # "lips" not as red as the speaker's: a hand, not the mouth
+                    if p_new is not None:
+                        base_head = H
+                        tracker.start(fr.image, p_new)
+                        ref_exposure = mouth_exposure(fr.image, p_new)
+                        span_ok = exposure_ok(ref_exposure)
+                        f, own, lim = p_new, np.full(6, 0.5), 1.0
+                        restarts.append(fr.index)
+                        restarted = True
+                        lost_run = 0
+            elif looked:
+                lim = min(lim, S.no_face_conf)     # no face to check the flow against
+            unsure = float(np.median(np.minimum(own, lim))) < S.lost_flow_conf
+            flow_pts.append(f)
+            fconf.append(own)
+            limits.append(lim)
+            heads.append(H)
+            head_conf.append(step.head_conf)
+            fixed.append(restarted)
+        lms.append(m if m is not None else nan6)
+        seen.append(looked)
+        last = flow_pts[-1]
+        k += 1
+        if progress is not None:
+            progress(k, total)
+    n = len(ts)
+    f_all = np.array(flow_pts, np.float64).reshape(n, 6, 2)
+    own = np.array(fconf, np.float64).reshape(n, 6)
+    lim = np.array(limits, np.float64)[:, None]
+    fc = np.minimum(own, lim)
+    L = np.array(lms, np.float64).reshape(n, 6, 2)
+    fixed = np.array(fixed, bool)
+    # The output, with the offset learned over the whole learning window (the first frames used a
+    # running median of it for the decisions above).
+    o = learn_offset(samples) if samples else np.zeros((6, 2))
+    pts, conf, weight = f_all.copy(), fc.copy(), _smoother_weight(fc)
+    D_all = np.full((n, 6), np.nan)
+    has = np.all(np.isfinite(L), axis=(1, 2))
+    seen = np.array([True] * (n - len(seen)) + seen, bool)
+    held = np.zeros(6)
+    for i in range(n):
+        if fixed[i]:
+            held = np.zeros(6)
+            continue
+        if has[i]:
+            a = anchor_points(L[i], o)
+            D = held = D_all[i] = disagreement(f_all[i], a, S)
+            pts[i] = blend(f_all[i], a, D, S)
+            conf[i] = confidence(np.minimum(lim[i], agreed(own[i], D, S)), D, S)
+            moved = D > S.blend_from
+            # A point the anchor moved is measured by it: the smoother takes it (bridging it would
+            # put it between the flow's and the anchor's), whatever its confidence.
+            weight[i] = np.where(moved, 1.0, _smoother_weight(conf[i:i + 1])[0])
+        elif not seen[i]:
+            # between two frames the landmarks were looked at: the flow's points, with the
+            # confidence the last look gave them
+            conf[i] = confidence(fc[i], held, S)
+            weight[i] = _smoother_weight(conf[i:i + 1])[0]
+    return _Raw(t=np.asarray(ts, np.float64), frame=np.asarray(idxs, int), start=start, points=pts, conf=conf,
+                weight=weight, heads=np.array(heads).reshape(n, 2, 3), head_conf=np.asarray(head_conf, np.float64),
+                flow=f_all, landmarks=L, disagreement=D_all, restarts=tuple(restarts))
+
+
+def _track_colour(*, path, info, frames, start, start_points, tracker, progress, redetect, lost_frames):
+    """The colour path: the flow alone, the lips searched by colour at the start and where it is lost."""
     # Frames whose light changed are rescaled to the reference's level (lipcal.tracking.face.match_level)
     # for every tracker that takes them (LipFlow.takes_level_matched_frames; not the torch backend).
     level_match = tracker.takes_level_matched_frames
+    total = max(info.n_frames, 1)
 
     n_est = info.n_frames + 16
     ts, idxs = [], []
@@ -408,12 +730,8 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     rest_height = float(np.linalg.norm(start_points[5] - start_points[2]))  # thinnest confident so far
     k = 0
 
-    def frames_all():
-        yield from buffered
-        yield from frames
-
     started = False
-    for fr in frames_all():
+    for fr in frames:
         grow(k)
         ts.append(fr.t)
         idxs.append(fr.index)
@@ -499,37 +817,9 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         if progress is not None:
             progress(k, total)
     n = k
-    if n == 0:
-        raise VideoError(f"{path}: no frames to track")
     raw, conf, heads, head_conf = raw[:n], conf[:n], heads[:n], head_conf[:n]
-    t = np.asarray(ts, np.float64)
-    good = conf >= MIN_CONF
-    if good.all(axis=1).mean() < 0.2 and n >= 10:
-        raise TrackingLostError(f"{path}: the lips could be tracked in only {good.all(axis=1).mean():.0%} of "
-                                f"{n} frames; check the overlay, or give --init points.json on a clearer frame 0")
-    pts = raw.copy()
-    if smooth and n >= 3:
-        dt = 1.0  # per frame
-        # Confident points count fully; a point the flow was unsure of, in a frame whose
-        # other points are fine, counts a little (bridging it across fast motion would be
-        # worse than its own estimate); frames lost as a whole are bridged.
-        frame_ok = np.median(conf, axis=1) >= MIN_CONF
-        w = np.where(good, 1.0, np.where(frame_ok[:, None] & (conf > 0), 0.3, 0.0))
-        # All twelve coordinates in one call (columns x0, y0, x1, ...; each point's weight on both).
-        pts = rts_smooth(raw.reshape(n, 12), dt=dt, meas_sd=0.15, weights=np.repeat(w, 2, axis=1)).reshape(n, 6, 2)
-        hp = np.stack([heads[:, 0, 0], heads[:, 1, 0], heads[:, 0, 2], heads[:, 1, 2]], axis=1)
-        hw = np.where(head_conf > 0.2, 1.0, 0.0)
-        if hw.any():
-            hs = rts_smooth(hp, dt=dt, meas_sd=0.1, weights=np.repeat(hw[:, None], 4, 1))
-            heads = np.stack([np.stack([hs[:, 0], -hs[:, 1], hs[:, 2]], 1),
-                              np.stack([hs[:, 1], hs[:, 0], hs[:, 3]], 1)], axis=1)
-    bad = ~np.all(np.isfinite(pts), axis=(1, 2))
-    if bad.any():  # a point with no confident frame at all: keep the raw estimate, flagged
-        pts[bad] = raw[bad]
-        conf[bad] = 0.0
-    up, lo, width = _displacements(pts, heads, start_index=int(np.searchsorted(idxs, start)))
-    return Tracks(t=t, frame=np.asarray(idxs, int), points=pts, conf=np.clip(conf, 0.0, 1.0),
-                  upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(info.fps))
+    return _Raw(t=np.asarray(ts, np.float64), frame=np.asarray(idxs, int), start=start, points=raw, conf=conf,
+                weight=_smoother_weight(conf), heads=heads, head_conf=head_conf)
 
 
 def _compose(A, B):

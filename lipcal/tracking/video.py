@@ -109,6 +109,15 @@ class Frame:
         frame, rotation = self._source
         return _rotate(frame.to_ndarray(format="bgr24"), rotation)
 
+    def rgb(self):
+        """The frame in colour, ``(h, w, 3)`` uint8 RGB (what the landmark model takes)."""
+        if self.image.ndim == 3:
+            return np.ascontiguousarray(self.image[..., ::-1])
+        if self._source is None:
+            return np.repeat(self.image[..., None], 3, axis=2)
+        frame, rotation = self._source
+        return _rotate(frame.to_ndarray(format="rgb24"), rotation)
+
     def bgr_crop(self, x0, y0, x1, y1):
         """Colour of the region ``[y0:y1, x0:x1]`` only, ``(h, w, 3)`` uint8 BGR.
 

@@ -23,3 +23,19 @@ def sample_truth(folder):
 
     d = np.genfromtxt(Path(folder) / "points.csv", delimiter=",", names=True)
     return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in POINT_NAMES], 1)
+
+
+def load_reference(path):
+    """A reference points CSV (``tests/data/grid/reference/*/*.csv``): {frame: (6, 2) px}, rows with an
+    empty coordinate left out (as ``compare_lips.py`` reads them)."""
+    import csv
+
+    from lipcal.tracking.points import POINT_NAMES
+
+    out = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            cols = [f"{n}_{a}" for n in POINT_NAMES for a in "xy"]
+            if all(row.get(c) not in (None, "") for c in cols):
+                out[int(float(row["frame"]))] = np.array([float(row[c]) for c in cols]).reshape(6, 2)
+    return out
