@@ -61,7 +61,7 @@ from .face import (
     mouth_roi,
     validate_points,
 )
-from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
+from .flow import LipFlow, apply_similarity, fit_similarity, invert_similarity, rts_smooth
 
 __all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
 
@@ -577,6 +577,7 @@ def _track_landmarks(*, path, info, frames, start, start_points, tracker, progre
         if not started:
             tracker.start(fr.image, start_points)
             started = True
+            rigid0 = lips.rigid if lips is not None else None
             ref_contrast = _lip_contrast(fr, start_points)
             ref_exposure = mouth_exposure(fr.image, start_points)
             span_ok = exposure_ok(ref_exposure)
@@ -622,11 +623,13 @@ def _track_landmarks(*, path, info, frames, start, start_points, tracker, progre
                 a = anchor_points(m, learn_offset(samples))
                 D = disagreement(f, a, S)
                 lost_run = lost_run + 1 if is_lost(D, c, S) else 0
-                if redetect and lost_run >= S.lost_frames:
-                    # Lost: the flow starts again on the anchors, each moved to the lip edges where
-                    # the image shows them.
+                if redetect and lost_run >= S.lost_frames and not badly_lit:
+                    # Lost: the flow starts again, its points that disagree with their anchors on
+                    # the anchors (moved to the lip edges where the image shows them), the others
+                    # where they were (a restart that moved them would step the displacements).
                     ref = refine_points(fr.bgr(), fr.image, lips)
                     p_new = np.where(ref.refined[:, None], ref.points, a)
+                    p_new = np.where((D > S.blend_from)[:, None], p_new, f)
                     try:
                         p_new = validate_points(p_new, shape=fr.image.shape)
                     except ParameterError:
@@ -635,11 +638,13 @@ def _track_landmarks(*, path, info, frames, start, start_points, tracker, progre
                             and _lip_contrast(fr, p_new) < 0.5 * ref_contrast):
                         p_new = None    # "lips" not as red as the speaker's: a hand, not the mouth
                     if p_new is not None:
-                        base_head = H
+                        # The face's motion from the start to here, for the displacements: from the
+                        # mesh's rigid landmarks (the flow's own head estimate may be what was lost).
+                        base_head = _rigid_motion(rigid0, lips.rigid, fallback=H)
                         tracker.start(fr.image, p_new)
                         ref_exposure = mouth_exposure(fr.image, p_new)
                         span_ok = exposure_ok(ref_exposure)
-                        f, own, lim = p_new, np.full(6, 0.5), 1.0
+                        f, own = p_new, np.full(6, 0.5)
                         restarts.append(fr.index)
                         restarted = True
                         lost_run = 0
@@ -694,6 +699,15 @@ def _track_landmarks(*, path, info, frames, start, start_points, tracker, progre
     return _Raw(t=np.asarray(ts, np.float64), frame=np.asarray(idxs, int), start=start, points=pts, conf=conf,
                 weight=weight, heads=np.array(heads).reshape(n, 2, 3), head_conf=np.asarray(head_conf, np.float64),
                 flow=f_all, landmarks=L, disagreement=D_all, restarts=tuple(restarts))
+
+
+def _rigid_motion(rigid0, rigid, *, fallback):
+    """The similarity (2, 3) taking the start frame's rigid landmarks to this frame's; ``fallback``
+    where either is missing or the fit has fewer than 6 inliers."""
+    if rigid0 is None or rigid is None:
+        return fallback
+    M, inliers = fit_similarity(np.asarray(rigid0), np.asarray(rigid), threshold=2.0)
+    return M if int(np.sum(inliers)) >= 6 else fallback
 
 
 def _track_colour(*, path, info, frames, start, start_points, tracker, progress, redetect, lost_frames):

@@ -25,7 +25,8 @@ def synth_video(tmp_path_factory):
 @pytest.fixture(scope="session")
 def synth_tracks(synth_video):
     path, truth, _ = synth_video
-    # a drawn face, not a real one: the colour finder (the landmark model's points on it are 3-5 px off)
+    # a drawn face, not a real one: the colour finder (the landmark model is 1.6-5 px off on it, and
+    # anchored by it the middle points are 0.7-1.2 px off, against 0.1-0.4 px)
     return track_video(path, init=truth[0], finder="colour")
 
 
