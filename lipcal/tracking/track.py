@@ -1,12 +1,15 @@
 """Lip points over a whole video: the :class:`Tracks` result, its CSV, and the overlay video.
 
 :func:`track_video` streams a video (:mod:`lipcal.tracking.video`), finds the lips in the
-first frames (:mod:`lipcal.tracking.face`) or takes them from ``init``, follows the six
-points with the improved optical flow (:class:`lipcal.tracking.flow.LipFlow`), smooths
-them with an RTS smoother that bridges low-confidence frames, and expresses the
-lip motion in the face's frame (head motion removed). Where confidence stays low
-for a few frames the lips are searched again; frames without a trustworthy
-estimate keep a low ``conf`` -- they are flagged, never silently filled in.
+first frames with the face-landmark model (:mod:`lipcal.tracking.landmarks`, moved onto
+the lip edges by :mod:`lipcal.tracking.refine`) or takes them from ``init``, follows the six
+points with the improved optical flow (:class:`lipcal.tracking.flow.LipFlow`), checks each
+frame against the landmarks (:mod:`lipcal.tracking.anchor`), smooths the points with an RTS
+smoother that bridges low-confidence frames, and expresses the lip motion in the face's
+frame (head motion removed). Where the flow is lost it starts again on the landmarks;
+frames without a trustworthy estimate keep a low ``conf`` -- they are flagged, never
+silently filled in. ``finder="colour"`` finds the lips by the face box and lip colour
+instead (:mod:`lipcal.tracking.face`), at the start and where the track is lost.
 
 CSV columns (one row per frame): ``frame, t``, then ``<name>_x, <name>_y,
 <name>_conf`` for each of :data:`~lipcal.tracking.face.POINT_NAMES`, then
