@@ -304,7 +304,11 @@ def _semantic_checks(data):
     for i, rec in enumerate(data["rates"]):
         if rec["end"] <= rec["start"]:
             raise ProfileError(f"end {rec['end']} is not after start {rec['start']}", field=f"rates.{i}.end")
-    s = Strategy(strat["label"], Estimate.from_dict(share) if share else None, strat["evidence"])
+    try:
+        share_est = Estimate.from_dict(share) if share else None
+    except ParameterError as exc:       # e.g. a ci95 whose lower end is above its upper
+        raise ProfileError(str(exc), field="strategy.speed_share") from None
+    s = Strategy(strat["label"], share_est, strat["evidence"])
     for name, region in regions.items():
         lo, hi = region.force.valid_range
         if not lo <= ref <= hi and strat["label"] != "undetermined":
