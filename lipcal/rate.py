@@ -108,6 +108,9 @@ class Utterance:
         timed by the audio) or ``"given"`` (rates given by the user).
     text : str
         The transcript of the utterance (``""`` when there is none).
+    group : str
+        The rate group it was given to (an utterances file's ``group`` column; ``""``:
+        grouped by rate, :mod:`lipcal.fit.grouping`).
     """
 
     start: float
@@ -116,6 +119,7 @@ class Utterance:
     rate: float
     source: str
     text: str = ""
+    group: str = ""
 
     @property
     def duration(self):
@@ -128,6 +132,8 @@ class Utterance:
              "syllables": int(self.syllables), "rate": round(self.rate, 2)}
         if self.text:
             d["text"] = self.text
+        if self.group:
+            d["group"] = self.group
         return d
 
 
