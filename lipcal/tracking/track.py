@@ -63,7 +63,7 @@ from .face import (
 )
 from .flow import LipFlow, apply_similarity, invert_similarity, rts_smooth
 
-__all__ = ["Tracks", "track_video", "write_overlay", "CSV_COLUMNS"]
+__all__ = ["Tracks", "track_video", "write_overlay", "lip_displacements", "CSV_COLUMNS"]
 
 CSV_COLUMNS = (("frame", "t")
                + tuple(f"{n}_{c}" for n in POINT_NAMES for c in ("x", "y", "conf"))
@@ -527,7 +527,7 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     if bad.any():  # a point with no confident frame at all: keep the raw estimate, flagged
         pts[bad] = raw[bad]
         conf[bad] = 0.0
-    up, lo, width = _displacements(pts, heads, start_index=int(np.searchsorted(idxs, start)))
+    up, lo, width = lip_displacements(pts, heads, start_index=int(np.searchsorted(idxs, start)))
     return Tracks(t=t, frame=np.asarray(idxs, int), points=pts, conf=np.clip(conf, 0.0, 1.0),
                   upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(info.fps))
 
@@ -539,8 +539,23 @@ def _compose(A, B):
     return (B3 @ A3)[:2]
 
 
-def _displacements(points, heads, *, start_index=0):
-    """Head-compensated lip displacements and width (see the module docs)."""
+def lip_displacements(points, heads, *, start_index=0):
+    """Head-compensated lip displacements and mouth width (px) from points and head transforms.
+
+    Parameters
+    ----------
+    points : ndarray (n, 6, 2)
+        The six points per frame (image px).
+    heads : ndarray (n, 2, 3)
+        Per frame, the similarity transform from the reference face to the frame's face.
+    start_index : int
+        The frame whose shape is the rest (the reference of the displacements).
+
+    Returns
+    -------
+    upper, lower, width : ndarray (n,)
+        As :class:`Tracks` has them (see the module).
+    """
     n = points.shape[0]
     face = np.empty_like(points)
     for i in range(n):
