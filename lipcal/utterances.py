@@ -133,6 +133,7 @@ def _from_json(text, path):
 def _from_textgrid(path, tier):
     try:
         from praatio import textgrid
+        from praatio.data_classes.interval_tier import IntervalTier
     except ImportError:  # pragma: no cover - praatio is a dependency
         raise ParameterError("reading a TextGrid needs praatio: pip install praatio") from None
     try:
@@ -141,7 +142,7 @@ def _from_textgrid(path, tier):
         raise ParameterError(f"{path}: not a readable TextGrid ({type(exc).__name__}: {exc})") from None
     names = list(tg.tierNames)
     if tier is None:
-        intervals = [n for n in names if tg.getTier(n).entryType == "interval"]
+        intervals = [n for n in names if isinstance(tg.getTier(n), IntervalTier)]
         if len(intervals) != 1:
             raise ParameterError(f"{path}: name the tier that holds the utterances (--utterance-tier; "
                                  f"tiers: {', '.join(names) or 'none'})")
@@ -149,7 +150,7 @@ def _from_textgrid(path, tier):
     if tier not in names:
         raise ParameterError(f"{path}: no tier {tier!r} (tiers: {', '.join(names) or 'none'})")
     t = tg.getTier(tier)
-    if t.entryType != "interval":
+    if not isinstance(t, IntervalTier):
         raise ParameterError(f"{path}: tier {tier!r} holds points, not intervals; name an interval tier")
     return [_span({"start": e.start, "end": e.end, "text": e.label}, f"{path} tier {tier!r} interval {i + 1}")
             for i, e in enumerate(t.entries) if e.label.strip()]

@@ -209,7 +209,7 @@ def read_tracks(path, *, fps=None, frame_size=None):
     fill = idx[np.clip(np.searchsorted(idx, np.arange(n)), 0, idx.size - 1)]
     pts = np.where(valid[:, None, None], pts, pts[fill])
     up, lo, width = lip_displacements(pts, heads, start_index=int(idx[0]))
-    dt = np.diff(t)
-    rate = float(1.0 / np.median(dt)) if dt.size else float(fps or 0.0)
+    # the mean frame rate: tools round their time stamps (OpenFace to 1 ms), which biases a median interval
+    rate = float((n - 1) / (t[-1] - t[0])) if n > 1 else float(fps or 0.0)
     return Tracks(t=t, frame=frame, points=pts, conf=conf, upper_lip_px=up, lower_lip_px=lo, width_px=width,
                   fps=round(rate, 6))
