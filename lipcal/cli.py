@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 from ._version import __version__
@@ -613,9 +614,20 @@ def _add_fit(sub):
         description=("Track the lips, measure the speech rate, find the gestures, identify the lip dynamics "
                      "and sample the posterior of the speaker's parameters; write the profile JSON (every "
                      "number with mean, sd and 95% interval) and, with --report, an HTML uncertainty report. "
-                     "Give one video with several rates separated by pauses, or one video per rate."))
-    p.add_argument("videos", nargs="+", metavar="VIDEO", help="video file(s)")
+                     "Give one video with several rates separated by pauses, or one video per rate. The tracks "
+                     "and the utterances are written beside the profile (PROFILE.tracks.csv, "
+                     "PROFILE.utterances.csv; PROFILE.VIDEO.* for several videos) as soon as each is known, "
+                     "and --tracks and --utterances take them back."))
+    p.add_argument("videos", nargs="*", metavar="VIDEO",
+                   help="video file(s); may be left out when --tracks and --utterances are given")
     p.add_argument("-o", "--output", required=True, help="profile JSON to write")
+    p.add_argument("--tracks", action="append", metavar="CSV",
+                   help=("lip tracks made earlier, instead of tracking (once per video, in the videos' order): "
+                         "lipcal's, OpenFace 2.0's (x_48 ... y_67) or a MediaPipe mesh CSV"))
+    p.add_argument("--utterances", action="append", metavar="FILE",
+                   help=("the utterances of a video (once per video): CSV or JSON of start,end[,syllables]"
+                         "[,group] (s), or a Praat TextGrid; syllables not given are counted in the audio"))
+    p.add_argument("--utterance-tier", metavar="NAME", help="the TextGrid tier that holds the utterances")
     p.add_argument("--report", metavar="DIR", help="also write report.html and its PNG figures into DIR")
     text = p.add_mutually_exclusive_group()
     text.add_argument("--text", help="transcript (Chinese characters or pinyin): syllables counted from it")
@@ -634,6 +646,23 @@ def _add_fit(sub):
                          "depend on N >= 1"))
 
 
+def _kept_paths(output, videos, tracks, utterances):
+    """Where ``lipcal fit`` keeps each video's tracks and utterances: beside the profile."""
+    out = Path(output)
+    stem = out.with_suffix("") if out.suffix.lower() == ".json" else out
+    n = max(len(videos), len(tracks or ()), len(utterances or ()))
+    if n <= 1:
+        return [Path(f"{stem}.tracks.csv")], [Path(f"{stem}.utterances.csv")]
+    files = [Path(v) for v in videos] if videos else [Path(t) for t in tracks]
+    names = [f.stem for f in files]
+    if len(set(names)) < len(names):
+        names = [f"{f.parent.name}-{f.stem}" for f in files]
+    if len(set(names)) < len(names):
+        names = [f"{i + 1}-{f.stem}" for i, f in enumerate(files)]
+    return ([Path(f"{stem}.{name}.tracks.csv") for name in names],
+            [Path(f"{stem}.{name}.utterances.csv") for name in names])
+
+
 def _run_fit(args):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -642,6 +671,7 @@ def _run_fit(args):
     from .profile import atomic_write_bytes
 
     _check_output_folders(args.output, args.report)
+    keep_tracks, keep_utterances = _kept_paths(args.output, args.videos, args.tracks, args.utterances)
     names = {"track": "tracking", "rate": "speech rate", "gestures": "gestures", "identify": "identification",
              "posterior": "posterior (emcee)"}
     with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
@@ -653,9 +683,20 @@ def _run_fit(args):
                 tasks[stage] = bar.add_task(names.get(stage, stage), total=total)
             bar.update(tasks[stage], completed=min(done, total), total=total)
 
-        res = fit_videos(args.videos, text=args.text, transcript=args.transcript, mm_per_px=args.mm_per_px,
-                         mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress,
-                         backend=args.backend, jobs=args.jobs)
+        started = time.time()
+        try:
+            res = fit_videos(args.videos, tracks=args.tracks, utterances=args.utterances,
+                             utterance_tier=args.utterance_tier, keep_tracks=keep_tracks,
+                             keep_utterances=keep_utterances, text=args.text, transcript=args.transcript,
+                             mm_per_px=args.mm_per_px, mouth_width_mm=args.mouth_width_mm, seed=args.seed,
+                             progress=progress, backend=args.backend, jobs=args.jobs)
+        except LipcalError as exc:
+            kept = [p for p in (*keep_tracks, *keep_utterances) if p.exists() and p.stat().st_mtime >= started - 1]
+            if not kept:
+                raise
+            again = " ".join(f"--tracks {p}" for p in keep_tracks if p in kept)
+            raise LipcalError(f"{exc}; kept: {', '.join(map(str, kept))}"
+                              + (f" (rerun with {again})" if again else "")) from None
         if args.report:
             from .report import write_report
 

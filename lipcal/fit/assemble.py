@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 from ..errors import ParameterError, ProfileError
 from ..model.force import force_from_dict
 from ..profile import Profile, default_profile, provenance
 
-__all__ = ["force_block", "build_profile", "posterior_diagnostics", "range_warnings"]
+__all__ = ["force_block", "build_profile", "posterior_diagnostics", "range_warnings", "null_non_finite"]
 
 
 def force_block(post, region):
@@ -129,3 +131,30 @@ def range_warnings(groups):
             out.append(f"rate group {g.label} at {g.rate.mean:.0f} syllables/min lies outside the model's "
                        f"literature range {lo:.0f}-{hi:.0f}; the fit there is an extrapolation of the model")
     return out
+
+
+def null_non_finite(obj, where="diagnostics"):
+    """``obj`` with every NaN or infinite number replaced by None, and the paths of those replaced.
+
+    A diagnostic that could not be computed (a library comparison on too few
+    trajectories, an autocorrelation time of a constant chain) is recorded as null
+    with a warning; it never stops a fit whose estimates are finite.
+
+    Examples
+    --------
+    >>> null_non_finite({"a": 1.0, "b": [float("nan"), 2], "c": {"d": float("inf")}})
+    ({'a': 1.0, 'b': [None, 2], 'c': {'d': None}}, ['diagnostics.b[0]', 'diagnostics.c.d'])
+    """
+    found = []
+
+    def clean(x, path):
+        if isinstance(x, dict):
+            return {k: clean(v, f"{path}.{k}") for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v, f"{path}[{i}]") for i, v in enumerate(x)]
+        if isinstance(x, float) and not math.isfinite(x):
+            found.append(path)
+            return None
+        return x
+
+    return clean(obj, where), found

@@ -1,7 +1,13 @@
 """Rate groups: utterances read at one rate, and the gestures measured in them.
 
-Sorted by rate, a new group starts where an utterance's rate exceeds the previous
-one's by more than :data:`RATE_JUMP`; a group enters the fit with at least
+The rule that forms them: the utterances of every video are sorted by rate, and a
+new group starts where an utterance's rate exceeds the previous one's by more than
+:data:`RATE_JUMP` (12%). A speaker asked for slow, habitual and fast speech (the
+paper's 117, 190 and 286 syllables/min) changes rate by 50-60% between conditions
+and by a few percent between the sentences of one, so one video holding all three,
+with pauses between the sentences, gives the three groups. Where the rates of two
+conditions overlap, give the groups instead: an utterances file with a ``group``
+column (:mod:`lipcal.utterances`). A group enters the fit with at least
 :data:`MIN_GESTURES` opening gestures per lip region.
 """
 
@@ -12,11 +18,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import NotEnoughDataError
+from ..errors import NotEnoughDataError, ParameterError
 from ..profile import REGIONS, Estimate
 from .budget import EDGE_SD_SYLLABLES
 
-__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "rate_labels", "group_utterances", "utterance_groups",
+__all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "rate_labels", "group_utterances", "labelled_groups",
+           "utterance_groups",
            "group_gestures", "groups_with_gestures"]
 
 MIN_GESTURES = 5
@@ -76,7 +83,8 @@ def group_utterances(utterances, *, jump=RATE_JUMP, fps=30.0):
     """Group utterances ``(video index, Utterance)`` by rate.
 
     Sorted by rate, a new group starts where an utterance's rate exceeds the
-    previous one's by more than ``jump`` (a factor).
+    previous one's by more than ``jump`` (a factor). Utterances that all carry a
+    ``group`` are grouped by it instead, the groups ordered by their mean rate.
 
     Returns
     -------
@@ -93,6 +101,18 @@ def group_utterances(utterances, *, jump=RATE_JUMP, fps=30.0):
     items = sorted(utterances, key=lambda vu: vu[1].rate)
     if not items:
         raise NotEnoughDataError("no utterances: no speech was found to measure a rate", found=0, needed=1)
+    if all(u.group for _, u in items):
+        named = {}
+        for vu in items:
+            named.setdefault(vu[1].group, []).append(vu)
+        groups = sorted(named.values(), key=lambda g: _group_rate(g, fps).mean)
+        for a, b in zip(groups, groups[1:]):
+            ra, rb = _group_rate(a, fps).mean, _group_rate(b, fps).mean
+            if rb < 1.01 * ra:
+                raise ParameterError(f"the groups {a[0][1].group!r} and {b[0][1].group!r} have the same rate "
+                                     f"({ra:.0f} and {rb:.0f} syllables/min): the model needs distinct rates; "
+                                     "give them one group")
+        return groups
     groups = [[items[0]]]
     for vu in items[1:]:
         if vu[1].rate > jump * groups[-1][-1][1].rate:
@@ -110,13 +130,22 @@ def rate_labels(n):
     return _LABELS.get(n, tuple(f"rate{i + 1}" for i in range(n)))
 
 
-def utterance_groups(utterances_by_video, *, fps=30.0):
-    """RateGroups (without gestures) from utterances per video, grouped by rate."""
+def labelled_groups(utterances_by_video, *, fps=30.0):
+    """``[(label, members)]``: :func:`group_utterances` over every video, with the groups' names.
+
+    Named by :func:`rate_labels`, or by the ``group`` the utterances were given.
+    """
     items = [(vi, u) for vi, utts in enumerate(utterances_by_video) for u in utts]
     raw = group_utterances(items, fps=fps)
+    given = [m[0][1].group for m in raw]
+    return list(zip(given if all(given) else rate_labels(len(raw)), raw))
+
+
+def utterance_groups(utterances_by_video, *, fps=30.0):
+    """RateGroups (without gestures) from utterances per video, grouped by rate."""
     return [RateGroup(label=lab, utterances=tuple(m), rate=_group_rate(m, fps), start=min(u.start for _, u in m),
                       end=max(u.end for _, u in m), syllables=sum(u.syllables for _, u in m), gestures={})
-            for lab, m in zip(rate_labels(len(raw)), raw)]
+            for lab, m in labelled_groups(utterances_by_video, fps=fps)]
 
 
 def group_gestures(groups, gesture_fits, utterances_by_video):
@@ -171,11 +200,9 @@ def groups_with_gestures(gestures_by_video, utterances_by_video, *, fps=30.0, mi
     """RateGroups with their opening gestures; groups with too few gestures are dropped (with a warning)."""
     from ..gestures import assign_utterances
 
-    items = [(vi, u) for vi, utts in enumerate(utterances_by_video) for u in utts]
-    raw = group_utterances(items, fps=fps)
-    labels = rate_labels(len(raw))
     groups, warnings, counts = [], [], []
-    for lab, members in zip(labels, raw):
+    raw = labelled_groups(utterances_by_video, fps=fps)
+    for lab, members in raw:
         gests = {}
         for r in REGIONS:
             sel = []
@@ -202,7 +229,7 @@ def groups_with_gestures(gestures_by_video, utterances_by_video, *, fps=30.0, mi
             f"too few gestures: the best rate group has {found} opening gestures per lip region, "
             f"{min_gestures} are needed; record longer speech (a few sentences per rate) or check the tracking",
             found=found, needed=min_gestures)
-    if len(groups) < len(raw):
+    if len(groups) < len(raw) and not all(u.group for g in groups for _, u in g.utterances):
         groups = [RateGroup(label=lab, utterances=g.utterances, rate=g.rate, start=g.start, end=g.end,
                             syllables=g.syllables, gestures=g.gestures)
                   for lab, g in zip(rate_labels(len(groups)), groups)]

@@ -21,7 +21,7 @@ from ..errors import LipcalError, NotEnoughDataError, ParameterError
 from ..model import viscoelastic as ve
 from ..profile import REGIONS, Estimate, Profile
 from ..textfile import read_text
-from .assemble import build_profile, posterior_diagnostics, range_warnings
+from .assemble import build_profile, null_non_finite, posterior_diagnostics, range_warnings
 from .budget import RATE_OFFSET_SD, SCALE_SD_MOUTH_WIDTH, SPEED_SD, TRACKING_GAIN_SD, XI_SPREAD_FLOOR
 from .grouping import MIN_GESTURES, RateGroup, group_gestures, groups_with_gestures, rate_labels, utterance_groups
 from .observations import (
@@ -138,6 +138,8 @@ def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(
     if extra_diagnostics:
         diag.update(extra_diagnostics)
         warnings = list(extra_diagnostics.get("warnings", [])) + warnings
+    diag, missing = null_non_finite(diag)
+    warnings += [f"{path} could not be computed: recorded as null" for path in missing]
     diag["warnings"] = warnings
     profile = build_profile(post, groups, scale=scale, diagnostics=diag, sources=list(sources), seed=seed,
                              rate_source=rate_source)
@@ -380,14 +382,89 @@ def _runs(t, x, ok, switch_times, *, min_frames=8):
     return out
 
 
-def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
+def _outputs(name, given, n):
+    given = [given] if isinstance(given, (str, Path)) else list(given)
+    if len(given) != n:
+        raise ParameterError(f"{name}: {len(given)} paths for {n} video(s); give one per video")
+    return [Path(p) for p in given]
+
+
+def _inputs(paths, tracks, utterances, tier):
+    """The videos, given tracks and given utterance spans, one entry per video (None where not given), checked.
+
+    Returns ``(paths, tracks, spans, sources)``, sources being the files to hash into the provenance.
+    """
+    from ..tracking.importers import read_tracks
+    from ..tracking.track import Tracks
+    from ..tracking.video import probe
+    from ..utterances import read_utterances
+
+    def listed(x):
+        return [] if x is None else [x] if isinstance(x, (str, Path, Tracks)) else list(x)
+
+    paths = [Path(p) for p in listed(paths)]
+    tracks, utterances = listed(tracks), listed(utterances)
+    n = max(len(paths), len(tracks), len(utterances))
+    if n == 0:
+        raise ParameterError("give at least one video (or its tracks and utterances files)")
+    for name, given in (("videos", paths), ("tracks files", tracks), ("utterances files", utterances)):
+        if given and len(given) != n:
+            raise ParameterError(f"{len(given)} {name} for {n} video(s); give one of each per video, in one order")
+    for p in paths:
+        if not p.is_file():
+            raise ParameterError(f"{p}: no such video file")
+    if not paths:
+        missing = [what for what, given in (("--tracks", tracks), ("--utterances", utterances)) if not given]
+        if missing:
+            raise ParameterError(f"without a video give both its tracks and its utterances ({' and '.join(missing)} "
+                                 "missing): the video is needed to track the lips and to hear the speech")
+        paths = [None] * n
+    infos = [None if p is None else probe(p) for p in paths]
+    out_tracks = []
+    for i, tr in enumerate(tracks or [None] * n):
+        if tr is not None and not isinstance(tr, Tracks):
+            info = infos[i]
+            tr = read_tracks(tr, fps=None if info is None else info.fps,
+                             frame_size=None if info is None else (info.width, info.height))
+        if tr is not None and infos[i] is not None and abs(tr.n_frames - infos[i].n_frames) > 1:
+            raise ParameterError(f"{tracks[i]}: {tr.n_frames} frames of tracks for {infos[i].n_frames} frames of "
+                                 f"{paths[i]}; give the tracks of this video")
+        out_tracks.append(tr)
+    spans = []
+    for i, u in enumerate(utterances or [None] * n):
+        if u is not None and isinstance(u, (str, Path)):
+            duration = (infos[i].duration if infos[i] is not None
+                        else float(out_tracks[i].t[-1]) + 1.0 / max(out_tracks[i].fps, 1.0))
+            u = read_utterances(u, tier=tier, duration=duration)
+        spans.append(None if u is None else tuple(u))
+    sources = [p for p in paths if p is not None] + [Path(x) for x in (*tracks, *utterances)
+                                                      if isinstance(x, (str, Path))]
+    return paths, (out_tracks if tracks else None), (spans if utterances else None), sources
+
+
+def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, keep_tracks=None,
+               keep_utterances=None, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
                progress=None, contact_mm=0.5, backend="opencv", jobs=None, **infer_options):
     """Run the whole ``lipcal fit`` pipeline on one or more videos.
 
     Parameters
     ----------
-    paths : sequence of path
-        One video with several rates separated by pauses, or one video per rate.
+    paths : path or sequence of path
+        One video with several rates separated by pauses, or one video per rate. May be
+        empty where ``tracks`` and ``utterances`` are given for every video.
+    tracks : sequence of path or Tracks, optional
+        Per video, tracks made earlier (a CSV of :func:`lipcal.tracking.importers.read_tracks`:
+        lipcal's, OpenFace 2.0's or MediaPipe's), instead of tracking the video; the video
+        is then needed only for its audio, and not at all with ``utterances``.
+    utterances : sequence of path or sequence of Span, optional
+        Per video, the utterances (:func:`lipcal.utterances.read_utterances`: CSV, JSON or
+        TextGrid) instead of finding them in the audio.
+    utterance_tier : str, optional
+        The TextGrid tier of the utterances.
+    keep_tracks, keep_utterances : sequence of path, optional
+        Per video, where to write its tracks CSV and its utterances CSV as soon as each is
+        known, so that a fit that fails later keeps them (``lipcal fit`` writes them
+        beside the profile).
     text : str, optional
         Transcript (every video reads it).
     transcript : path, optional
@@ -409,8 +486,9 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
         rest of the per-video stages go to the ``jobs`` workers as with ``"opencv"``.
         All the videos' gray frames are then held in memory at once.
     jobs : int, optional
-        Worker processes for the per-video stages (tracking, rate, gesture fits),
-        at most one per video: default the available cores (:func:`available_cores`);
+        Worker processes for the per-video stages (each video's tracking and rate side
+        by side, then its gesture fits stretch by stretch, one stretch per run of
+        utterances of one rate group): default the available cores (:func:`available_cores`);
         0 runs them in this process, as does a call from a daemonic process (a
         Dask worker) or from a thread other than the main one. The workers load
         BLAS single-threaded, which makes the gesture fits reproducible: as a
@@ -440,18 +518,16 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     if getattr(mp.current_process(), "_inheriting", False):
         raise LipcalError("fit_videos was called while a worker process was starting: put the calling "
                           "script's code under if __name__ == '__main__':, or use jobs=0")
-    paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
-    if not paths:
-        raise ParameterError("give at least one video")
-    for p in paths:
-        if not p.is_file():
-            raise ParameterError(f"{p}: no such video file")
     if text is not None and transcript is not None:
         raise ParameterError("give the transcript as text or as a file, not both")
     if transcript is not None:
         text = read_text(transcript, what="transcript").strip()
     if mm_per_px is not None and mouth_width_mm is not None:
         raise ParameterError("give --mm-per-px or --mouth-width-mm, not both")
+    if backend not in ("opencv", "torch"):
+        raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
+    jobs = resolve_jobs(jobs)
+    paths, given_tracks, given_spans, sources = _inputs(paths, tracks, utterances, utterance_tier)
     timings = {k: 0.0 for k in ("track", "rate", "gestures", "identify", "posterior")}
     # the displacements' systematic gain error: the tracker's, and the scale's when assumed
     infer_options.setdefault("gain_sd", math.hypot(TRACKING_GAIN_SD,
@@ -459,13 +535,20 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
     infer_options.setdefault("offset_sd", RATE_OFFSET_SD)
     infer_options.setdefault("xi_spread_floor", XI_SPREAD_FLOOR)
     infer_options.setdefault("speed_sd", SPEED_SD)
-
-    if backend not in ("opencv", "torch"):
-        raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
     opts = {"text": text, "backend": backend, "mm_per_px": mm_per_px, "mouth_width_mm": mouth_width_mm,
             "contact_mm": contact_mm}
     t_videos = time.perf_counter()
-    done = run_videos(paths, opts, jobs=resolve_jobs(jobs, len(paths)), progress=progress)
+    on_tracks = on_utterances = None
+    if keep_tracks is not None:
+        keep_tracks = _outputs("keep_tracks", keep_tracks, len(paths))
+        on_tracks = lambda i, tr: tr.to_csv(keep_tracks[i])  # noqa: E731
+    if keep_utterances is not None:
+        from ..utterances import write_utterances
+
+        keep_utterances = _outputs("keep_utterances", keep_utterances, len(paths))
+        on_utterances = lambda i, utts: write_utterances(keep_utterances[i], utts)  # noqa: E731
+    done = run_videos(paths, opts, jobs=jobs, progress=progress, tracks=given_tracks,
+                      spans=given_spans, on_tracks=on_tracks, on_utterances=on_utterances)
     timings["videos"] = time.perf_counter() - t_videos
     cpu = {k: 0.0 for k in ("track", "rate", "gestures")}
     for d in done:
@@ -525,7 +608,7 @@ def fit_videos(paths, *, text=None, transcript=None, mm_per_px=None, mouth_width
                      for tr in tracks],
     }
     rate_source = rate_sources[0] if rate_sources[0] in ("audio", "transcript", "given") else "audio"
-    res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=paths, extra_diagnostics=extra,
+    res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=sources, extra_diagnostics=extra,
                            rate_source=rate_source, progress=progress, fallback_gestures=fallback,
                            **infer_options)
     timings["identify"] = res.timings["identify"] + sindy_wall["sindy"]

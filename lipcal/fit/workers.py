@@ -7,10 +7,12 @@ not depend on how many threads a process happens to get.
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import signal
 import threading
+from dataclasses import replace
 
 import numpy as np
 
@@ -19,7 +21,8 @@ from ..errors import LipcalError, ParameterError
 from ..profile import REGIONS
 from .stopwatch import stopwatch
 
-__all__ = ["available_cores", "resolve_jobs", "video_work", "run_videos", "track_together", "StageProgress"]
+__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "fit_task", "series", "fit_spans",
+           "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
 
 
 def available_cores():
@@ -30,10 +33,11 @@ def available_cores():
         return max(1, os.cpu_count() or 1)
 
 
-def resolve_jobs(jobs, n_videos):
+def resolve_jobs(jobs):
     """Worker processes for the per-video stages; 0 means in this process.
 
-    ``None`` (default): the available cores. In a daemonic process (a Dask or
+    ``None`` (default): the available cores (a video's tracking, rate and stretches
+    of gesture fits are separate tasks, so even one video uses them). In a daemonic process (a Dask or
     multiprocessing worker, which may not have children) or off the main thread
     (a threaded scheduler already runs fits side by side) the work stays in this
     process whatever is asked.
@@ -44,54 +48,143 @@ def resolve_jobs(jobs, n_videos):
         return 0
     if jobs is None:
         jobs = available_cores()
-    return int(min(jobs, n_videos))
+    return int(jobs)
 
 
-def video_work(index, path, opts, report=None, tracked=None):
-    """Stages 1-3 of one video: tracks, utterances, scale, gesture fits (a worker's task).
+def track_task(index, path, opts, report=None):
+    """Stage 1 of one video: its unsmoothed tracks (a worker's task).
 
-    BLAS is held to one thread so that the gesture fits' local optima do not depend
-    on how many threads a process happens to get (the same numbers in a worker and
-    in the calling process). ``report(stage, done, total)`` gets the progress.
-    ``tracked``: ``(tracks, wall, cpu)`` of a video tracked already (the torch backend
-    tracks all videos together, :func:`track_together`); then stage 1 is skipped.
+    Unsmoothed: the step-response fit is the model-based smoother, and the tracker's RTS
+    smoother (made for display and the CSV) blunts fast gestures
+    (docs/design/interval-calibration.md).
     """
-    from .. import gestures as G
-    from ..rate import measure_rate
-    from ..scale import pixel_scale, px_to_mm, rest_width_px
     from ..tracking.track import track_video
 
     wall, cpu = {}, {}
-    track_cb = None if report is None else (lambda done, total: report("track", done, total))
-    with one_blas_thread():
-        # Unsmoothed tracks: the step-response fit is the model-based smoother, and the tracker's RTS
-        # smoother (made for display and CSV output) blunts fast gestures (docs/design/interval-calibration.md).
-        if tracked is not None:
-            tr, wall["track"], cpu["track"] = tracked
+    cb = None if report is None else (lambda done, total: report("track", done, total))
+    with one_blas_thread(), stopwatch(wall, cpu, "track"):
+        tr = track_video(path, progress=cb, backend=opts["backend"], smooth=False)
+    return {"index": index, "kind": "track", "tracks": tr, "wall": wall, "cpu": cpu}
+
+
+def rate_task(index, path, opts, spans=None, report=None):
+    """Stage 2 of one video: its utterances, from the audio or from given spans (a worker's task)."""
+    from ..rate import measure_rate
+
+    wall, cpu = {}, {}
+    with stopwatch(wall, cpu, "rate"):
+        if spans is None:
+            utts = tuple(measure_rate(path, text=opts["text"]).utterances)
         else:
-            with stopwatch(wall, cpu, "track"):
-                tr = track_video(path, progress=track_cb, backend=opts["backend"], smooth=False)
-        with stopwatch(wall, cpu, "rate"):
-            rep = measure_rate(path, text=opts["text"])
-        if report is not None:
-            report("rate", 1, 1)
-        with stopwatch(wall, cpu, "gestures"):
-            ap_px = tr.upper_lip_px + tr.lower_lip_px
-            if opts["mm_per_px"] is not None:
-                sc = pixel_scale(mm_per_px=opts["mm_per_px"])
-            else:
-                sc = pixel_scale(rest_width_px=rest_width_px(tr.width_px, ap_px),
-                                   mouth_width_mm=opts["mouth_width_mm"])
-            xs = {r: np.where(tr.valid, px_to_mm(getattr(tr, f"{r}_px"), sc), np.nan) for r in REGIONS}
-            contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
-            # Both lips together: the lower lip first, the upper lip with its change times (alone, the
-            # upper lip's small, clipped gestures trade wn off against the change times at 30 fps).
-            fits = G.fit_lips(tr.t, xs["upper_lip"], xs["lower_lip"], contact_mm=opts["contact_mm"])
-        if report is not None:
-            report("gestures", 1, 1)
-    return {"index": index, "tracks": tr, "utterances": tuple(rep.utterances),
-            "rate_source": rep.utterances[0].source if rep.utterances else "audio", "scale": sc,
-            "series": (tr.t, xs, contact), "fits": fits, "wall": wall, "cpu": cpu}
+            from ..utterances import utterances_from_spans
+
+            samples = sr = None
+            if path is not None and any(s.syllables is None for s in spans):
+                from ..tracking.video import read_audio
+
+                samples, sr = read_audio(path)
+            utts = utterances_from_spans(spans, samples=samples, sr=sr, path=path or "utterances file")
+    if report is not None:
+        report("rate", 1, 1)
+    return {"index": index, "kind": "rate", "utterances": utts, "wall": wall, "cpu": cpu}
+
+
+def fit_task(index, span, t, upper_mm, lower_mm, contact_mm, alone, report=None):
+    """Stage 3 on one stretch of one video: both lips' gesture fits (a worker's task).
+
+    BLAS is held to one thread so that the fits' local optima do not depend on how many
+    threads a process happens to get. Both lips together: the lower lip first, the upper
+    lip with its change times (alone, the upper lip's small, clipped gestures trade
+    ``wn`` off against the change times at 30 fps). A stretch without gestures gives
+    none, unless it is the video's only one (``alone``): then the error is the video's.
+    """
+    from ..errors import NotEnoughDataError
+    from ..gestures import fit_lips
+
+    wall, cpu = {}, {}
+    with one_blas_thread(), stopwatch(wall, cpu, "gestures"):
+        try:
+            fits = fit_lips(t, upper_mm, lower_mm, contact_mm=contact_mm)
+        except NotEnoughDataError:
+            if alone:
+                raise
+            fits = None
+    if report is not None:
+        report("gestures", 1, 1)
+    return {"index": index, "kind": "fit", "span": span, "fits": fits, "t": (float(t[0]), float(t[-1])),
+            "wall": wall, "cpu": cpu}
+
+
+def series(tracks, opts):
+    """The lip displacements (mm) a video's gestures are fitted to, its pixel scale and its contact frames."""
+    from ..scale import pixel_scale, px_to_mm, rest_width_px
+
+    if opts["mm_per_px"] is not None:
+        sc = pixel_scale(mm_per_px=opts["mm_per_px"])
+    else:
+        sc = pixel_scale(rest_width_px=rest_width_px(tracks.width_px, tracks.upper_lip_px + tracks.lower_lip_px),
+                         mouth_width_mm=opts["mouth_width_mm"])
+    xs = {r: np.where(tracks.valid, px_to_mm(getattr(tracks, f"{r}_px"), sc), np.nan) for r in REGIONS}
+    contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
+    return sc, xs, contact
+
+
+def fit_spans(t, utterances, labels):
+    """Stretches of one video to fit apart: one per run of consecutive utterances of one rate group.
+
+    The cut between two stretches lies in the middle of the pause between them, so that
+    each holds whole gestures; a video with a single group is one stretch (all of it).
+
+    Parameters
+    ----------
+    t : ndarray
+        Frame times.
+    utterances : sequence of Utterance
+    labels : sequence of str
+        The rate group of each utterance.
+
+    Returns
+    -------
+    list of (int, int)
+        Frame index ranges ``[i0, i1)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lipcal.rate import Utterance
+    >>> t = np.arange(0, 10, 0.5)
+    >>> u = [Utterance(0.5, 2.0, 5, 200, "audio"), Utterance(3.0, 4.0, 5, 300, "audio"),
+    ...      Utterance(6.0, 8.0, 5, 150, "audio")]
+    >>> fit_spans(t, u, ["a", "a", "b"])
+    [(0, 10), (10, 20)]
+    """
+    order = sorted(range(len(utterances)), key=lambda i: utterances[i].start)
+    cuts = [0]
+    for a, b in zip(order, order[1:]):
+        if labels[a] != labels[b]:
+            mid = 0.5 * (utterances[a].end + utterances[b].start)
+            cuts.append(int(np.searchsorted(t, mid)))
+    cuts.append(len(t))
+    return [(i0, i1) for i0, i1 in zip(cuts, cuts[1:]) if i1 > i0]
+
+
+def merge_fits(parts):
+    """One video's ``{region: GestureFit}`` from the fits of its stretches (in time order)."""
+    from ..gestures import GestureFit
+
+    parts = [p for p in parts if p is not None]
+    out = {}
+    for r in REGIONS:
+        fs = [p[r] for p in parts]
+        n = sum(f.n_frames for f in fs)
+        rmse = math.sqrt(sum(f.rmse ** 2 * f.n_frames for f in fs) / n) if n else float("nan")
+        out[r] = GestureFit(region=r, gestures=tuple(g for f in fs for g in f.gestures),
+                            rejected=tuple(g for f in fs for g in f.rejected),
+                            wn=np.concatenate([f.wn for f in fs]), xi=np.concatenate([f.xi for f in fs]),
+                            wn_sd=np.concatenate([f.wn_sd for f in fs]), xi_sd=np.concatenate([f.xi_sd for f in fs]),
+                            runs=tuple(run for f in fs for run in f.runs),
+                            changes=np.concatenate([f.changes for f in fs]), rmse=rmse, n_frames=n)
+    return out
 
 
 _QUEUE = None
@@ -104,12 +197,12 @@ def _worker_init(queue):
     _QUEUE = queue
 
 
-def _worker_task(index, path, opts, tracked=None):
+def _worker_task(fn, index, *args):
     def report(stage, done, total):
         _QUEUE.put((index, stage, done, total))
 
     try:
-        return video_work(index, path, opts, report, tracked)
+        return fn(index, *args, report=report)
     except LipcalError as exc:
         # some errors take keyword-only arguments that unpickling would not pass: sent as parts
         return {"index": index, "error": (type(exc), exc.args, dict(vars(exc)))}
@@ -124,14 +217,23 @@ def _raise_remote(err):
 
 
 class StageProgress:
-    """Per-video progress of the stages ``track``, ``rate`` and ``gestures``, summed over videos."""
+    """Progress of the stages ``track`` and ``rate`` (per video) and ``gestures`` (per stretch), summed."""
 
     def __init__(self, progress, n):
         self.progress, self.n = progress, n
+        self.n_fits = n
         self.state = {}
+
+    def expect_fits(self, n):
+        """The gesture stage counts ``n`` stretches (:func:`fit_spans`) instead of one per video."""
+        self.n_fits = max(1, int(n))
 
     def __call__(self, index, stage, done, total):
         if self.progress is None:
+            return
+        if stage == "gestures":
+            self.state[("gestures", len([k for k in self.state if k[0] == "gestures"]))] = (1, 1)
+            self.progress(stage, sum(1 for s, _ in self.state if s == stage), self.n_fits)
             return
         if stage != "track":
             self.state[(stage, index)] = (1, 1)
@@ -145,6 +247,8 @@ class StageProgress:
 def _duration(path):
     from ..tracking.video import probe
 
+    if path is None:
+        return 0.0
     try:
         return float(probe(path).duration)
     except LipcalError:  # the worker will say what is wrong with it
@@ -168,17 +272,125 @@ def track_together(paths, bar):
     return [(tr, wall["track"] / n, cpu["track"] / n) for tr in tracks]
 
 
-def run_videos(paths, opts, *, jobs, progress=None):
-    """:func:`video_work` for every video, in this process or in ``jobs`` worker processes.
+def _check_lengths(name, given, n):
+    if given is not None and len(given) != n:
+        raise ParameterError(f"{len(given)} {name} for {n} video(s); give one per video, in the same order")
 
-    With the torch backend the videos are first tracked together in this process
-    (:func:`track_together`); the rest of each video's work goes on as with OpenCV's.
+
+def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_tracks=None, on_utterances=None):
+    """Stages 1-3 of every video, in this process (``jobs=0``) or in ``jobs`` worker processes.
+
+    Each video is tracked and its rate measured side by side (two tasks); once every
+    video's utterances are known they are grouped by rate, and each video's gestures are
+    fitted stretch by stretch (:func:`fit_spans`), the stretches side by side.
+
+    Parameters
+    ----------
+    paths : sequence of Path or None
+        The videos (None where only tracks and utterances are given).
+    opts : dict
+        ``text``, ``backend``, ``mm_per_px``, ``mouth_width_mm``, ``contact_mm``.
+    jobs : int
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    tracks : sequence of Tracks or None, optional
+        Tracks already made, per video (None: track it).
+    spans : sequence of tuple of Span or None, optional
+        Given utterances per video (None: from the audio).
+    on_tracks, on_utterances : callable, optional
+        Called in this process as ``on_tracks(index, tracks)`` and
+        ``on_utterances(index, utterances)`` as soon as each is known (to keep them).
+
+    Returns
+    -------
+    list of dict
+        Per video: ``tracks``, ``utterances``, ``rate_source``, ``scale``, ``series``
+        (t, displacements, contact), ``fits``, ``wall`` and ``cpu`` per stage.
     """
-    bar = StageProgress(progress, len(paths))
-    tracked = track_together(paths, bar) if opts["backend"] == "torch" else [None] * len(paths)
+    from .grouping import labelled_groups
+
+    n = len(paths)
+    _check_lengths("tracks files", tracks, n)
+    _check_lengths("utterances files", spans, n)
+    tracks = list(tracks) if tracks is not None else [None] * n
+    spans = list(spans) if spans is not None else [None] * n
+    bar = StageProgress(progress, n)
+    out = [{"index": i, "wall": {"track": 0.0, "rate": 0.0, "gestures": 0.0},
+            "cpu": {"track": 0.0, "rate": 0.0, "gestures": 0.0}} for i in range(n)]
+    if opts["backend"] == "torch":
+        todo = [i for i in range(n) if tracks[i] is None]
+        for i, (tr, w, c) in zip(todo, track_together([paths[i] for i in todo], bar) if todo else []):
+            tracks[i] = tr
+            out[i]["wall"]["track"], out[i]["cpu"]["track"] = w, c
+    for i, tr in enumerate(tracks):
+        if tr is not None:
+            out[i]["tracks"] = tr
+            if on_tracks is not None:
+                on_tracks(i, tr)
+            bar(i, "track", 1, 1)
+
+    def absorb(res):
+        i = res["index"]
+        for k in ("wall", "cpu"):
+            for stage, v in res[k].items():
+                out[i][k][stage] += v
+        if res["kind"] == "track":
+            out[i]["tracks"] = res["tracks"]
+            if on_tracks is not None:
+                on_tracks(i, res["tracks"])
+        elif res["kind"] == "rate":
+            out[i]["utterances"] = res["utterances"]
+            if on_utterances is not None:
+                on_utterances(i, res["utterances"])
+        else:
+            out[i].setdefault("parts", []).append((res["t"][0], res["fits"]))
+
+    def first_stages():
+        for i in sorted(range(n), key=lambda i: -_duration(paths[i])):   # longest first
+            if "tracks" not in out[i]:
+                yield (track_task, i, str(paths[i]), opts)
+            yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
+
+    def fit_stages():
+        labels = {}
+        for lab, members in labelled_groups([o["utterances"] for o in out]):
+            for vi, u in members:
+                labels[(vi, u)] = lab
+        work = []
+        for i, o in enumerate(out):
+            if on_utterances is not None:   # kept again with the rate group each utterance went to
+                on_utterances(i, tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"]))
+            o["scale"], xs, contact = series(o["tracks"], opts)
+            t = o["tracks"].t
+            o["series"] = (t, xs, contact)
+            stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]]) \
+                if o["utterances"] else [(0, len(t))]
+            for a, b in stretches:
+                work.append((b - a, (fit_task, i, (a, b), t[a:b], xs["upper_lip"][a:b], xs["lower_lip"][a:b],
+                                     opts["contact_mm"], len(stretches) == 1)))
+        return [w for _, w in sorted(work, key=lambda w: -w[0])]
+
+    run_tasks(list(first_stages()), absorb, jobs=jobs, bar=bar)
+    fits = fit_stages()
+    bar.expect_fits(len(fits))
+    run_tasks(fits, absorb, jobs=jobs, bar=bar)
+    for o in out:
+        o["fits"] = merge_fits([f for _, f in sorted(o.pop("parts"), key=lambda p: p[0])])
+        if not any(o["fits"][r].gestures for r in REGIONS):
+            from ..errors import NotEnoughDataError
+
+            raise NotEnoughDataError(f"{paths[o['index']] or 'the tracks'}: no lip gestures were found in any "
+                                     "utterance; check the tracking (lipcal track --overlay)", found=0, needed=1)
+        o["rate_source"] = o["utterances"][0].source if o["utterances"] else "audio"
+    return out
+
+
+def run_tasks(tasks, absorb, *, jobs, bar):
+    """Run ``(fn, index, *args)`` tasks in this process or in ``jobs`` worker processes; ``absorb`` each result."""
     if jobs == 0:
-        return [video_work(i, p, opts, (lambda s, d, t, i=i: bar(i, s, d, t)), tracked[i])
-                for i, p in enumerate(paths)]
+        for fn, i, *args in tasks:
+            absorb(fn(i, *args, report=lambda s, d, t, i=i: bar(i, s, d, t)))
+        return
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
     from queue import Empty
@@ -188,13 +400,11 @@ def run_videos(paths, opts, *, jobs, progress=None):
     # the calling script, which needs the ``if __name__ == "__main__":`` guard.
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(queue,))
-    results = [None] * len(paths)
+    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))), mp_context=ctx,
+                               initializer=_worker_init, initargs=(queue,))
     try:
         with single_threaded_blas_env():  # the workers start (and load BLAS) during submit
-            # longest first, so that no long video is left to start last on one worker
-            order = sorted(range(len(paths)), key=lambda i: -_duration(paths[i]))
-            pending = {pool.submit(_worker_task, i, str(paths[i]), opts, tracked[i]) for i in order}
+            pending = {pool.submit(_worker_task, *task) for task in tasks}
         while pending:
             finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
             while True:
@@ -204,17 +414,17 @@ def run_videos(paths, opts, *, jobs, progress=None):
                     break
             for fut in finished:
                 try:
-                    out = fut.result()
+                    res = fut.result()
                 except BrokenProcessPool:
                     raise LipcalError(
                         "a worker process died (out of memory, killed, or it could not start: a script "
                         "that calls fit_videos needs an if __name__ == '__main__': guard); run with jobs=0 "
                         "(lipcal fit --jobs 0) to see the error in this process") from None
-                if "error" in out:
-                    _raise_remote(out["error"])
-                results[out["index"]] = out
+                if "error" in res:
+                    _raise_remote(res["error"])
+                absorb(res)
     except BaseException:
-        # Ctrl-C or an error: stop every worker now (nothing was written; no orphans left)
+        # Ctrl-C or an error: stop every worker now (no orphans left)
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
@@ -223,4 +433,3 @@ def run_videos(paths, opts, *, jobs, progress=None):
         pool.shutdown(wait=True)
         queue.close()
         queue.join_thread()
-    return results

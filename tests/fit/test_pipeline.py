@@ -210,12 +210,19 @@ def test_fit_videos_passes_the_backend_to_the_tracker():
         fit_videos([video], backend="cuda")
 
 
-@pytest.fixture(scope="session")
-def sample_fit():
+@pytest.fixture(scope="session", params=["three videos", "one video"])
+def sample_fit(request):
+    """The sample speaker fitted from its three videos of one rate each, or from its one video of three rates."""
     from lipcal.fit import fit_videos
 
     folder = ROOT / "sample_videos"
     labels = ("slow", "habitual", "fast")
+    if request.param == "one video":
+        if not (folder / "speaker.mp4").exists():
+            pytest.skip("sample videos not present")
+        whole = json.loads((folder / "speaker.truth.json").read_text())
+        res = fit_videos(folder / "speaker.mp4", mm_per_px=whole["mm_per_px"], seed=0)
+        return res, whole["rates"], load_profile(folder / "profile.json")
     if not all((folder / lab / "video.mp4").exists() for lab in labels):
         pytest.skip("sample videos not present")
     truth = {lab: json.loads((folder / lab / "truth.json").read_text()) for lab in labels}
@@ -243,11 +250,13 @@ def _truth_and_intervals(res, truth, true_profile):
 
 
 def test_sample_videos_truth_inside_the_95_intervals(sample_fit):
-    """The three sample videos: the 95% intervals of the 8 parameters and of s, v, wn and the rate at each
+    """The sample videos (three of one rate each, or one of three rates: the groups are found by rate,
+    one per rate): the 95% intervals of the 8 parameters and of s, v, wn and the rate at each
     rate (29 in all) hold the truth as calibrated intervals should. Even perfectly calibrated, 29
     intervals miss on average 1.45 times and 4 or more with probability 0.055 (binomial, 0.05 per
     interval; the intervals share data, which widens that spread): at most 3 misses are allowed."""
     res, truth, true_profile = sample_fit
+    assert [g.label for g in res.groups] == ["slow", "habitual", "fast"]
     rows = _truth_and_intervals(res, truth, true_profile)
     assert len(rows) == 29
     misses = [(name, value, (est.lo, est.hi)) for name, value, est in rows if not est.contains(value)]
@@ -278,6 +287,8 @@ def test_sample_truth_table_tool_counts_the_tests_29(sample_fit, tmp_path, capsy
     assert "write a profile with `make demo`" in capsys.readouterr().err
     # renderings without a profile.json of their own take the speaker's with --truth
     other = tmp_path / "renders"
+    other.mkdir()
+    (other / "speaker.truth.json").write_bytes((ROOT / "sample_videos" / "speaker.truth.json").read_bytes())
     for lab in ("slow", "habitual", "fast"):
         (other / lab).mkdir(parents=True)
         (other / lab / "truth.json").write_bytes((ROOT / "sample_videos" / lab / "truth.json").read_bytes())

@@ -29,9 +29,9 @@ def test_per_video_work_stays_in_process_off_the_main_thread():
 
     from lipcal.fit.workers import resolve_jobs
 
-    assert resolve_jobs(None, 3) >= 1 and resolve_jobs(5, 2) == 2 and resolve_jobs(0, 3) == 0
+    assert resolve_jobs(None) >= 1 and resolve_jobs(5) == 5 and resolve_jobs(0) == 0
     seen = []
-    th = threading.Thread(target=lambda: seen.append(resolve_jobs(2, 3)))
+    th = threading.Thread(target=lambda: seen.append(resolve_jobs(2)))
     th.start()
     th.join()
     assert seen == [0]
@@ -118,3 +118,33 @@ def test_worker_processes_give_the_same_numbers(worker_pair):
         np.testing.assert_allclose(fa.wn, fb.wn, rtol=1e-3)
         np.testing.assert_allclose(fa.xi, fb.xi, rtol=1e-3)
         assert abs(fa.rmse - fb.rmse) <= 1e-3 * fa.rmse
+
+
+def test_a_video_is_fitted_in_stretches_cut_in_the_pauses_between_rate_groups():
+    # Three utterances, the last at another rate: two stretches, cut in the middle of the 2 s pause
+    # before it; the merged fit holds each stretch's gestures, in time order, and their pooled residual.
+    from lipcal.fit.workers import fit_spans, merge_fits
+    from lipcal.gestures import fit_lips
+    from lipcal.model import viscoelastic as ve
+    from lipcal.rate import Utterance
+
+    t = np.arange(0, 12.0, 1 / 30)
+    utts = [Utterance(0.5, 3.0, 8, 192, "audio"), Utterance(4.0, 6.5, 8, 192, "audio"),
+            Utterance(8.5, 10.0, 7, 280, "audio")]
+    spans = fit_spans(t, utts, ["a", "a", "b"])
+    assert spans == [(0, int(np.searchsorted(t, 7.5))), (int(np.searchsorted(t, 7.5)), t.size)]
+
+    def lip(s, onsets):
+        return sum(s * (ve.step_response(t - o, xi=0.3, wn=35.0) - ve.step_response(t - o - 0.25, xi=0.3, wn=35.0))
+                   for o in onsets)
+
+    onsets = [1.0, 2.0, 4.5, 5.5, 9.0, 9.5]
+    up, lo = lip(2.0, onsets), lip(5.0, onsets)
+    parts = [fit_lips(t[a:b], up[a:b], lo[a:b], contact_mm=0.3) for a, b in spans]
+    merged = merge_fits(parts)
+    for r in ("upper_lip", "lower_lip"):
+        assert [g.onset for g in merged[r].gestures] == [g.onset for p in parts for g in p[r].gestures]
+        assert merged[r].n_frames == sum(p[r].n_frames for p in parts)
+        pooled = np.sqrt(sum(p[r].rmse ** 2 * p[r].n_frames for p in parts) / merged[r].n_frames)
+        assert merged[r].rmse == pytest.approx(pooled)
+    assert len([g for g in merged["lower_lip"].gestures if g.kind == "opening"]) == len(onsets)
