@@ -19,8 +19,12 @@ pause that audio-based utterance detection with a 0.8 s minimum finds). Video:
 motion of up to 3 px per axis, sensor noise of sd 2.5 levels.
 
 Writes, for label in slow, habitual, fast: ``sample_videos/<label>/video.mp4``,
-``truth.json`` and ``points.csv`` (the layout of /work/team/CONTRACTS.md, also in
-the README), ``sample_videos/profile.json`` and ``sample_videos/README.md``.
+``truth.json`` and ``points.csv`` (the layout of sample_videos/README.md),
+``sample_videos/profile.json`` and ``sample_videos/README.md``; and the one-video
+speaker ``sample_videos/speaker.mp4``: the same speaker reading the passage at the
+three rates in one recording, as the paper's speakers did (slow once, habitual
+twice, fast three times, 1 s between the sentences and 2.5 s between the rates),
+with ``speaker.truth.json`` (each rate's truth under ``rates``) and ``speaker.points.csv``.
 ``truth.json``, ``points.csv`` and the rendered frames are deterministic for a
 seed; the H.264 bytes themselves can differ slightly between runs (x264 here is
 not bit-reproducible from run to run), within the encoder's error.
@@ -52,6 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PASSAGE = "八百标兵奔北坡，炮兵并排北边跑。"
 RATES = {"slow": (117.0, 1), "habitual": (190.0, 2), "fast": (286.0, 3)}
 REST_S = 0.5
+BLOCK_REST_S = 1.25  # rest before and after each rate's block of the one-video speaker
 RENDER = {"size": (640, 480), "fps": 30.0, "head_motion_px": 3.0, "noise_sd": 2.5, "crf": 23, "audio": True}
 SEED = 20091010
 
@@ -145,6 +150,25 @@ def truncate(anim, n):
                      gestures=tuple(g for g in anim.gestures if g.onset < end), **kw)
 
 
+def speaker_animation(profile, *, text=PASSAGE, block_rest=BLOCK_REST_S):
+    """The one-video speaker: each rate of :data:`RATES` in turn, its repetitions back to back.
+
+    Returns the animation and, per rate label, ``(rate, first frame, frame count, its animations)``.
+    """
+    parts, blocks, frame = [], {}, 0
+    for label, (rate, repeats) in RATES.items():
+        block = []
+        for k in range(repeats):
+            block.append(animate(text, profile=profile, rate=rate, fps=RENDER["fps"],
+                                 lead_in=block_rest if k == 0 else REST_S,
+                                 lead_out=block_rest if k == repeats - 1 else REST_S))
+        n = sum(a.n_frames for a in block)
+        blocks[label] = (rate, frame, n, block)
+        frame += n
+        parts += block
+    return concatenate(parts), blocks
+
+
 # ------------------------------------------------------------------ truth
 def utterances(anim, min_pause=0.8):
     """Syllable runs separated by at least ``min_pause`` s; rate includes the pauses inside."""
@@ -226,6 +250,34 @@ def make_one(label, rate, repeats, out_dir, *, profile, size, seconds=None, seed
     return folder, result
 
 
+def make_speaker(out_dir, *, profile, size, seed=SEED, progress=None):
+    """Render ``speaker.mp4`` with ``speaker.truth.json`` and ``speaker.points.csv`` into ``out_dir``."""
+    out = Path(out_dir)
+    anim, blocks = speaker_animation(profile)
+    render = dict(RENDER, size=size, seed=int(seed) + 1)
+    result = render_video(anim, out / "speaker.mp4", size=size, fps=render["fps"], audio=render["audio"],
+                          head_motion_px=render["head_motion_px"], noise_sd=render["noise_sd"],
+                          crf=render["crf"], seed=render["seed"], progress=progress)
+    truth = truth_dict(anim, result, profile, render)
+    for key in ("rate", "regions", "measured"):   # per rate, under "rates"
+        truth.pop(key)
+    truth["rates"] = {}
+    for label, (rate, first, n, parts) in blocks.items():
+        one = concatenate(parts)
+        off = first / anim.fps
+        truth["rates"][label] = {
+            "rate": rate, "start": off, "end": off + n / anim.fps,
+            "regions": {k: {"xi": r.xi, "wn": r.wn, "s": r.s, "v": r.v, "force_per_mass": r.force_per_mass}
+                        for k, r in one.regions.items()},
+            "utterances": [dict(u, start=u["start"] + off, end=u["end"] + off) for u in utterances(one)],
+            "measured": measured(one),
+        }
+    atomic_write_bytes(out / "speaker.truth.json",
+                       (json.dumps(truth, indent=1, ensure_ascii=False) + "\n").encode("utf-8"))
+    atomic_write_bytes(out / "speaker.points.csv", points_csv(anim, result))
+    return result
+
+
 def readme(profile, results):
     """The sample folder's README.md (regenerated with the videos)."""
     lines = [
@@ -249,6 +301,12 @@ def readme(profile, results):
         "head offset, and the true upper_lip_mm, lower_lip_mm, width_mm). Image coordinates are pixels, x right, "
         "y down, pixel centres at integers. Frame 0 is the rest shape (lips lightly closed).",
         "",
+        "`speaker.mp4` is the same speaker in one recording, as a user would bring one: the passage once at "
+        "117, twice at 190 and three times at 286 syllables/min, 1 s between the sentences and 2.5 s between "
+        "the rates (the main command of the README fits it). `speaker.truth.json` holds the truth of each "
+        "rate under `rates` (its span in the video, utterances, xi, wn, s, v); `speaker.points.csv` the points "
+        "as above.",
+        "",
         f"Render settings: {RENDER['size'][0]}x{RENDER['size'][1]}, {RENDER['fps']:g} fps, crf {RENDER['crf']}, "
         f"head motion up to {RENDER['head_motion_px']:g} px per axis, noise sd {RENDER['noise_sd']:g} levels.",
         "",
@@ -261,7 +319,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "sample_videos"), help="output folder (default: sample_videos/)")
     ap.add_argument("--size", default="640x480", help="WxH px (default 640x480)")
     ap.add_argument("--seconds", type=float, default=None, help="cut each video to this many seconds")
-    ap.add_argument("--only", choices=tuple(RATES), action="append", help="render only these labels")
+    ap.add_argument("--only", choices=(*RATES, "speaker"), action="append", help="render only these")
     args = ap.parse_args(argv)
     w, h = (int(v) for v in args.size.lower().split("x"))
     out = Path(args.out)
@@ -277,6 +335,11 @@ def main(argv=None):
         results[label] = (rate, repeats, res, size)
         print(f"{label}: {rate:g} syllables/min, {res.n_frames} frames ({res.n_frames / res.fps:.1f} s), "
               f"{size / 1024:.0f} KiB -> {folder}")
+    if not args.only or "speaker" in args.only:
+        res = make_speaker(out, profile=profile, size=(w, h))
+        size = (out / "speaker.mp4").stat().st_size
+        print(f"speaker: the three rates in one video, {res.n_frames} frames ({res.n_frames / res.fps:.1f} s), "
+              f"{size / 1024:.0f} KiB -> {out / 'speaker.mp4'}")
     if not args.only and args.seconds is None and (w, h) == RENDER["size"]:
         atomic_write_bytes(out / "README.md", readme(profile, results))
     return 0

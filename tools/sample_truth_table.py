@@ -1,8 +1,10 @@
 """A profile fitted from the bundled sample videos, against their truth.
 
 The sample videos are rendered from a known speaker (``sample_videos/profile.json``),
-and each records what its animation really did (``sample_videos/<rate>/truth.json``).
-This prints, for a profile that ``lipcal fit`` wrote from the three of them, the
+and each records what its animation really did (``sample_videos/<rate>/truth.json``;
+for the one-video speaker ``sample_videos/speaker.truth.json``, per rate under
+``rates``). This prints, for a profile that ``lipcal fit`` wrote from them (the
+one-video speaker, or the three videos of one rate each), the
 README's table (s, v and wn at each rate against the truth, with the 95% intervals
 and the relative error), the rates, damping ratios and strategy against the truth,
 and how many of the 29 parameters with a known truth lie outside their 95% intervals
@@ -11,7 +13,7 @@ wn; per lip xi, wn, s_ref and v_ref).
 
 Usage (from the repository root)::
 
-    make demo                                        # writes demo_out/profile.json
+    make demo                                        # writes demo_out/profile.json (speaker.mp4)
     python tools/sample_truth_table.py demo_out/profile.json
     python tools/sample_truth_table.py other.json --samples renders/ --truth sample_videos/profile.json
 
@@ -46,12 +48,16 @@ def rows(profile, samples, true=None):
 
     if true is None:
         true = load_profile(samples / "profile.json")
+    speaker = None
+    if any(Path(s["path"]).name.startswith("speaker.") for s in profile["provenance"]["sources"]):
+        speaker = json.loads((samples / "speaker.truth.json").read_text())["rates"]
     out = []
     for r in REGIONS:
         for k in ("xi", "wn", "s_ref", "v_ref"):
             out.append((f"{r}.{k}", getattr(true.region(r), k).mean, _est(profile["regions"][r][k])))
     for rec in profile["rates"]:
-        tr = json.loads((samples / rec["label"] / "truth.json").read_text())
+        tr = (speaker[rec["label"]] if speaker is not None
+              else json.loads((samples / rec["label"] / "truth.json").read_text()))
         us = tr["utterances"]
         rate = 60.0 * sum(u["syllables"] for u in us) / sum(u["end"] - u["start"] for u in us)
         out.append((f"{rec['label']}.rate", rate, _est(rec["rate"])))
@@ -82,7 +88,7 @@ def main(argv=None):
         true = load_profile(Path(args.truth) if args.truth else samples / "profile.json")
         table = rows(profile, samples, true)
     except (OSError, ValueError, KeyError, TypeError, LipcalError) as exc:
-        print(f"sample_truth_table: {args.profile} is not a profile of the three sample videos in {samples}, "
+        print(f"sample_truth_table: {args.profile} is not a profile of the sample videos in {samples}, "
               f"or their truth is missing ({type(exc).__name__}: {exc}); write a profile with `make demo` "
               f"(demo_out/profile.json), and give --truth for renderings without their own profile.json",
               file=sys.stderr)
