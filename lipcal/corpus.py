@@ -50,7 +50,9 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from .atomic import atomic_write_bytes
 from .errors import LipcalError, ParameterError
+from .speaker_results import RESULT_FILE, SUMMARY_PARAMETERS, is_finished, read_result, speaker_values
 from .textfile import read_text
 
 __all__ = ["MANIFEST_COLUMNS", "SpeakerJob", "SpeakerOutcome", "CorpusResult", "read_manifest", "fit_speaker",
@@ -60,11 +62,6 @@ MANIFEST_COLUMNS = ("speaker", "video", "transcript", "mm_per_px")
 """Columns a manifest may have (``speaker`` and ``video`` are required)."""
 
 _SAFE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
-_DONE = "result.json"
-
-SUMMARY_PARAMETERS = ("xi", "wn", "s_ref", "v_ref", "force_slope")
-"""Per-region parameters of the corpus summary (``force_slope``: dF/dR of a linear force, the low slope of a
-piecewise-linear one)."""
 
 
 @dataclass(frozen=True)
@@ -239,13 +236,7 @@ def _video_fit(videos, *, transcript=None, mm_per_px=None, seed=0):
     return fit_videos(list(videos), transcript=transcript, mm_per_px=mm_per_px, seed=seed)
 
 
-def _is_done(folder):
-    return (Path(folder) / _DONE).is_file() and (Path(folder) / "profile.json").is_file()
-
-
 def _write_json(path, obj):
-    from .profile import atomic_write_bytes
-
     Path(path).parent.mkdir(exist_ok=True)
     atomic_write_bytes(path, (json.dumps(obj, indent=1, ensure_ascii=False) + "\n").encode("utf-8"))
 
@@ -277,7 +268,7 @@ def fit_speaker(job, outdir, *, seed=0, fit=None, report=True):
     """
     outdir = Path(outdir)
     final = outdir / job.speaker
-    if _is_done(final):
+    if is_finished(final):
         return SpeakerOutcome(job.speaker, "ok", False)
     fit = _video_fit if fit is None else fit
     t0 = time.perf_counter()
@@ -298,13 +289,13 @@ def fit_speaker(job, outdir, *, seed=0, fit=None, report=True):
 
             write_report(res, tmp / "report")
         secs = time.perf_counter() - t0
-        _write_json(tmp / _DONE, {"speaker": job.speaker, "videos": [str(v) for v in job.videos],
-                                  "seed": seed, "seconds": secs, "worker": worker,
-                                  "warnings": list(getattr(res, "warnings", ()))})
+        _write_json(tmp / RESULT_FILE, {"speaker": job.speaker, "videos": [str(v) for v in job.videos],
+                                        "seed": seed, "seconds": secs, "worker": worker,
+                                        "warnings": list(getattr(res, "warnings", ()))})
         try:
             os.rename(tmp, final)
         except OSError:
-            if _is_done(final):  # another attempt of this speaker finished first: keep its result
+            if is_finished(final):  # another attempt of this speaker finished first: keep its result
                 shutil.rmtree(tmp, ignore_errors=True)
                 return SpeakerOutcome(job.speaker, "ok", False, "", secs, worker)
             if not final.exists():
@@ -322,30 +313,6 @@ def fit_speaker(job, outdir, *, seed=0, fit=None, report=True):
 
 
 # ------------------------------------------------------------- summary
-def _est(d):
-    return None if d is None else (d["mean"], d["ci95"][0], d["ci95"][1])
-
-
-def _force_slope(block):
-    if block.get("model") == "linear":
-        return _est(block.get("slope"))
-    if block.get("model") == "piecewise_linear":
-        return _est(block.get("slope_low"))
-    return None
-
-
-def _speaker_values(profile_dict):
-    """``{(region, parameter): (mean, lo, hi)}`` and the strategy of a profile dict."""
-    vals = {}
-    for r, block in profile_dict["regions"].items():
-        for p in ("xi", "wn", "s_ref", "v_ref"):
-            vals[(r, p)] = _est(block.get(p))
-        vals[(r, "force_slope")] = _force_slope(block.get("force", {}))
-        vals[(r, "force_model")] = block.get("force", {}).get("model", "")
-    st = profile_dict.get("strategy", {})
-    return vals, st.get("label", ""), _est(st.get("speed_share"))
-
-
 def _num(x):
     return "" if x is None or not math.isfinite(x) else f"{x:.6g}"
 
@@ -366,10 +333,10 @@ def summary_rows(jobs, outdir, outcomes=None, *, population=None):
         row = {"speaker": job.speaker, "status": "", "fitted_this_run": "", "videos": str(len(job.videos)),
                "strategy": "", "speed_share": "", "speed_share_lo": "", "speed_share_hi": ""}
         folder = outdir / job.speaker
-        if _is_done(folder):
+        if is_finished(folder):
             prof = json.loads((folder / "profile.json").read_text("utf-8"))
-            info = json.loads((folder / _DONE).read_text("utf-8"))
-            vals, label, share = _speaker_values(prof)
+            info = read_result(folder)
+            vals, label, share = speaker_values(prof)
             row.update(status="ok", strategy=label, seconds=_num(info.get("seconds")), error="")
             if share:
                 row.update(speed_share=_num(share[0]), speed_share_lo=_num(share[1]), speed_share_hi=_num(share[2]))
@@ -396,8 +363,6 @@ def summary_rows(jobs, outdir, outcomes=None, *, population=None):
 
 
 def _write_csv(path, rows):
-    from .profile import atomic_write_bytes
-
     cols = []
     for r in rows:
         for k in r:
@@ -478,7 +443,7 @@ def fit_corpus(manifest, outdir, *, scheduler=None, workers=2, seed=0, populatio
         shutil.rmtree(stale, ignore_errors=True)
     (outdir / ".failed").mkdir(exist_ok=True)
     t0 = time.perf_counter()
-    outcomes = {j.speaker: SpeakerOutcome(j.speaker, "ok", False) for j in jobs if _is_done(outdir / j.speaker)}
+    outcomes = {j.speaker: SpeakerOutcome(j.speaker, "ok", False) for j in jobs if is_finished(outdir / j.speaker)}
     todo = [j for j in jobs if j.speaker not in outcomes]
     done = len(outcomes)
     if progress is not None:

@@ -44,6 +44,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .errors import NotEnoughDataError, NotFittedError, ParameterError
+from .speaker_results import SUMMARY_PARAMETERS, is_finished, speaker_values
 
 __all__ = ["LOG_PARAMETERS", "MIN_SPEAKERS", "PopulationModel", "speaker_table"]
 
@@ -58,14 +59,12 @@ _Z = 1.959964
 
 def speaker_table(jobs, outdir):
     """Rows ``(speaker, region, parameter, mean, lo, hi)`` of every finished speaker in ``outdir``."""
-    from .corpus import SUMMARY_PARAMETERS, _is_done, _speaker_values
-
     rows = []
     for job in jobs:
         folder = Path(outdir) / job.speaker
-        if not _is_done(folder):
+        if not is_finished(folder):
             continue
-        vals, _, _ = _speaker_values(json.loads((folder / "profile.json").read_text("utf-8")))
+        vals, _, _ = speaker_values(json.loads((folder / "profile.json").read_text("utf-8")))
         for (r, p), v in sorted(vals.items()):
             if p in SUMMARY_PARAMETERS and v is not None:
                 rows.append((job.speaker, r, p, *v))

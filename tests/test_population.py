@@ -1,6 +1,10 @@
 """Empirical-Bayes population model: recovery of mu and tau, shrinkage where the data are thin."""
 
+import json
 import math
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -68,3 +72,26 @@ def test_force_slope_pooled_on_its_own_scale(rng):
     pop = PopulationModel().fit(rows)
     m, lo, hi, narrowing = pop.pooled_[("neg", "upper_lip", "force_slope")]
     assert m > -2.0 and narrowing > 0.5 and pop.summary()[0]["scale"] == "linear"
+
+
+def test_speaker_table_reads_finished_folders_without_the_corpus_module(tmp_path):
+    # the population model reads a corpus's output folders on its own: lipcal.corpus (which fits it) stays unloaded
+    force = {"model": "linear", "slope": {"mean": 2.0, "ci95": [1.0, 3.0]}}
+    prof = {"regions": {"lower_lip": {"xi": {"mean": 0.3, "ci95": [0.25, 0.35]}, "force": force}}}
+    for spk in ("done", "unfinished"):
+        (tmp_path / spk).mkdir()
+        (tmp_path / spk / "profile.json").write_text(json.dumps(prof))
+    (tmp_path / "done" / "result.json").write_text("{}")
+    code = textwrap.dedent(f"""
+        import sys, types
+        from lipcal.population import speaker_table
+        jobs = [types.SimpleNamespace(speaker=s) for s in ("done", "unfinished", "missing")]
+        print(speaker_table(jobs, {str(tmp_path)!r}))
+        print("lipcal.corpus" in sys.modules)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    rows, corpus_loaded = proc.stdout.strip().splitlines()
+    expected = [("done", "lower_lip", "force_slope", 2.0, 1.0, 3.0), ("done", "lower_lip", "xi", 0.3, 0.25, 0.35)]
+    assert rows == repr(expected)
+    assert corpus_loaded == "False"
