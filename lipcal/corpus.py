@@ -16,7 +16,10 @@ exists only for finished speakers and a rerun skips them. A speaker whose fit
 raises a :class:`~lipcal.errors.LipcalError` (a corrupted video, too few
 gestures) is recorded as failed in ``OUTDIR/summary.csv`` and the others go
 on. A worker that dies mid-task loses nothing: the scheduler runs the task
-again elsewhere (Dask's ``allowed-failures``, default 3); a task that
+again elsewhere (Dask's ``allowed-failures``, default 3). A worker that dies
+after its speaker's folder is in place, before the client has the task's
+answer, loses nothing either: the speaker is ``ok`` from its folder, whether
+Dask reruns the task (which finds the folder) or gives up on it. A task that
 raises an unexpected exception is retried ``retries`` times, then recorded as
 that speaker's internal error (the others go on). If two attempts of one
 speaker both finish, the second finds the folder in place and discards its
@@ -377,6 +380,44 @@ def _write_csv(path, rows):
 
 
 # ------------------------------------------------------------- the corpus
+def _task_outcome(future, speaker, outdir):
+    """The outcome of a speaker's task in this run, from its future or from the speaker's folder.
+
+    Parameters
+    ----------
+    future : distributed.Future
+        The finished task (:func:`fit_speaker` for ``speaker``).
+    speaker : str
+    outdir : Path
+
+    Returns
+    -------
+    SpeakerOutcome
+        The task's own when it fitted the speaker or its fit failed; ``ok`` and fitted, with the seconds and
+        worker of the attempt that wrote them, when the speaker's results are in place although the task
+        raised (a worker lost too often) or a rerun of the task found them (its worker lost after the
+        rename); ``failed`` as an internal error when the task raised and left no results.
+    """
+    o = error = None
+    try:
+        o = future.result()
+    except Exception as exc:  # a fault in the fit (after retries) or a worker lost too often
+        error = exc
+    if o is not None and o.fitted and o.status == "ok":
+        return o
+    folder = outdir / speaker
+    if is_finished(folder):  # written atomically by an attempt of this run: the speaker is done, whatever the task says
+        _failure_path(outdir, speaker).unlink(missing_ok=True)
+        info = read_result(folder)
+        return SpeakerOutcome(speaker, "ok", True, "", float(info.get("seconds", 0.0)), str(info.get("worker", "")))
+    if o is not None:
+        return o
+    err = f"internal error ({type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''})"
+    _write_json(_failure_path(outdir, speaker), {"speaker": speaker, "error": err,
+                                                 "error_type": type(error).__name__})
+    return SpeakerOutcome(speaker, "failed", True, err)
+
+
 def _client(scheduler, workers):
     try:
         from distributed import Client, LocalCluster
@@ -458,15 +499,10 @@ def fit_corpus(manifest, outdir, *, scheduler=None, workers=2, seed=0, populatio
                                   key=f"lipcal-speaker-{j.speaker}-{uuid.uuid4().hex[:8]}", retries=retries,
                                   pure=False): j
                     for j in todo}
-            for fut in as_completed(list(futs)):
-                try:
-                    o = fut.result()
-                except Exception as exc:  # a fault in the fit (after retries) or a worker lost too often
-                    spk = futs[fut].speaker
-                    err = f"internal error ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
-                    _write_json(_failure_path(outdir, spk), {"speaker": spk, "error": err,
-                                                             "error_type": type(exc).__name__})
-                    o = SpeakerOutcome(spk, "failed", True, err)
+            # on this client's own loop: by default as_completed tracks futures on the caller's current client,
+            # whose other event loop then breaks the gather of a result lost with its worker
+            for fut in as_completed(list(futs), loop=client.loop):
+                o = _task_outcome(fut, futs[fut].speaker, outdir)
                 outcomes[o.speaker] = o
                 done += 1
                 if progress is not None:

@@ -1,4 +1,4 @@
-"""fit-corpus on a Dask LocalCluster: recovery of known speakers, resume, failure isolation, a killed worker.
+"""fit-corpus on a Dask LocalCluster: recovery of known speakers, resume, failure isolation, killed workers.
 
 The test corpus is built from the synthesizer at the GESTURE level: each speaker has a known profile, each
 "video" of the manifest is a JSON file with the opening gestures of one synthesized passage at one rate (the
@@ -9,16 +9,20 @@ through :func:`lipcal.fit.fit_videos`, which must fail it alone.
 """
 
 import csv
+import functools
 import json
 import math
 import os
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("distributed", reason="fit-corpus needs the optional extra lipcal[corpus] (dask[distributed])")
+
+from distributed.diagnostics.plugin import SchedulerPlugin, WorkerPlugin  # noqa: E402
 
 from lipcal import viscoelastic as ve  # noqa: E402
 from lipcal.cli import main  # noqa: E402
@@ -219,33 +223,123 @@ def test_second_run_does_no_work(corpus, first_run):
     assert {p: p.stat().st_mtime_ns for p in out.glob("spk*/profile.json")} == before
 
 
-def test_killed_worker_loses_and_duplicates_nothing(corpus, tmp_path):
+def counted_fit(videos, *, log, die_in_first_fit=None, **kw):
+    """:func:`fit_gesture_files`, logging each attempt's pid; the first fit of ``die_in_first_fit`` kills its worker."""
+    spk = Path(videos[0]).name.split("_")[0].removesuffix(".mp4")
+    with open(Path(log) / f"{spk}.attempts", "a") as fh:
+        fh.write(f"{os.getpid()}\n")
+    if spk == die_in_first_fit and len((Path(log) / f"{spk}.attempts").read_text().split()) == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fit_gesture_files(videos, **kw)
+
+
+def key_speaker(key):
+    """The speaker of a fit-corpus task key (``lipcal-speaker-<speaker>-<8 hex>``), else None."""
+    key = str(key)
+    return key[len("lipcal-speaker-"):].rsplit("-", 1)[0] if key.startswith("lipcal-speaker-") else None
+
+
+def kill_now(pid):
+    """SIGKILL ``pid`` and return once it can run no more code (a zombie, or reaped)."""
+    import psutil
+
+    proc = psutil.Process(pid)
+    proc.kill()
+    try:
+        while proc.status() != psutil.STATUS_ZOMBIE:
+            time.sleep(0.001)
+    except psutil.NoSuchProcess:
+        pass
+
+
+class KillWhenWritten(WorkerPlugin):
+    """Kill a worker when a victim's task has returned (its folder in place), before the scheduler hears of it."""
+
+    def __init__(self, victims, markers):
+        self.victims, self.markers = victims, markers
+
+    def transition(self, key, start, finish, **kwargs):
+        spk = key_speaker(key)
+        marker = Path(self.markers) / f"killed-{spk}"
+        if (start, finish) == ("executing", "memory") and spk in self.victims and not marker.exists():
+            marker.write_text(f"{os.getpid()}\n")
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+class KillHolderWhenDone(SchedulerPlugin):
+    """Kill the worker holding a victim's result the moment the scheduler has it, before any client does."""
+
+    def __init__(self, victims, markers):
+        self.victims, self.markers = victims, markers
+
+    async def start(self, scheduler):
+        self.scheduler = scheduler
+
+    def transition(self, key, start, finish, *args, **kwargs):
+        spk = key_speaker(key)
+        marker = Path(self.markers) / f"killed-{spk}"
+        if (start, finish) == ("processing", "memory") and spk in self.victims and not marker.exists():
+            (ws,) = self.scheduler.tasks[key].who_has
+            marker.write_text(f"{ws.pid}\n")
+            kill_now(ws.pid)
+
+
+# The worker of a victim speaker is killed at one of three moments: in its fit (Dask reruns the task, which fits
+# again); after its task has returned, before the scheduler hears of it, with no rerun allowed (Dask gives up on
+# the task, the folder is in place); after the scheduler has the result, before fit_corpus gathers it (Dask reruns
+# the task, which finds the folder, or for the broken video fails again with its own error).
+@pytest.mark.parametrize("timing,allowed_failures,victims", [
+    ("computing", 3, ("spk2",)),
+    ("written", 0, ("spk2",)),
+    ("computed", 3, ("spk2", "broken")),
+])
+def test_killed_worker_loses_and_duplicates_nothing(corpus, tmp_path, timing, allowed_failures, victims):
+    import dask
     from distributed import Client, LocalCluster
 
     root, _ = corpus
-    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker in SPEAKERS][:3]
-    killed = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        def progress(outcome, done, total):
-            if killed:
-                return
-            busy = [w for w, keys in client.processing().items() if keys]
-            pids = client.run(os.getpid)
-            for w in busy[:1]:
-                os.kill(pids[w], signal.SIGKILL)
-                killed.append(w)
-
-        res = fit_corpus(jobs, tmp_path, scheduler=cluster.scheduler_address, fit=fit_gesture_files,
-                         report=False, progress=progress)
-    assert killed, "no worker was busy when the first speaker finished"
-    assert [o.status for o in res.outcomes] == ["ok"] * len(jobs)
-    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == sorted(
-        [j.speaker for j in jobs] + ["summary.csv", "summary.html", "summary_damping.png", "summary_force_slope.png",
-                                     "summary_strategies.png", "summary_wn.png"])
-    assert not list(tmp_path.glob(".*.partial-*"))
-    rows = read_rows(tmp_path / "summary.csv")
-    assert [r["speaker"] for r in rows] == [j.speaker for j in jobs]
+    keep = ("spk1", "spk2", "broken") if "broken" in victims else ("spk1", "spk2")
+    jobs = [j for j in read_manifest(root / "manifest.csv") if j.speaker in keep]
+    log, out, markers = tmp_path / "log", tmp_path / "out", tmp_path / "markers"
+    log.mkdir()
+    markers.mkdir()
+    fit = functools.partial(counted_fit, log=str(log), die_in_first_fit="spk2" if timing == "computing" else None)
+    with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:  # a caller with a current Client of its own is part of the case
+        client.wait_for_workers(2)
+        if timing == "written":
+            client.register_plugin(KillWhenWritten(victims, str(markers)))
+        elif timing == "computed":
+            client.register_plugin(KillHolderWhenDone(victims, str(markers)))
+        res = fit_corpus(jobs, out, scheduler=cluster.scheduler_address, fit=fit, report=False)
+    attempts = {j.speaker: (log / f"{j.speaker}.attempts").read_text().split() for j in jobs}
+    if timing == "computing":
+        assert len(attempts["spk2"]) == 2  # killed in its first fit, fitted again
+    else:
+        assert sorted(p.name for p in markers.iterdir()) == sorted(f"killed-{v}" for v in victims)
+        assert len(attempts["spk2"]) == 1  # its folder was kept, not fitted again
+        # the outcome is that of the attempt which wrote the folder
+        (o,) = [o for o in res.outcomes if o.speaker == "spk2"]
+        assert o.worker.endswith(f":{attempts['spk2'][0]}") and o.seconds > 0
+    if "broken" in victims:
+        assert len(attempts["broken"]) >= 2  # its lost result was computed again
+    fitted = [s for s in keep if s != "broken"]
+    expected = [(j.speaker, "ok" if j.speaker in fitted else "failed", True) for j in jobs]
+    assert [(o.speaker, o.status, o.fitted) for o in res.outcomes] == expected
+    assert res.n_fitted == len(fitted) and res.n_failed == len(keep) - len(fitted)
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == sorted(
+        fitted + ["summary.csv", "summary.html", "summary_damping.png", "summary_force_slope.png",
+                  "summary_strategies.png", "summary_wn.png"])
+    assert not list(out.glob(".*.partial-*"))
+    rows = read_rows(out / "summary.csv")
+    assert [(r["speaker"], r["status"]) for r in rows] == [(s, st) for s, st, _ in expected]
+    assert all(r["error"] == "" for r in rows if r["speaker"] in fitted)
+    if "broken" in keep:  # failed with its own fit's error, not as a lost result
+        (broken,) = [j for j in jobs if j.speaker == "broken"]
+        alone = fit_speaker(broken, tmp_path, fit=fit_gesture_files, report=False)
+        assert alone.status == "failed" and "internal error" not in alone.error
+        assert rows[-1]["error"] == alone.error
 
 
 @pytest.mark.parametrize("content,needle", [
