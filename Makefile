@@ -21,7 +21,7 @@ install: $(STAMP)
 # The main job on the bundled sample data.
 demo: install
 	mkdir -p $(OUT)
-	$(BIN)/lipcal fit sample_videos/slow/video.mp4 sample_videos/habitual/video.mp4 sample_videos/fast/video.mp4 -o $(OUT)/profile.json --report $(OUT)/report
+	$(BIN)/lipcal fit sample_videos/speaker.mp4 -o $(OUT)/profile.json --report $(OUT)/report
 	$(BIN)/lipcal synth --text 中国科大 --rate 190 --profile $(OUT)/profile.json -o $(OUT)/synth.mp4 --curves $(OUT)/curves.csv
 
 # The whole test suite.
