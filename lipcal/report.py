@@ -112,7 +112,8 @@ def _fig_step_fits(res):
                 ax.text(0.5, 0.5, "not identified", ha="center", transform=ax.transAxes)
                 continue
             pred = ident.predict(trajs)
-            tr, p = max(zip(trajs, pred), key=lambda tp: tp[0].t.size)
+            k = max(range(len(trajs)), key=lambda i: trajs[i].t.size)   # the longest trajectory
+            tr, p = trajs[k], pred[k]
             m = tr.used
             ax.plot(tr.t[m], tr.x[m], ".", color="k", ms=3, label="tracked")
             ax.plot(tr.t[~m], tr.x[~m], "x", color="0.6", ms=3, label="lips touching (not fitted)")
@@ -124,7 +125,7 @@ def _fig_step_fits(res):
                 lo, hi = float(np.min(tr.x[m])), float(np.max(tr.x[m]))
                 pad = 0.15 * max(hi - lo, 1e-3)
                 ax.set_ylim(min(lo, 0.0) - pad, hi + pad)
-            for s in ident.switches_[trajs.index(tr)]:
+            for s in ident.switches_[k]:
                 ax.axvline(s, color="0.8", lw=0.5)
             ax.set_title(f"{lab}, {r.replace('_', ' ')}: wn = {ident.wn_:.1f} +- {ident.wn_sd_:.1f} rad/s, "
                          + (f"xi = {ident.xi_:.3f} (pooled over rates, held)" if ident.xi_sd_ == 0

@@ -29,7 +29,9 @@ def result():
             t = np.arange(0, 1.0, 1 / 30)
             sw = np.array([0.2, 0.45, 0.7])
             x = piecewise_response(t, xi=0.35, wn=35, switch_times=np.r_[0.0, sw], targets=[0, 5, 1, 4])
-            tr = [Trajectory(t, x + rng.normal(0, 0.05, t.size), switches=tuple(sw))]
+            # two trajectories of different lengths, the longer (the one drawn) second
+            tr = [Trajectory(t[:24], x[:24] + rng.normal(0, 0.05, 24), switches=tuple(sw[:2])),
+                  Trajectory(t, x + rng.normal(0, 0.05, t.size), switches=tuple(sw))]
             trajs[(g.label, r)] = tr
             ident[(g.label, r)] = LipDynamicsIdentifier().fit(tr)
     pooled = [Trajectory(np.arange(0, 0.3, 1 / 60),
