@@ -9,7 +9,8 @@ standard errors) and the damping ratio identified from the trajectories
   ``v_ref`` at the reference rate, and the force-per-mass/rate relation
   (:mod:`lipcal.model.force`): lower lip linear, ``a(R) = a_ref (1 + b (R - R_ref))``;
   upper lip piecewise linear, relative slopes ``b_low``, ``b_high`` either side
-  of a knee ``R2`` (a parameter). ``a_ref = F(R_ref)/m`` follows from
+  of a knee ``R2`` (a parameter), where three or more rates can show the knee (with
+  two rates it is linear, as the lower lip). ``a_ref = F(R_ref)/m`` follows from
   ``(s_ref, v_ref, xi)`` by eq. 11, so the three agree exactly. Only ``F/m``
   is identifiable (docs/model.md#identifiability): no mass, no force;
 * the speed share ``lambda`` of :mod:`lipcal.model.strategy`, shared by the regions;
@@ -631,6 +632,9 @@ class _Model:
         self.regions = tuple(dict.fromkeys(o.region for o in self.obs))
         self.rates = tuple(sorted({o.rate for o in self.obs}))
         self.single = len(self.rates) == 1
+        # the upper lip's knee (two slopes and where they meet) needs three rates to be seen; with two
+        # its force is a line, as the lower lip's
+        self.knee = len(self.rates) >= 3
         names = [] if self.single else ["lambda"]
         self.idx = {} if self.single else {"lambda": 0}
         for r in self.regions:
@@ -639,7 +643,7 @@ class _Model:
                 base.append(f"{r}.log_gain")
             if self.single:
                 force = []
-            elif r == "upper_lip":
+            elif r == "upper_lip" and self.knee:
                 force = [f"{r}.knee", f"{r}.d_low", f"{r}.d_high"]
             else:
                 force = [f"{r}.b"]
@@ -677,7 +681,7 @@ class _Model:
     def force_kind(self, r):
         if self.single:
             return "constant"
-        return "piecewise" if r == "upper_lip" else "linear"
+        return "piecewise" if r == "upper_lip" and self.knee else "linear"
 
     def get(self, theta, name):
         if name.endswith(".b_low") or name.endswith(".b_high"):

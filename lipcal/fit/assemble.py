@@ -19,7 +19,7 @@ def force_block(post, region):
         return {"model": "constant", "value": est[f"{region}.value"].to_dict(), "valid_range": [lo, hi],
                 "note": (f"all gestures come from one rate ({post.rates[0]:.0f} syllables/min): the force per "
                          "mass there; its change with rate is not identifiable")}
-    if region == "upper_lip":
+    if f"{region}.knee" in est:
         block = {"model": "piecewise_linear", "knee": est[f"{region}.knee"].to_dict(),
                  "at_knee": est[f"{region}.at_knee"].to_dict(), "slope_low": est[f"{region}.slope_low"].to_dict(),
                  "slope_high": est[f"{region}.slope_high"].to_dict(), "valid_range": [lo, hi]}

@@ -142,3 +142,15 @@ def test_a_fit_that_fails_after_the_tracking_keeps_the_tracks_and_says_so(tmp_pa
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "kept:" in err and f"--tracks {tmp_path / 'p.tracks.csv'}" in err, err
     assert (tmp_path / "p.tracks.csv").exists() and not (tmp_path / "p.json").exists()
+
+
+def test_two_rates_give_a_line_for_both_lips():
+    # The upper lip's knee needs three rates; with two its force is a line, and the profile is valid
+    # (the knee model on two rates made a mean force that eq. 12 could not realise at one end).
+    from lipcal.fit import fit_observations
+    from lipcal.infer import observations_from_profile
+    from lipcal.profile import default_profile
+
+    res = fit_observations(observations_from_profile(default_profile(), [150.0, 250.0], n=20), seed=0)
+    assert [res.profile.region(r).force_block["model"] for r in ("upper_lip", "lower_lip")] == ["linear", "linear"]
+    assert res.profile.strategy.label == "keep_velocity"
