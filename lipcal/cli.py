@@ -516,9 +516,21 @@ def _add_synth(sub):
     p.add_argument("--rate", type=float, help="speech rate, syllables/min (default: the profile's reference rate)")
     p.add_argument("--profile", help="profile JSON (default: the bundled default profile)")
     p.add_argument("-o", "--output", metavar="OUT.mp4", help="video to write")
-    p.add_argument("--curves", metavar="C.csv", help="per-frame region curves CSV")
-    p.add_argument("--arkit", metavar="A.csv", help="ARKit-52 blendshape CSV (Live Link Face layout)")
-    p.add_argument("--cues", metavar="C.json", help="Rhubarb-style mouth cues JSON")
+    p.add_argument("--curves", metavar="C.csv", help="per-frame region curves CSV (- for standard output)")
+    p.add_argument("--arkit", metavar="A.csv",
+                   help="ARKit-52 blendshape CSV as Live Link Face records it (- for standard output)")
+    p.add_argument("--timecode", metavar="HH:MM:SS:FF",
+                   help=("timecode of the --arkit CSV's first frame, Live Link Face's HH:MM:SS:FF[.mmm] "
+                         "(default 00:00:00:00; FF counts 30 fps frames, 60 fps above --fps 30)"))
+    p.add_argument("--cues", metavar="C.json",
+                   help="Rhubarb Lip Sync mouth cues, JSON (TSV for a .tsv name) (- for standard output)")
+    p.add_argument("--cues-format", metavar="FORMAT",
+                   help="format of --cues: json or tsv, Rhubarb's export formats (default: tsv for a .tsv name, "
+                        "else json)")
+    p.add_argument("--extended-shapes", metavar="SHAPES", default=None,
+                   help=("Rhubarb extended mouth shapes the --cues may use besides A-F, as Rhubarb's "
+                         "--extendedShapes: letters of GHX (default GHX; '' for A-F only; a shape left out "
+                         "becomes G->A, H->C, X->A)"))
     p.add_argument("--gif", metavar="OUT.gif", help="also write an animated GIF (320 px wide, 15 fps)")
     p.add_argument("--png", metavar="DIR", help="also write every frame as DIR/frame_NNNNN.png")
     p.add_argument("--audio", action="store_true", help="add Mandarin speech from espeak-ng to the video")
@@ -531,9 +543,59 @@ def _add_synth(sub):
     p.add_argument("--seed", type=int, default=0, help="seed of head motion and noise (default 0)")
 
 
-def _run_synth(args):
-    from pathlib import Path
+_STDOUT = "-"
 
+
+def _write_output(path, data):
+    """Write an export's bytes to ``path`` atomically, or to standard output for ``-``."""
+    if path == _STDOUT:
+        sys.stdout.flush()
+        out = getattr(sys.stdout, "buffer", None)
+        if out is None:
+            sys.stdout.write(data.decode("utf-8"))
+        else:
+            out.write(data)
+        sys.stdout.flush()
+        return
+    from .atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, data)
+
+
+def _synth_exports(args, anim):
+    """The export files' bytes by path, built (and so checked) before anything is rendered or written."""
+    from .synth import arkit, rhubarb
+
+    if args.timecode is not None and not args.arkit:
+        raise ParameterError("--timecode sets the start of the --arkit CSV; give --arkit A.csv too")
+    if (args.cues_format is not None or args.extended_shapes is not None) and not args.cues:
+        raise ParameterError("--cues-format and --extended-shapes shape the Rhubarb cues; give --cues C.json too")
+    to_stdout = [name for name, path in (("--curves", args.curves), ("--arkit", args.arkit), ("--cues", args.cues))
+                 if path == _STDOUT]
+    if len(to_stdout) > 1:
+        raise ParameterError(f"{' and '.join(to_stdout)} both ask for standard output (-); send one there and "
+                             "write the others to files")
+    for option, path in (("-o", args.output), ("--gif", args.gif), ("--png", args.png)):
+        if path == _STDOUT:
+            raise ParameterError(f"{option} cannot write to standard output; give a file name "
+                                 "(- is for --curves, --arkit or --cues)")
+    exports = []
+    if args.curves:
+        from .synth.export import curves_csv
+
+        exports.append((args.curves, curves_csv(anim)))
+    if args.arkit:
+        exports.append((args.arkit, arkit.arkit_csv(anim, start_timecode=args.timecode)))
+    if args.cues:
+        fmt = args.cues_format
+        if fmt is None:
+            fmt = "tsv" if Path(args.cues).suffix.lower() == ".tsv" else "json"
+        shapes = rhubarb.EXTENDED_SHAPES if args.extended_shapes is None else args.extended_shapes
+        exports.append((args.cues, rhubarb.rhubarb_cues(anim, format=fmt.strip().lower(), extended_shapes=shapes)))
+    return [(path, text.encode("utf-8")) for path, text in exports]
+
+
+def _run_synth(args):
     from .errors import OutOfRangeError
     from .synth import animate
 
@@ -550,6 +612,7 @@ def _run_synth(args):
         raise OutOfRangeError(f"rate {exc.rate:g} syllables/min is outside the profile's valid range [{lo:g}, {hi:g}]; "
                               "the synthesizer does not extrapolate: ask for a rate inside it, or use a profile "
                               "fitted at that rate", rate=exc.rate, valid_range=exc.valid_range) from None
+    exports = _synth_exports(args, anim)
     written = []
     try:
         if args.output:
@@ -589,20 +652,21 @@ def _run_synth(args):
                     os.replace(f, png_dir / f.name)
             finally:
                 shutil.rmtree(staging, ignore_errors=True)
-        from .synth import export
-
-        for path, writer in ((args.curves, export.write_curves_csv), (args.arkit, export.write_arkit_csv),
-                             (args.cues, export.write_rhubarb_json)):
-            if path:
-                writer(anim, path)
+        # files first (atomic; undone below on failure), standard output last: it cannot be taken back
+        for path, data in sorted(exports, key=lambda e: e[0] == _STDOUT):
+            _write_output(path, data)
+            if path != _STDOUT:
                 written.append(path)
     except BaseException:
         # each writer is atomic (a failed one leaves its file as it was); remove what this run completed
         for path in written:
             Path(path).unlink(missing_ok=True)
         raise
-    print(f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
-          f"{anim.rate:g} syllables/min) -> {', '.join(outputs)}")
+    names = ", ".join("standard output" if o == _STDOUT else o for o in outputs)
+    summary = (f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
+               f"{anim.rate:g} syllables/min) -> {names}")
+    # with an export on standard output, the summary goes to stderr: stdout holds the export only
+    print(summary, file=sys.stderr if _STDOUT in outputs else sys.stdout)
     return 0
 
 

@@ -6,7 +6,8 @@ finals), :mod:`~lipcal.synth.timing` (when each syllable is spoken),
 :mod:`~lipcal.synth.coarticulation` (context-dependent targets),
 :mod:`~lipcal.synth.dynamics` (the profile's second-order lip dynamics, giving
 an :class:`~lipcal.synth.animation.Animation`) and
-:mod:`~lipcal.synth.export` (curves for other tools). Importing this package is
+:mod:`~lipcal.synth.export` (curves for other tools: ARKit blendshapes in
+:mod:`~lipcal.synth.arkit`, Rhubarb mouth cues in :mod:`~lipcal.synth.rhubarb`). Importing this package is
 light: no video or plotting library is imported until a function needs it.
 
 Examples

@@ -1,8 +1,8 @@
-"""Curve exports: per-frame CSV, ARKit blendshapes in Live Link Face's layout, Rhubarb cues."""
+"""Curve exports: the per-frame CSV, the writers of every format, and ``lipcal synth``'s export options."""
 
 import csv
 import json
-import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,26 +11,17 @@ from lipcal.errors import ParameterError
 from lipcal.synth import animate
 from lipcal.synth import visemes as vz
 from lipcal.synth.export import (
-    ARKIT_NAMES,
-    LIVE_LINK_ROTATIONS,
-    arkit_weights,
-    mouth_cues,
+    arkit_csv,
+    curves_csv,
+    rhubarb_json,
+    rhubarb_tsv,
     write_arkit_csv,
     write_curves_csv,
     write_rhubarb_json,
+    write_rhubarb_tsv,
 )
 
 TEXT = "八百标兵奔北坡，炮兵并排北边跑。五女。飞"
-
-# Apple's ARFaceAnchor.BlendShapeLocation names (camelCase), for checking the 52 columns
-APPLE = """eyeBlinkLeft eyeLookDownLeft eyeLookInLeft eyeLookOutLeft eyeLookUpLeft eyeSquintLeft eyeWideLeft
-eyeBlinkRight eyeLookDownRight eyeLookInRight eyeLookOutRight eyeLookUpRight eyeSquintRight eyeWideRight
-jawForward jawLeft jawRight jawOpen mouthClose mouthFunnel mouthPucker mouthLeft mouthRight mouthSmileLeft
-mouthSmileRight mouthFrownLeft mouthFrownRight mouthDimpleLeft mouthDimpleRight mouthStretchLeft
-mouthStretchRight mouthRollLower mouthRollUpper mouthShrugLower mouthShrugUpper mouthPressLeft mouthPressRight
-mouthLowerDownLeft mouthLowerDownRight mouthUpperUpLeft mouthUpperUpRight browDownLeft browDownRight
-browInnerUp browOuterUpLeft browOuterUpRight cheekPuff cheekSquintLeft cheekSquintRight noseSneerLeft
-noseSneerRight tongueOut""".split()
 
 
 @pytest.fixture(scope="session")
@@ -44,7 +35,15 @@ def files(anim, tmp_path_factory):
     write_curves_csv(anim, d / "c.csv")
     write_arkit_csv(anim, d / "a.csv")
     write_rhubarb_json(anim, d / "r.json", sound_file="speech.wav")
+    write_rhubarb_tsv(anim, d / "r.tsv", extended_shapes="GX")
     return d
+
+
+def test_writers_write_the_formats_text(anim, files):
+    assert (files / "c.csv").read_text(encoding="utf-8") == curves_csv(anim)
+    assert (files / "a.csv").read_text(encoding="utf-8") == arkit_csv(anim)
+    assert (files / "r.json").read_text(encoding="utf-8") == rhubarb_json(anim, sound_file="speech.wav")
+    assert (files / "r.tsv").read_text(encoding="utf-8") == rhubarb_tsv(anim, extended_shapes="GX")
 
 
 def test_curves_csv_round_trips(anim, files):
@@ -61,85 +60,13 @@ def test_curves_csv_round_trips(anim, files):
     assert "-0.0000" not in (files / "c.csv").read_text()
 
 
-def test_arkit_csv_is_live_link_face_layout(anim, files):
-    lines = (files / "a.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    assert header[:2] == ["Timecode", "BlendShapeCount"]
-    shapes = header[2:2 + 52]
-    assert [s[0].lower() + s[1:] for s in shapes] == [n for n in shapes_in_llf_order()]
-    assert sorted(s[0].lower() + s[1:] for s in shapes) == sorted(APPLE)
-    assert tuple(header[54:]) == LIVE_LINK_ROTATIONS
-    assert len(lines) == anim.n_frames + 1
-    codes = []
-    for line in lines[1:]:
-        cells = line.split(",")
-        assert len(cells) == len(header) and cells[1] == "61"
-        assert re.fullmatch(r"\d\d:\d\d:\d\d:\d\d\.\d\d\d", cells[0])
-        values = np.array(cells[2:], dtype=float)
-        assert np.all((values >= 0) & (values <= 1))
-        codes.append(cells[0])
-    assert codes[0] == "00:00:00:00.000" and codes[31] == "00:00:01:01.000"
-    assert len(set(codes)) == len(codes)
-
-
-def shapes_in_llf_order():
-    return [s[0].lower() + s[1:] for s in ARKIT_NAMES]
-
-
-def test_arkit_drives_the_mouth_only(anim, files):
-    rows = list(csv.DictReader((files / "a.csv").read_text().splitlines()))
-    driven = set(arkit_weights(anim))
-    assert {"JawOpen", "MouthClose", "MouthFunnel", "MouthPucker", "MouthStretchLeft", "MouthUpperUpLeft",
-            "MouthLowerDownLeft", "MouthSmileLeft", "MouthPressLeft", "MouthRollLower"} <= driven
-    for name in ARKIT_NAMES:
-        col = np.array([float(r[name]) for r in rows])
-        if name in driven:
-            continue
-        assert np.all(col == 0.0), name
-    for name in driven:
-        if name.endswith("Left"):
-            right = name[:-4] + "Right"
-            assert [r[name] for r in rows] == [r[right] for r in rows]     # symmetric
-
-
-def test_arkit_weights_follow_the_shapes(anim):
-    w = arkit_weights(anim)
-    frame = {}
-    for s in anim.syllables:
-        frame[s.text] = int(np.ceil(s.end * anim.fps)) - 1
-    assert w["JawOpen"][frame["八"]] > 2 * w["JawOpen"][frame["兵"]]       # a opens more than ing
-    assert w["MouthPucker"][frame["五"]] > 0.3 > w["MouthPucker"][frame["八"]]
-    closure = anim.syllables[1]
-    f = int(np.ceil(closure.initial_end * anim.fps)) - 1
-    assert w["MouthPressLeft"][f] > 0                                     # b presses the lips
-    fei = anim.syllables[-1]
-    f = int(np.ceil(fei.initial_end * anim.fps)) - 1
-    assert w["MouthRollLower"][f] > 0.3                                   # f tucks the lower lip
-    assert w["MouthClose"].max() <= w["JawOpen"].max()
-    assert np.all(w["MouthClose"] <= w["JawOpen"] + 1e-12)
-
-
-def test_rhubarb_cues(anim, files):
-    doc = json.loads((files / "r.json").read_text())
-    assert set(doc) == {"metadata", "mouthCues"}
-    assert doc["metadata"] == {"soundFile": "speech.wav", "duration": round(anim.duration, 2)}
-    cues = doc["mouthCues"]
-    assert cues[0]["start"] == 0.0 and cues[-1]["end"] == round(anim.duration, 2)
-    for a, b in zip(cues, cues[1:]):
-        assert a["end"] == b["start"] and a["value"] != b["value"]
-    assert all(c["end"] > c["start"] and c["value"] in set("ABCDEFGHX") for c in cues)
-    values = [c["value"] for c in cues]
-    assert values[0] == "X" and values[-1] == "X" and values[1] == "A"   # rest, then b closed
-    assert "F" in values and "G" in values                               # wu/nü puckered, f
-    assert mouth_cues(anim) == cues
-
-
 def test_outputs_are_byte_identical(anim, files, tmp_path):
     again = animate(TEXT, rate=190)
     write_curves_csv(again, tmp_path / "c.csv")
     write_arkit_csv(again, tmp_path / "a.csv")
     write_rhubarb_json(again, tmp_path / "r.json", sound_file="speech.wav")
-    for name in ("c.csv", "a.csv", "r.json"):
+    write_rhubarb_tsv(again, tmp_path / "r.tsv", extended_shapes="GX")
+    for name in ("c.csv", "a.csv", "r.json", "r.tsv"):
         assert (tmp_path / name).read_bytes() == (files / name).read_bytes()
 
 
@@ -153,3 +80,60 @@ def test_bad_input_leaves_no_file(tmp_path):
         write_arkit_csv(animate("八", rate=190), tmp_path / "missing" / "a.csv")
     assert not (tmp_path / "missing").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv"]
+
+
+# ------------------------------------------------------------ lipcal synth's export options
+def synth(*args):
+    from lipcal.cli import main
+
+    return main(["synth", "--text", "中国科大", "--rate", "190", *map(str, args)])
+
+
+def test_dash_writes_the_cues_to_standard_output(tmp_path, monkeypatch, capsysbinary):
+    monkeypatch.chdir(tmp_path)
+    assert synth("--cues", "-") == 0
+    out, err = capsysbinary.readouterr()
+    assert out.decode("utf-8") == rhubarb_json(animate("中国科大", rate=190))    # the export, nothing else
+    assert b"standard output" in err                                              # the summary went to stderr
+    assert list(tmp_path.iterdir()) == []                                         # no file named -
+    assert synth("--cues", "-", "--cues-format", "tsv", "--extended-shapes", "") == 0
+    out, _ = capsysbinary.readouterr()
+    assert out.decode() == rhubarb_tsv(animate("中国科大", rate=190), extended_shapes="")
+    assert synth("--curves", "-") == 0
+    assert capsysbinary.readouterr().out.decode() == curves_csv(animate("中国科大", rate=190))
+    assert synth("--arkit", "-", "--timecode", "10:00:00:00", "--curves", "c.csv") == 0
+    out, err = capsysbinary.readouterr()
+    assert out.decode() == arkit_csv(animate("中国科大", rate=190), start_timecode="10:00:00:00")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv"]
+
+
+def test_cue_format_follows_the_name_unless_given(tmp_path, capsys):
+    a = animate("中国科大", rate=190)
+    assert synth("--cues", tmp_path / "c.tsv", "--cues", tmp_path / "c.tsv") == 0
+    assert (tmp_path / "c.tsv").read_text() == rhubarb_tsv(a)
+    assert synth("--cues", tmp_path / "c.txt", "--cues-format", "TSV") == 0
+    assert (tmp_path / "c.txt").read_text() == rhubarb_tsv(a)
+    assert synth("--cues", tmp_path / "c.json", "--extended-shapes", "GH") == 0
+    assert {c["value"] for c in json.loads((tmp_path / "c.json").read_text())["mouthCues"]} <= set("ABCDEFGH")
+    assert "-> " + str(tmp_path / "c.json") in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--arkit", "a.csv", "--timecode", "25:61:00:00"], "HH:MM:SS:FF"),
+    (["--arkit", "a.csv", "--timecode", "10:00:00:30"], "FF < 30"),
+    (["--cues", "c.json", "--extended-shapes", "GHI"], "extended"),
+    (["--cues", "c.json", "--cues-format", "xml"], "json, tsv"),
+    (["--curves", "c.csv", "--timecode", "10:00:00:00"], "give --arkit"),
+    (["--curves", "c.csv", "--extended-shapes", "GX"], "give --cues"),
+    (["--curves", "-", "--cues", "-"], "standard output"),
+    (["-o", "-"], "-o cannot write to standard output"),
+    (["--gif", "-", "--curves", "c.csv"], "--gif cannot write to standard output"),
+])
+def test_bad_export_options_are_one_line_and_write_nothing(tmp_path, monkeypatch, capsys, args, needle):
+    monkeypatch.chdir(tmp_path)
+    assert synth("-o", "v.mp4", *args) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lipcal: error: ") and needle in lines[0], captured.err
+    assert "Traceback" not in captured.err and captured.out == ""
+    assert not any(Path(tmp_path).iterdir())                    # no video rendered first, no half file

@@ -308,12 +308,15 @@ def test_cli_synth_errors(tmp_path, capsys):
 
 def test_cli_synth_interrupted_leaves_nothing(tmp_path, monkeypatch):
     from lipcal import cli
-    from lipcal.synth import export
 
-    def boom(animation, path):
-        raise KeyboardInterrupt
+    write = cli._write_output
 
-    monkeypatch.setattr(export, "write_rhubarb_json", boom)
+    def boom(path, data):       # Ctrl-C while the cues are written: the video and curves are done
+        if str(path).endswith("c.json"):
+            raise KeyboardInterrupt
+        write(path, data)
+
+    monkeypatch.setattr(cli, "_write_output", boom)
     rc = cli.main(["synth", "--text", "八百", "-o", str(tmp_path / "o.mp4"), "--size", "160x120",
                    "--curves", str(tmp_path / "c.csv"), "--cues", str(tmp_path / "c.json")])
     assert rc == 130
