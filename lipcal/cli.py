@@ -255,12 +255,16 @@ def _add_eval(sub):
     make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 八百标兵奔北坡)")
     make.add_argument("--tree", help="confusion tree JSON for the weights recorded in the study")
     make.add_argument("--size", default="320x240", help="clip size WxH in px (default 320x240)")
+    make.add_argument("--practice", type=int, default=1, metavar="N",
+                      help="practice trials opening each test, 0-3 (default 1; marked in the CSV, not scored)")
+    make.add_argument("--lang", default="en", metavar="LANG",
+                      help="language of the page the viewers see: en (English, default) or zh (Chinese)")
     make.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
     score = esub.add_parser("score", help="score responses CSVs (VCMRT weighted, DAM mean and sd)",
                             description=("Score the CSVs the study page downloads: VCMRT per rate x syllable "
                                          "count (weights by visual distance; weight-0 items dropped), DAM mean "
-                                         "and sd per rate x feature."))
+                                         "and sd per rate x feature; practice trials are left out."))
     score.add_argument("responses", nargs="+", help="responses CSV file(s)")
     score.add_argument("-o", "--output", metavar="JSON", help="write scores.json here (else print it)")
     score.add_argument("--table", action="store_true", help="print the scores beside the paper's Table 1")
@@ -330,7 +334,8 @@ def _run_eval(args):
         if args.output:
             atomic_write_json(args.output, scores.to_dict())
             print(f"{args.output}: {scores.n_vcmrt} VCMRT rows ({scores.n_dropped} of weight 0 dropped), "
-                  f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s)")
+                  f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s), "
+                  f"{scores.n_practice} practice rows left out")
         elif not args.table:
             print(scores.to_json(), end="")
         if args.table:
@@ -361,10 +366,11 @@ def _run_eval_make(args):
                             real_text=args.real_text, real_rate=args.real_rate, rates=args.rates, pairs=pairs,
                             n_double=args.n_double, n_triple=args.n_triple, carrier=args.carrier,
                             dam_text=args.dam_text, seed=args.seed, size=(w, h), tree=tree, overwrite=args.overwrite,
+                            practice=args.practice, lang=args.lang,
                             progress=lambda done, total: bar.update(task, completed=done, total=total))
-    print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items, {result.n_stimuli} clips, "
-          f"study seed {result.seed}, reference clips {result.reference_kind}; open "
-          f"{result.path / 'index.html'} in a browser")
+    print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items ({result.n_practice} practice), "
+          f"{result.n_stimuli} clips, study seed {result.seed}, reference clips {result.reference_kind}, "
+          f"page in {result.lang}; open {result.path / 'index.html'} in a browser")
     for warning in result.warnings:
         print(f"lipcal: warning: {warning}", file=sys.stderr)
     return 0

@@ -4,7 +4,8 @@ The modules read as the evaluation's steps:
 
 * :mod:`~lipcal.evaluate.tree` - the visual confusion tree of initials, as data;
 * :mod:`~lipcal.evaluate.distance` - visual distances of syllables (the VCMRT weights);
-* :mod:`~lipcal.evaluate.items` - the paper's figure-9 pairs as items at three rates;
+* :mod:`~lipcal.evaluate.items` - the paper's figure-9 pairs as items at three rates, and practice items;
+* :mod:`~lipcal.evaluate.strings` - the page's visible text in English and Chinese;
 * :mod:`~lipcal.evaluate.study` - the static study page and its stimuli (``lipcal eval make``);
 * :mod:`~lipcal.evaluate.score` - scoring a responses CSV (``lipcal eval score``);
 * :mod:`~lipcal.evaluate.objective` - trajectory agreement and a machine VCMRT

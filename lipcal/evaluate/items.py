@@ -11,6 +11,11 @@ Which member of a pair is the target, and which pairs a multi-syllable item
 joins, is drawn from a seeded generator, so a study is reproducible from its
 seed.
 
+Practice items (:func:`practice_items`) open each test: single-syllable pairs
+of :data:`PRACTICE_PAIRS` that the test does not use, and short DAM texts of
+:data:`PRACTICE_DAM_TEXTS`, at the habitual rate (or the first one given). They
+are shown and recorded like the others, marked as practice, and never scored.
+
 Examples
 --------
 >>> len(FIGURE9_PAIRS)
@@ -20,6 +25,9 @@ Examples
 (32, 1)
 >>> items[0].id, items[0].rate, sorted([items[0].target, items[0].foil])
 ('v1-habitual-zhai-zai', 'habitual', ['zai', 'zhai'])
+>>> p_vcmrt, p_dam = practice_items(n=1, rates={"habitual": 190.0})
+>>> p_vcmrt[0].id, p_dam[0].text
+('p1-habitual-ma-na', '妈妈骂马')
 """
 
 from __future__ import annotations
@@ -31,8 +39,9 @@ import numpy as np
 from ..errors import ParameterError
 from .distance import split_item
 
-__all__ = ["FIGURE9_PAIRS", "PAPER_RATES", "DAM_FEATURES", "DAM_TEXT", "DEFAULT_CARRIER", "VcmrtItem",
-           "DamItem", "vcmrt_items", "dam_items", "parse_rates", "check_carrier", "in_carrier"]
+__all__ = ["FIGURE9_PAIRS", "PAPER_RATES", "DAM_FEATURES", "DAM_TEXT", "DEFAULT_CARRIER", "PRACTICE_PAIRS",
+           "PRACTICE_DAM_TEXTS", "MAX_PRACTICE", "VcmrtItem", "DamItem", "vcmrt_items", "dam_items", "practice_items",
+           "parse_rates", "check_carrier", "in_carrier"]
 
 #: The syllable pairs of the paper's figure 9 (a part of its list), in its order.
 FIGURE9_PAIRS = tuple(tuple(p.split("/")) for p in (
@@ -61,6 +70,15 @@ DAM_FEATURES = {
 #: vowel, and the visible difference of, say, ``ba`` and ``bi`` would be normalised away. Inside a
 #: fixed carrier the item keeps its amplitude relative to the carrier's open ``ba``.
 DEFAULT_CARRIER = "ba X ba"
+
+#: Practice pairs: a labial against a lingual initial, so that the practice is easy (weight 4 each).
+PRACTICE_PAIRS = (("ma", "na"), ("bu", "du"), ("fa", "ha"))
+
+#: Practice DAM texts: short and lip-rich.
+PRACTICE_DAM_TEXTS = ("妈妈骂马", "爸爸怕跑", "发放百分")
+
+#: At most this many practice trials per test.
+MAX_PRACTICE = len(PRACTICE_PAIRS)
 
 #: The DAM clips' text when no real video gives one: the bilabial-rich tongue twister of the sample
 #: videos, whose lip gestures are large and many. (The paper's example 中国科大 has few lip gestures.)
@@ -243,3 +261,33 @@ def dam_items(*, rates=None, texts=None):
     rates = parse_rates(rates)
     texts = texts or {}
     return tuple(DamItem(f"d-{label}", label, spm, texts.get(label, DAM_TEXT)) for label, spm in rates.items())
+
+
+def practice_items(*, n=1, rates=None, pairs=()):
+    """Practice items: ``n`` VCMRT and ``n`` DAM items, at the habitual rate (else the first).
+
+    Parameters
+    ----------
+    n : int
+        Practice trials per test, 0 to :data:`MAX_PRACTICE`.
+    rates : dict or str, optional
+        The study's rates (:func:`parse_rates`).
+    pairs : sequence of (str, str)
+        The test's pairs: practice pairs among them are used last.
+
+    Returns
+    -------
+    (tuple of VcmrtItem, tuple of DamItem)
+        Ids start with ``p`` (VCMRT) and ``pd`` (DAM).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= MAX_PRACTICE:
+        raise ParameterError(f"practice trials per test must be a whole number 0-{MAX_PRACTICE}, got {n!r}")
+    rates = parse_rates(rates)
+    label = "habitual" if "habitual" in rates else next(iter(rates))
+    spm = rates[label]
+    used = {frozenset(str(x).strip() for x in p) for p in pairs}
+    order = sorted(PRACTICE_PAIRS, key=lambda p: frozenset(p) in used)   # unused first, stable
+    vcmrt = tuple(VcmrtItem(f"p{k + 1}-{label}-{t}-{f}", label, spm, 1, t, f)
+                  for k, (t, f) in enumerate(order[:n]))
+    dam = tuple(DamItem(f"pd{k + 1}-{label}", label, spm, text) for k, text in enumerate(PRACTICE_DAM_TEXTS[:n]))
+    return vcmrt, dam

@@ -1,16 +1,27 @@
 """Scoring VCMRT and DAM responses the paper's way.
 
 A responses CSV (what the study page downloads) has the columns
-:data:`COLUMNS`::
+:data:`COLUMNS`, one row per answer in the order shown (a DAM trial gives six
+rows, one per feature)::
 
-    viewer,test,item,rate,syllables,target,foil,chosen,rating,feature
+    viewer,test,item,rate,syllables,target,foil,chosen,rating,feature,
+    practice,trial,target_side,rt_ms,choice_ms,replays,lang
 
 * ``test`` is ``vcmrt`` or ``dam``;
 * VCMRT rows: ``target`` and ``foil`` are the pair's two members in pinyin
   (space-separated per syllable), ``chosen`` is one of them, ``rating`` 0-100;
 * DAM rows: ``feature`` is one of ``speed, transition, shape, amplitude,
   corners, overall`` (:data:`lipcal.evaluate.items.DAM_FEATURES`) and only
-  ``rating`` counts.
+  ``rating`` counts;
+* per trial (:data:`TRIAL_COLUMNS`, optional when reading: files of studies
+  made before they existed still score): ``practice`` 1 for a practice trial
+  (left out of the scores), else 0; ``trial`` its position in the viewer's
+  sequence (1 = first shown, practice included); ``target_side`` ``A`` or ``B``,
+  where the VCMRT target appeared (empty for DAM); ``rt_ms`` the response time,
+  ms from the moment the answer opened (the clips' first complete play-through
+  ended) to the click on Next; ``choice_ms`` VCMRT only, from then to the last
+  pick of A or B; ``replays`` how often the viewer pressed "Play again"; ``lang``
+  the page's language.
 
 VCMRT (paper section 5): an item scores its rating if ``chosen == target``,
 else 0; its weight is the visual distance of target and foil
@@ -52,10 +63,17 @@ from .distance import item_weight, split_item
 from .items import DAM_FEATURES
 from .tree import default_tree
 
-__all__ = ["COLUMNS", "TESTS", "PAPER_TABLE1", "Response", "Scores", "parse_responses",
-           "read_responses", "format_responses", "score_responses", "paper_table"]
+__all__ = ["COLUMNS", "ANSWER_COLUMNS", "TRIAL_COLUMNS", "TESTS", "PAPER_TABLE1", "Response", "Scores",
+           "parse_responses", "read_responses", "format_responses", "score_responses", "paper_table"]
 
-COLUMNS = ("viewer", "test", "item", "rate", "syllables", "target", "foil", "chosen", "rating", "feature")
+ANSWER_COLUMNS = ("viewer", "test", "item", "rate", "syllables", "target", "foil", "chosen", "rating", "feature")
+"""The columns every responses file has."""
+
+TRIAL_COLUMNS = ("practice", "trial", "target_side", "rt_ms", "choice_ms", "replays", "lang")
+"""Per-trial columns, written by the page, optional when reading."""
+
+COLUMNS = ANSWER_COLUMNS + TRIAL_COLUMNS
+"""The columns of a responses CSV, in the page's order."""
 TESTS = ("vcmrt", "dam")
 
 #: Table 1 of the paper (10 untrained native viewers): DAM means, their std, VCMRT by syllable count.
@@ -84,6 +102,13 @@ class Response:
     rating: float
     feature: str
     where: str = ""
+    practice: bool = False
+    trial: int | None = None
+    target_side: str = ""
+    rt_ms: float | None = None
+    choice_ms: float | None = None
+    replays: int | None = None
+    lang: str = ""
 
 
 @dataclass(frozen=True)
@@ -98,10 +123,12 @@ class Scores:
     dam : dict
         ``{rate: {feature: {"mean": m, "sd": s}}}``.
     n_vcmrt, n_dam : int
-        Rows of each test.
+        Scored rows of each test (practice left out).
     n_dropped : int
         VCMRT rows of weight 0 (identical visemes).
     viewers : tuple of str
+    n_practice : int
+        Practice rows, left out.
     """
 
     vcmrt: dict
@@ -110,6 +137,7 @@ class Scores:
     n_dam: int = 0
     n_dropped: int = 0
     viewers: tuple = field(default=())
+    n_practice: int = 0
 
     def to_dict(self):
         """The ``scores.json`` layout: ``{"vcmrt": ..., "dam": ...}``."""
@@ -121,6 +149,34 @@ class Scores:
 
 def _fail(where, column, message):
     raise ParameterError(f"{where}, column {column}: {message}")
+
+
+def _optional_number(get, where, column, *, whole=False):
+    text = get[column]
+    if text == "":
+        return None
+    try:
+        value = int(text) if whole else float(text)
+    except ValueError:
+        _fail(where, column, f"{text!r} is not a {'whole ' if whole else ''}number")
+    if not math.isfinite(value) or value < 0:
+        _fail(where, column, f"{text} must be >= 0")
+    return value
+
+
+def _trial_fields(get, where, test):
+    practice = get["practice"]
+    if practice not in ("", "0", "1"):
+        _fail(where, "practice", f"{practice!r} must be 1 (a practice trial), 0 or empty")
+    side = get["target_side"].upper()
+    if side not in ("", "A", "B") or (side and test != "vcmrt"):
+        _fail(where, "target_side", f"{get['target_side']!r} must be A or B for a VCMRT row, empty for DAM")
+    trial = _optional_number(get, where, "trial", whole=True)
+    if trial == 0:
+        _fail(where, "trial", "counts from 1")
+    return {"practice": practice == "1", "trial": trial, "target_side": side,
+            "rt_ms": _optional_number(get, where, "rt_ms"), "choice_ms": _optional_number(get, where, "choice_ms"),
+            "replays": _optional_number(get, where, "replays", whole=True), "lang": get["lang"]}
 
 
 def _row(raw, where):
@@ -167,17 +223,18 @@ def _row(raw, where):
             _fail(where, "feature", f"unknown DAM feature {get['feature']!r}; use one of "
                                     f"{', '.join(DAM_FEATURES)}")
     return Response(get["viewer"], test, get["item"], get["rate"], syllables, target, foil, chosen,
-                    rating, feature, where)
+                    rating, feature, where, **_trial_fields(get, where, test))
 
 
 def parse_responses(rows, *, source="responses"):
     """Validate rows (dicts keyed by :data:`COLUMNS`) into :class:`Response` items.
 
-    Rows are numbered as lines of the CSV (the header is line 1).
+    Rows are numbered as lines of the CSV (the header is line 1); the
+    :data:`TRIAL_COLUMNS` may be absent.
     """
     rows = list(rows)
     if rows:
-        missing = [c for c in COLUMNS if c not in rows[0]]
+        missing = [c for c in ANSWER_COLUMNS if c not in rows[0]]
         if missing:
             raise ParameterError(f"{source}: missing column(s) {', '.join(missing)}; the header must be "
                                  f"{','.join(COLUMNS)}")
@@ -194,7 +251,7 @@ def read_responses(paths):
         text = read_text(path, what="responses file", hint="give the CSV the study page saved")
         reader = csv.DictReader(io.StringIO(text))
         header = reader.fieldnames or []
-        missing = [c for c in COLUMNS if c not in header]
+        missing = [c for c in ANSWER_COLUMNS if c not in header]
         if missing:
             raise ParameterError(f"{path} line 1: missing column(s) {', '.join(missing)}; the header must be "
                                  f"{','.join(COLUMNS)}")
@@ -212,14 +269,18 @@ def format_responses(responses):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
+    def opt(x):
+        return "" if x is None else f"{x:g}"
+
     for r in responses:
         w.writerow([r.viewer, r.test, r.item, r.rate, r.syllables or "", r.target, r.foil, r.chosen,
-                    f"{r.rating:g}", r.feature])
+                    f"{r.rating:g}", r.feature, int(r.practice), opt(r.trial), r.target_side, opt(r.rt_ms),
+                    opt(r.choice_ms), opt(r.replays), r.lang])
     return buf.getvalue()
 
 
 def score_responses(responses, *, tree=None):
-    """Score validated responses (see the module docstring).
+    """Score validated responses (see the module docstring); practice rows are left out.
 
     Parameters
     ----------
@@ -234,6 +295,10 @@ def score_responses(responses, *, tree=None):
     responses = tuple(responses)
     if not responses:
         raise ParameterError("no responses to score: the file(s) hold a header but no answers")
+    n_practice = sum(1 for r in responses if r.practice)
+    responses = tuple(r for r in responses if not r.practice)
+    if not responses:
+        raise ParameterError(f"no responses to score: all {n_practice} rows are practice trials")
     tree = tree or default_tree()
     weight_cache = {}
     num, den = {}, {}
@@ -267,7 +332,7 @@ def score_responses(responses, *, tree=None):
         sd = math.sqrt(sum((v - m) ** 2 for v in x) / (len(x) - 1)) if len(x) > 1 else None
         dam.setdefault(rate, {})[feat] = {"mean": m, "sd": sd}
     viewers = tuple(sorted({r.viewer for r in responses}))
-    return Scores(vcmrt, dam, n_v, n_d, dropped, viewers)
+    return Scores(vcmrt, dam, n_v, n_d, dropped, viewers, n_practice)
 
 
 def paper_table(scores):

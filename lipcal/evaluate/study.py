@@ -17,6 +17,11 @@ The page runs the two tests of the paper (section 5):
 * **DAM**: a reference clip, then the synthetic clip of the same text; six
   0-100 ratings (:data:`lipcal.evaluate.items.DAM_FEATURES`).
 
+Each test opens with practice trials (``practice`` per test, default 1,
+:func:`lipcal.evaluate.items.practice_items`), marked on the page and in the
+CSV and left out of the scores. The page speaks English or Chinese (``lang``,
+:mod:`lipcal.evaluate.strings`); the CSV is the same in both.
+
 VCMRT clips say the item inside a carrier phrase (default ``ba X ba``,
 :data:`lipcal.evaluate.items.DEFAULT_CARRIER`, which says why; ``carrier=None``
 for items alone); the page tells the viewer the carrier. The synthetic clips are
@@ -27,7 +32,9 @@ synthesizer's rendering from the reference profile (the default profile), and
 the page says so. The order of items, and which side shows the target, is drawn
 per viewer from a seed ``study_seed XOR FNV-1a(viewer ID)`` with mulberry32;
 the page shows the seed, puts it in the CSV's file name, and writes rows in
-the order shown. The CSV has the columns of :data:`lipcal.evaluate.score.COLUMNS`.
+the order shown. The CSV has the columns of :data:`lipcal.evaluate.score.COLUMNS`:
+per trial its position, whether it is practice, the side (A or B) on which the
+target appeared, the response time and the number of replays.
 
 Real videos (``real``): either one video, the DAM reference at rate label
 ``real_rate`` (text from ``real_text``, or from ``text.txt`` / ``truth.json``
@@ -57,7 +64,17 @@ from pathlib import Path
 
 from ..errors import LipcalError, ParameterError, VideoError
 from .distance import item_weight
-from .items import DAM_FEATURES, DEFAULT_CARRIER, check_carrier, dam_items, in_carrier, parse_rates, vcmrt_items
+from .items import (
+    DAM_FEATURES,
+    DEFAULT_CARRIER,
+    check_carrier,
+    dam_items,
+    in_carrier,
+    parse_rates,
+    practice_items,
+    vcmrt_items,
+)
+from .strings import STRINGS, check_lang, render_page, strings
 
 __all__ = ["STUDY_FORMAT", "ASSETS", "Stimulus", "StudyPlan", "StudyResult", "plan_study", "write_page",
            "make_study", "find_real"]
@@ -67,10 +84,8 @@ ASSETS = ("index.html", "study.js", "study.css")
 _VIDEO_EXT = (".mp4", ".mov", ".m4v", ".mkv", ".webm", ".avi")
 _MAX_REAL_S = 120.0
 
-SYNTHETIC_NOTE = ("No real video was given: every reference clip is the synthesizer's rendering from the "
-                  "reference (default) profile, not a recording of a speaker.")
-PARTIAL_NOTE = ("Reference clips marked 'synthesizer' are renderings from the reference (default) profile: "
-                "no real video was given for them.")
+SYNTHETIC_NOTE = STRINGS["en"]["note.synthetic"]
+PARTIAL_NOTE = STRINGS["en"]["note.partial"]
 
 
 @dataclass(frozen=True)
@@ -117,6 +132,8 @@ class StudyResult:
     seed: int
     reference_kind: str
     warnings: tuple = ()
+    n_practice: int = 0
+    lang: str = "en"
 
 
 # ------------------------------------------------------------- real videos
@@ -188,7 +205,7 @@ def _clip_name(kind, label, text, rate):
 
 
 def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CARRIER, seed=0, title=None,
-               tree=None, about=None):
+               tree=None, about=None, practice_vcmrt=(), practice_dam=(), lang="en"):
     """The page's manifest and the clips it needs, for given items.
 
     Parameters
@@ -207,6 +224,10 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CA
         Tree of the item weights recorded in the manifest.
     about : dict, optional
         Provenance recorded in the manifest (profiles, lipcal version, real videos).
+    practice_vcmrt, practice_dam : sequence of VcmrtItem, DamItem
+        Practice items (their reference clips are always the synthesizer's).
+    lang : str
+        Interface language (:data:`lipcal.evaluate.strings.LANGUAGES`).
 
     Returns
     -------
@@ -215,6 +236,7 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CA
     """
     real_dam, real_vcmrt = real_dam or {}, real_vcmrt or {}
     carrier = check_carrier(carrier)
+    text = strings(lang)
     stimuli = {}
 
     def said(text):
@@ -229,60 +251,80 @@ def plan_study(*, vcmrt, dam, real_dam=None, real_vcmrt=None, carrier=DEFAULT_CA
         return name
 
     kinds = set()
-    v_out = []
-    for it in vcmrt:
-        src = real_vcmrt.get((it.rate, it.target))
+
+    def vcmrt_entry(it, real_ok=True):
+        src = real_vcmrt.get((it.rate, it.target)) if real_ok else None
         if src is not None:
             ref, ref_kind = clip("real", it.rate, said(it.target), it.rate_spm, src), "real"
         else:
             ref, ref_kind = clip("reference", it.rate, said(it.target), it.rate_spm), "synthetic"
-        kinds.add(ref_kind)
-        v_out.append({
+        return ref_kind, {
             "id": it.id, "rate": it.rate, "rate_spm": it.rate_spm, "syllables": it.syllables,
             "target": it.target, "foil": it.foil,
             "weight": item_weight(it.target, it.foil, tree=tree),
             "reference": ref, "reference_kind": ref_kind,
             "clips": {"target": clip("synthetic", it.rate, said(it.target), it.rate_spm),
                       "foil": clip("synthetic", it.rate, said(it.foil), it.rate_spm)},
-        })
-    d_out = []
-    for it in dam:
-        real = real_dam.get(it.rate)
+        }
+
+    def dam_entry(it, real_ok=True):
+        real = real_dam.get(it.rate) if real_ok else None
         if real is not None:
-            path, text, rate = real
+            path, said_text, rate = real
             rate = rate if rate is not None else it.rate_spm
-            ref, ref_kind = clip("real", it.rate, text, rate, path), "real"
+            ref, ref_kind = clip("real", it.rate, said_text, rate, path), "real"
         else:
-            text, rate = it.text, it.rate_spm
-            ref, ref_kind = clip("reference", it.rate, text, rate), "synthetic"
+            said_text, rate = it.text, it.rate_spm
+            ref, ref_kind = clip("reference", it.rate, said_text, rate), "synthetic"
+        return ref_kind, {"id": it.id, "rate": it.rate, "rate_spm": rate, "text": said_text, "syllables": "",
+                          "reference": ref, "reference_kind": ref_kind,
+                          "synthetic": clip("synthetic", it.rate, said_text, rate)}
+
+    v_out, d_out = [], []
+    for it in vcmrt:
+        ref_kind, entry = vcmrt_entry(it)
         kinds.add(ref_kind)
-        d_out.append({"id": it.id, "rate": it.rate, "rate_spm": rate, "text": text, "syllables": "",
-                      "reference": ref, "reference_kind": ref_kind,
-                      "synthetic": clip("synthetic", it.rate, text, rate)})
+        v_out.append(entry)
+    for it in dam:
+        ref_kind, entry = dam_entry(it)
+        kinds.add(ref_kind)
+        d_out.append(entry)
+    practice = {"vcmrt": [vcmrt_entry(it, real_ok=False)[1] for it in practice_vcmrt],
+                "dam": [dam_entry(it, real_ok=False)[1] for it in practice_dam]}
     note = None
     if "synthetic" in kinds:
-        note = SYNTHETIC_NOTE if "real" not in kinds else PARTIAL_NOTE
+        note = text["note.synthetic"] if "real" not in kinds else text["note.partial"]
     content = json.dumps([v_out, d_out, carrier, int(seed)], sort_keys=True, ensure_ascii=True)
     manifest = {
-        "format": STUDY_FORMAT, "version": 1, "id": hashlib.sha1(content.encode()).hexdigest()[:12],
+        "format": STUDY_FORMAT, "version": 2, "id": hashlib.sha1(content.encode()).hexdigest()[:12],
         "seed": int(seed) & 0xFFFFFFFF,
-        "title": title or "Lip-animation study (lipcal)",
+        "lang": check_lang(lang),
+        "title": title or text["study.title"],
         "reference_note": note,
         "carrier": carrier,
-        "features": dict(DAM_FEATURES),
+        "features": {code: text[f"feature.{code}"] for code in DAM_FEATURES},
         "about": dict(about or {}),
         "vcmrt": v_out, "dam": d_out,
+        "practice": practice,
+        "strings": text,
     }
     return StudyPlan(manifest, tuple(stimuli.values()))
 
 
 def write_page(folder, manifest):
-    """Write the page (assets and ``study-data.js``) into ``folder``; the clips go beside it."""
+    """Write the page (assets and ``study-data.js``) into ``folder``; the clips go beside it.
+
+    ``index.html`` is written in the manifest's language (``lang``, default ``en``).
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    lang = check_lang(manifest.get("lang", "en"))
     assets = resources.files("lipcal.evaluate") / "assets"
     for name in ASSETS:
-        (folder / name).write_bytes((assets / name).read_bytes())
+        data = (assets / name).read_bytes()
+        if name == "index.html":
+            data = render_page(data.decode("utf-8"), lang).encode("utf-8")
+        (folder / name).write_bytes(data)
     data = json.dumps(manifest, indent=1, ensure_ascii=True, allow_nan=False)
     (folder / "study-data.js").write_text(f"window.LIPCAL_STUDY = {data};\n", encoding="ascii")
 
@@ -347,7 +389,7 @@ def _render_clip(stim, path, *, profile, reference_profile, size, fps):
 
 def make_study(out, *, profile=None, reference_profile=None, real=None, real_text=None, real_rate="habitual",
                rates=None, pairs=None, n_double=8, n_triple=8, carrier=DEFAULT_CARRIER, dam_text=None, seed=0,
-               size=(320, 240), fps=30.0, tree=None, overwrite=False, progress=None):
+               size=(320, 240), fps=30.0, tree=None, overwrite=False, progress=None, practice=1, lang="en"):
     """Build a study folder: render every clip, write the page.
 
     Parameters
@@ -383,6 +425,11 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
         Replace an existing ``out`` folder.
     progress : callable, optional
         Called as ``progress(done, total)`` after each clip.
+    practice : int
+        Practice trials opening each test (0 to
+        :data:`lipcal.evaluate.items.MAX_PRACTICE`; marked, not scored).
+    lang : str
+        Interface language: ``en`` or ``zh`` (:data:`lipcal.evaluate.strings.LANGUAGES`).
 
     Returns
     -------
@@ -396,6 +443,7 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
     profile = profile if profile is not None else default_profile()
     reference_profile = reference_profile if reference_profile is not None else default_profile()
     rates = parse_rates(rates)
+    lang = check_lang(lang)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"seed must be a whole number >= 0, got {seed!r}")
     w, h = size
@@ -412,6 +460,7 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
     v_items = vcmrt_items(n_double=n_double, n_triple=n_triple, rates=rates, seed=seed, **kw)
     texts = {label: dam_text for label in rates} if dam_text else None
     d_items = dam_items(rates=rates, texts=texts)
+    p_vcmrt, p_dam = practice_items(n=practice, rates=rates, pairs=pairs or ())
     real_dam, real_vcmrt = ({}, {}) if real is None else find_real(real, rates=rates, real_text=real_text,
                                                                    real_rate=real_rate)
     from .._version import __version__
@@ -420,7 +469,7 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
              "reference_profile": reference_profile.data.get("name", ""),
              "real": None if real is None else str(real), "size": [w, h], "fps": fps}
     plan = plan_study(vcmrt=v_items, dam=d_items, real_dam=real_dam, real_vcmrt=real_vcmrt, carrier=carrier,
-                      seed=seed, tree=tree, about=about)
+                      seed=seed, tree=tree, about=about, practice_vcmrt=p_vcmrt, practice_dam=p_dam, lang=lang)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
@@ -453,5 +502,6 @@ def make_study(out, *, profile=None, reference_profile=None, real=None, real_tex
         warnings = ("the profile under test is the reference profile: each synthetic reference clip is "
                     "identical to its target's animation, so those items test nothing about the profile; "
                     "give --real videos or another --profile / --reference-profile",)
+    n_practice = len(plan.manifest["practice"]["vcmrt"]) + len(plan.manifest["practice"]["dam"])
     return StudyResult(out, len(plan.manifest["vcmrt"]), len(plan.manifest["dam"]), len(plan.stimuli),
-                       plan.manifest["seed"], ref_kind, warnings)
+                       plan.manifest["seed"], ref_kind, warnings, n_practice, lang)

@@ -72,10 +72,25 @@ def test_make_a_small_study(tmp_path, capsys):
     assert main(["eval", "make", "-o", str(out), "--items", "ban/dan", "--n-double", "0", "--n-triple", "0",
                  "--rates", "fast=286", "--seed", "7"]) == 0
     assert (out / "index.html").is_file() and (out / "study-data.js").is_file()
-    assert len(list((out / "stimuli").glob("*.mp4"))) == 3 + 2   # VCMRT ref + 2 members; DAM ref + synthetic
-    assert "study seed 7" in capsys.readouterr().out
+    # VCMRT ref + 2 members, DAM ref + synthetic; the same again for the practice trial of each test
+    assert len(list((out / "stimuli").glob("*.mp4"))) == 2 * (3 + 2)
+    printed = capsys.readouterr().out
+    assert "study seed 7" in printed and "(2 practice)" in printed and "page in en" in printed
     assert main(["eval", "make", "-o", str(out), "--items", "ban/dan", "--rates", "fast=286"]) == 2
     assert main(["eval", "make", "-o", str(tmp_path / "x"), "--items", "ban-dan"]) == 2
+
+
+@pytest.mark.parametrize("args, needle", [(["--lang", "fr"], "unknown interface language 'fr'; use one of en"),
+                                          (["--lang", ""], "unknown interface language"),
+                                          (["--practice", "4"], "practice trials per test must be a whole "
+                                                                "number 0-3")])
+def test_make_refuses_a_bad_language_or_practice_in_one_line(tmp_path, capsys, args, needle):
+    out = tmp_path / "study"
+    assert main(["eval", "make", "-o", str(out), "--items", "ban/dan", "--n-double", "0", "--n-triple", "0",
+                 "--rates", "fast=286", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lipcal: error: ") and needle in err[0], err
+    assert list(tmp_path.iterdir()) == []                     # nothing rendered, nothing left
 
 
 def test_objective_tracks_a_video(tmp_path):

@@ -140,3 +140,61 @@ def test_a_file_without_answers(tmp_path):
     path.write_text(HEADER + "\n", encoding="utf-8")
     with pytest.raises(ParameterError, match="no responses"):
         score_responses(read_responses(path))
+
+
+# ------------------------------------------------------------------ the per-trial columns
+TRIALS = """\
+viewer,test,item,rate,syllables,target,foil,chosen,rating,feature,practice,trial,target_side,rt_ms,choice_ms,replays,lang
+ann,dam,pd1,habitual,,,,,0,overall,1,1,,900,,0,zh
+ann,dam,d1,habitual,,,,,70,overall,0,2,,2100,,1,zh
+ann,vcmrt,p1,habitual,1,ma,na,na,100,,1,3,B,800,600,0,zh
+ann,vcmrt,i1,habitual,1,ban,dan,ban,80,,0,4,A,1500,1200,2,zh
+ann,vcmrt,i2,habitual,1,zai,zhai,zhai,90,,0,5,B,1700,900,0,zh
+"""
+
+
+def test_practice_rows_are_read_and_left_out_of_the_scores(tmp_path):
+    path = tmp_path / "trials.csv"
+    path.write_text(TRIALS, encoding="utf-8")
+    rows = read_responses(path)
+    assert [r.practice for r in rows] == [True, False, True, False, False]
+    assert [r.trial for r in rows] == [1, 2, 3, 4, 5]
+    assert [r.target_side for r in rows] == ["", "", "B", "A", "B"]
+    assert [r.rt_ms for r in rows] == [900, 2100, 800, 1500, 1700]
+    assert [r.choice_ms for r in rows] == [None, None, 600, 1200, 900]
+    assert [r.replays for r in rows] == [0, 1, 0, 2, 0] and {r.lang for r in rows} == {"zh"}
+    s = score_responses(rows)
+    # as if the practice rows were not there: ban/dan right (w 4, 80), zai/zhai wrong (w 2); DAM 70 alone
+    assert s.vcmrt["habitual"]["1"] == pytest.approx(320 / 6, rel=1e-12)
+    assert s.dam["habitual"]["overall"] == {"mean": 70.0, "sd": None}
+    assert (s.n_practice, s.n_vcmrt, s.n_dam) == (2, 2, 1)
+    # and the columns survive a round trip through the page's format
+    again = tmp_path / "again.csv"
+    again.write_text(format_responses(rows), encoding="utf-8")
+    assert read_responses(again) == tuple(
+        type(r)(**{**r.__dict__, "where": f"{again} line {i + 2}"}) for i, r in enumerate(rows))
+    with pytest.raises(ParameterError, match="all 2 rows are practice"):
+        score_responses([r for r in rows if r.practice])
+
+
+def test_files_without_the_trial_columns_still_score(responses_file):
+    rows = read_responses(responses_file)            # the 10 columns of studies made before
+    assert not any(r.practice for r in rows) and {r.rt_ms for r in rows} == {None}
+    assert score_responses(rows).n_practice == 0
+
+
+@pytest.mark.parametrize("line, column, what", [
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,2,1,A,100,50,0,en", "practice", "must be 1"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,0,A,100,50,0,en", "trial", "counts from 1"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,x,A,100,50,0,en", "trial", "not a whole number"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,1,C,100,50,0,en", "target_side", "A or B"),
+    ("ann,dam,i,fast,,,,,80,overall,0,1,A,100,,0,en", "target_side", "empty for DAM"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,1,A,-5,50,0,en", "rt_ms", ">= 0"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,1,A,fast,50,0,en", "rt_ms", "not a number"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,1,A,100,inf,0,en", "choice_ms", ">= 0"),
+    ("ann,vcmrt,i,fast,1,ban,dan,ban,80,,0,1,A,100,50,1.5,en", "replays", "not a whole number"),
+])
+def test_bad_trial_fields_name_line_and_column(tmp_path, line, column, what):
+    header = TRIALS.splitlines()[0]
+    with pytest.raises(ParameterError, match=rf"line 3, column {column}: .*{what}"):
+        read_responses(_bad(tmp_path, line, header=header))

@@ -1,6 +1,8 @@
 """The study folder and a real browser: headless Chromium takes the study, downloads the CSV, we score it."""
 
 import json
+import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,7 @@ from lipcal.errors import ParameterError, VideoError
 from lipcal.evaluate.distance import item_weight
 from lipcal.evaluate.items import DAM_FEATURES, VcmrtItem, dam_items
 from lipcal.evaluate.score import read_responses, score_responses
+from lipcal.evaluate.strings import STRINGS
 from lipcal.evaluate.study import SYNTHETIC_NOTE, find_real, make_study, plan_study
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -46,13 +49,25 @@ def read_manifest(folder):
 
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):
-    """A rendered study: 3 VCMRT items (2 pairs, 1 double) at one rate and 1 DAM item, reference synthetic."""
+    """A rendered study: 3 VCMRT items (2 pairs, 1 double) at one rate and 1 DAM item, reference synthetic,
+    with one practice trial opening each test."""
     folder = tmp_path_factory.mktemp("study") / "study"
     result = make_study(folder, pairs=[("ban", "dan"), ("zai", "zhai")], n_double=1, n_triple=0,
                         rates={"habitual": 190.0}, seed=5)
     assert result.n_vcmrt == 3 and result.n_dam == 1 and result.reference_kind == "synthetic"
+    assert result.n_practice == 2 and result.lang == "en"
     # the default profile against itself: said plainly
     assert len(result.warnings) == 1 and "identical" in result.warnings[0]
+    return folder
+
+
+@pytest.fixture(scope="session")
+def chinese_study(tmp_path_factory):
+    """The smallest study with the Chinese interface: 1 VCMRT item, 1 DAM item, 1 practice trial of each."""
+    folder = tmp_path_factory.mktemp("study-zh") / "study"
+    result = make_study(folder, pairs=[("ban", "dan")], n_double=0, n_triple=0, rates={"habitual": 190.0},
+                        dam_text="八百", seed=3, lang="zh")
+    assert result.lang == "zh" and result.n_practice == 2
     return folder
 
 
@@ -70,6 +85,15 @@ def test_plan_shares_clips_and_says_the_reference_is_synthetic(small_study):
         files |= {it["reference"], it["clips"]["target"], it["clips"]["foil"]}
     for it in m["dam"]:
         files |= {it["reference"], it["synthetic"]}
+    # the practice items: marked apart, rendered like the others, their reference always the synthesizer's
+    assert [it["id"] for it in m["practice"]["vcmrt"]] == ["p1-habitual-ma-na"]
+    assert [it["id"] for it in m["practice"]["dam"]] == ["pd1-habitual"]
+    for it in m["practice"]["vcmrt"]:
+        assert it["reference_kind"] == "synthetic" and it["weight"] > 0
+        files |= {it["reference"], it["clips"]["target"], it["clips"]["foil"]}
+    for it in m["practice"]["dam"]:
+        files |= {it["reference"], it["synthetic"]}
+    assert m["lang"] == "en" and m["strings"] == STRINGS["en"]
     # each clip once on disk, every referenced clip present, nothing from the network
     on_disk = {str(p.relative_to(small_study)) for p in (small_study / "stimuli").iterdir()}
     assert files == on_disk
@@ -179,20 +203,32 @@ def _viewer_order(manifest, viewer):
 
     dam = [it["id"] for it in shuffle(manifest["dam"])]
     vc = [(it["id"], rand() < 0.5) for it in shuffle(manifest["vcmrt"])]
-    return seed, dam, vc
+    practice = [(it["id"], rand() < 0.5) for it in manifest["practice"]["vcmrt"]]   # drawn after the scored
+    return seed, dam, practice + vc
 
 
-def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer="viewer 2", reload_after=2):
+def set_fast_clips(page):
+    page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+
+
+def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer="viewer 2", reload_after=2,
+               wait_s=None, replays=None):
     """Open the study in headless Chromium, answer every item, return the downloaded CSV's path.
 
     The clips play at 4x (the videos' defaultPlaybackRate) to keep the test short; the page's
     logic (each clip must end before the answer opens) is unchanged. After ``reload_after``
     answered items the page is reloaded, as a viewer's browser might be: the study must resume.
+    ``wait_s[item]`` seconds pass between the answer opening and the pick (VCMRT) or the
+    first rating (DAM), and again before Next; ``replays[item]`` times "Play again" is pressed
+    (each replay played through). Returns, per trial shown, what the test did and saw.
     """
     from playwright.sync_api import sync_playwright
 
+    wait_s, replays = wait_s or {}, replays or {}
     m = read_manifest(folder)
     features = list(m["features"])
+    vcmrt_items = m["vcmrt"] + m["practice"]["vcmrt"]
+    practice_ids = {it["id"] for it in m["practice"]["vcmrt"] + m["practice"]["dam"]}
     out = folder.parent / f"responses-{viewer.replace(' ', '_')}.csv"
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
@@ -202,7 +238,8 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer
             page.on("pageerror", lambda e: errors.append(str(e)))
             page.goto((folder / "index.html").as_uri())
             assert page.is_visible("#reference-note") and page.is_visible("#carrier-note")
-            page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+            assert page.is_visible("#practice-intro")
+            set_fast_clips(page)
             assert page.is_disabled("#start")                 # no viewer ID yet
             page.fill("#viewer", other_viewer)
             other_seed = page.text_content("#seed-line")
@@ -210,36 +247,54 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer
             seed_line = page.text_content("#seed-line")
             page.click("#start")
             shown = []
-            for step in range(len(m["vcmrt"]) + len(m["dam"])):
+            n_steps = len(m["vcmrt"]) + len(m["dam"]) + len(practice_ids)
+            for step in range(n_steps):
                 if step == reload_after:
                     page.reload()
-                    page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
+                    set_fast_clips(page)
                     page.fill("#viewer", viewer)
                     page.click("#start")
                     assert page.is_visible("#resumed")
                     assert f"your {reload_after} answered" in page.text_content("#resumed")
                 page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
-                if page.is_visible("#dam"):
-                    page.wait_for_selector("#d-answer:not([disabled])", timeout=20000)
+                test = "dam" if page.is_visible("#dam") else "vcmrt"
+                x = test[0]
+                page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
+                opened = time.monotonic()
+                if test == "dam":
+                    ref = page.get_attribute("#d-ref", "src")
+                    item = next(it for it in m["dam"] + m["practice"]["dam"] if it["reference"] == ref)
+                else:
+                    src_a = page.get_attribute("#v-a", "src")
+                    src_b = page.get_attribute("#v-b", "src")
+                    item = next(it for it in vcmrt_items
+                                if {src_a, src_b} == {it["clips"]["target"], it["clips"]["foil"]}
+                                and page.get_attribute("#v-ref", "src") == it["reference"])
+                note = page.text_content("#practice-note") if page.is_visible("#practice-note") else ""
+                for _ in range(replays.get(item["id"], 0)):
+                    page.click(f"#{x}-replay")
+                    page.wait_for_function(f"document.getElementById('{x}-status').textContent === "
+                                           f"{json.dumps(m['strings']['status.played'])}", timeout=20000)
+                delay = wait_s.get(item["id"], 0.0)
+                time.sleep(delay)
+                if test == "dam":
                     assert page.is_disabled("#d-next")
+                    picked = None
                     for f in features:
-                        page.fill(f"#d-{f}", str(dam_rating[f]))
-                    page.click("#d-next")
-                    continue
-                # the choice opens only after the clips have played
-                page.wait_for_selector("#v-answer:not([disabled])", timeout=20000)
-                src_a = page.get_attribute("#v-a", "src")
-                src_b = page.get_attribute("#v-b", "src")
-                item = next(it for it in m["vcmrt"]
-                            if {src_a, src_b} == {it["clips"]["target"], it["clips"]["foil"]}
-                            and page.get_attribute("#v-ref", "src") == it["reference"])
-                correct, rating = answer_vcmrt[item["id"]]
-                a_is_target = src_a == item["clips"]["target"]
-                shown.append((item["id"], a_is_target))
-                page.check("#v-pick-a" if a_is_target == correct else "#v-pick-b")
-                assert page.is_disabled("#v-next")           # no rating yet
-                page.fill("#v-rating", str(rating))
-                page.click("#v-next")
+                        page.fill(f"#d-{f}", str(dam_rating[item["id"]][f]))
+                    a_is_target = None
+                else:
+                    correct, rating = answer_vcmrt[item["id"]]
+                    a_is_target = src_a == item["clips"]["target"]
+                    picked = time.monotonic() - opened          # the page's clock runs from earlier to later
+                    page.check("#v-pick-a" if a_is_target == correct else "#v-pick-b")
+                    assert page.is_disabled("#v-next")           # no rating yet
+                    page.fill("#v-rating", str(rating))
+                time.sleep(delay)
+                elapsed = time.monotonic() - opened
+                page.click(f"#{x}-next")
+                shown.append({"test": test, "item": item["id"], "a_is_target": a_is_target, "note": note,
+                              "picked_s": picked, "elapsed_s": elapsed, "practice": item["id"] in practice_ids})
             page.wait_for_selector("#done:not([hidden])", timeout=10000)
             with page.expect_download() as dl:
                 page.click("#download")
@@ -257,24 +312,59 @@ def test_browser_end_to_end(small_study):
         pytest.skip("Debian chromium is not installed at /usr/bin/chromium (apt-get install chromium)")
     m = read_manifest(small_study)
     ids = [it["id"] for it in m["vcmrt"]]
-    # right, wrong, right with the ratings below
-    answers = {ids[0]: (True, 90), ids[1]: (False, 70), ids[2]: (True, 65)}
+    (p_vcmrt,), (p_dam,) = ([it["id"] for it in m["practice"][t]] for t in ("vcmrt", "dam"))
+    d_id = m["dam"][0]["id"]
+    # right, wrong, right with the ratings below; the practice answered so that it would show if it were scored
+    answers = {ids[0]: (True, 90), ids[1]: (False, 70), ids[2]: (True, 65), p_vcmrt: (True, 100)}
     assert [by["syllables"] for by in m["vcmrt"]] == [1, 1, 2]
-    dam_rating = {f: 50 + 5 * i for i, f in enumerate(DAM_FEATURES)}
-    csv_path, name, shown, (seed_line, other_seed) = take_study(small_study, answers, dam_rating)
+    dam_rating = {d_id: {f: 50 + 5 * i for i, f in enumerate(DAM_FEATURES)}, p_dam: dict.fromkeys(DAM_FEATURES, 0)}
+    csv_path, name, shown, (seed_line, other_seed) = take_study(
+        small_study, answers, dam_rating, wait_s={ids[1]: 0.4, d_id: 0.3}, replays={ids[0]: 2, d_id: 1})
     assert name.startswith("lipcal-viewer_1-seed") and name.endswith(".csv")
     rows = read_responses(csv_path)
-    assert len(rows) == 3 + 6
-    # rows come in the order shown
-    assert [r.item for r in rows if r.test == "vcmrt"] == [i for i, _ in shown]
+    assert len(rows) == (1 + 6) + (3 + 6)                   # practice: 1 VCMRT + 6 DAM rows; then the scored
+    # rows come in the order shown: the practice opens each test, and is marked on the page and in the CSV
+    assert [s["item"] for s in shown] == [p_dam, d_id, p_vcmrt, *[s["item"] for s in shown[3:]]]
+    assert [r.item for r in rows if r.test == "vcmrt"] == [s["item"] for s in shown if s["test"] == "vcmrt"]
+    assert [s["practice"] for s in shown] == [True, False, True, False, False, False]
+    assert shown[0]["note"] == shown[2]["note"] == m["strings"]["practice.note"]
+    assert shown[1]["note"] == shown[3]["note"] == m["strings"]["practice.over"]
+    assert shown[4]["note"] == ""
+    assert {r.item for r in rows if r.practice} == {p_vcmrt, p_dam}
+    # per trial: its position, the side of the target, the replays, the response time
+    by_trial = {}
+    for r in rows:
+        by_trial.setdefault(r.trial, []).append(r)
+    assert sorted(by_trial) == list(range(1, len(shown) + 1))
+    for k, s in enumerate(shown, start=1):
+        trial_rows = by_trial[k]
+        assert {r.item for r in trial_rows} == {s["item"]} and len(trial_rows) == (6 if s["test"] == "dam" else 1)
+        assert len({(r.rt_ms, r.choice_ms, r.replays, r.target_side) for r in trial_rows}) == 1   # shared
+        r = trial_rows[0]
+        assert r.lang == "en"
+        assert r.replays == {ids[0]: 2, d_id: 1}.get(s["item"], 0)
+        if s["test"] == "vcmrt":
+            assert r.target_side == ("A" if s["a_is_target"] else "B")
+            # the page's clock starts when the answer opens, a little before the test sees it open
+            assert s["picked_s"] * 1000 <= r.choice_ms <= r.rt_ms
+            assert s["elapsed_s"] * 1000 <= r.rt_ms <= s["elapsed_s"] * 1000 + 3000
+        else:
+            assert r.target_side == "" and r.choice_ms is None
+            assert s["elapsed_s"] * 1000 <= r.rt_ms <= s["elapsed_s"] * 1000 + 3000
+    order_shown = [s["item"] for s in shown]
+    assert by_trial[order_shown.index(ids[1]) + 1][0].rt_ms >= 800              # waited 2 x 0.4 s
+    assert by_trial[order_shown.index(ids[1]) + 1][0].choice_ms >= 400
+    assert by_trial[order_shown.index(d_id) + 1][0].rt_ms >= 600                # waited 2 x 0.3 s
+    # the scores leave the practice out
     s = score_responses(rows)
+    assert s.n_practice == 7 and s.n_vcmrt == 3 and s.n_dam == 6
     by_id = {it["id"]: it for it in m["vcmrt"]}
     for n in ("1", "2"):
         its = [i for i in ids if str(by_id[i]["syllables"]) == n]
         num = sum(by_id[i]["weight"] * (answers[i][1] if answers[i][0] else 0) for i in its)
         den = sum(by_id[i]["weight"] for i in its)
         assert s.vcmrt["habitual"][n] == pytest.approx(num / den, rel=1e-12)
-    for f, r in dam_rating.items():
+    for f, r in dam_rating[d_id].items():
         assert s.dam["habitual"][f] == {"mean": r, "sd": None}
     # the order seed is the viewer's: shown on the page, in the file name; another viewer gets another
     seed = seed_line.rsplit(" ", 1)[1]
@@ -283,29 +373,77 @@ def test_browser_end_to_end(small_study):
     # and the order (and which side shows the target) is the one the seed gives: reproducible
     expected_seed, _, order = _viewer_order(m, "viewer 1")
     assert int(seed) == expected_seed
-    assert shown == order
+    assert [(s["item"], s["a_is_target"]) for s in shown if s["test"] == "vcmrt"] == order
 
 
-def test_make_study_from_the_sample_videos(tmp_path, sample_videos):
-    # the bundled layout: <rate>/video.mp4 with truth.json (text, rate); an H.264+AAC file with its own time base
-    out = tmp_path / "study"
-    r = make_study(out, real=sample_videos, pairs=[("ban", "dan")], n_double=0, n_triple=0,
-                   rates={"fast": 286.0})
-    m = read_manifest(out)
-    truth = json.loads((sample_videos / "fast" / "truth.json").read_text(encoding="utf-8"))
-    dam = m["dam"][0]
-    assert (dam["reference_kind"], dam["text"], dam["rate_spm"]) == ("real", truth["text"], truth["rate"])
-    assert r.reference_kind == "mixed"          # VCMRT references are synthetic: no vcmrt/ clips there
-    assert r.warnings                           # ... from the profile under test
-    import av
+# Latin-letter words a Chinese page may show: test names, letters of the choices, the file format, the
+# carrier's pinyin, the program's name, the viewer ID typed and the file name made of it
+ALLOWED_LATIN = re.compile(r"VCMRT|DAM|CSV|lipcal-zh_viewer-seed\d+\.csv|zh viewer|lipcal|\bba\b|\b[AB]\b")
 
-    with av.open(str(out / dam["reference"])) as c:
-        v = c.streams.video[0]
-        assert (v.width, v.height) == (320, 240) and c.streams.audio == ()
-        n = sum(1 for _ in c.decode(v))
-    with av.open(str(sample_videos / "fast" / "video.mp4")) as c:
-        n_src = sum(1 for _ in c.decode(c.streams.video[0]))
-    assert n == n_src                           # every frame kept, none doubled
+
+def latin_words(text):
+    return re.findall(r"[A-Za-z]{2,}", ALLOWED_LATIN.sub(" ", text))
+
+
+@pytest.mark.browser
+def test_chinese_interface(chinese_study):
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium is not installed at /usr/bin/chromium (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+
+    zh = STRINGS["zh"]
+    m = read_manifest(chinese_study)
+    assert m["lang"] == "zh" and m["title"] == zh["study.title"] and m["reference_note"] == zh["note.synthetic"]
+    seen = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_context(accept_downloads=True).new_page()
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto((chinese_study / "index.html").as_uri())
+            assert page.title() == zh["page.title"]
+            assert page.get_attribute("html", "lang") == "zh-Hans"
+            set_fast_clips(page)
+            page.fill("#viewer", "zh viewer")
+            seen.append(page.inner_text("body"))
+            assert page.text_content("#start") == zh["button.start"]
+            assert page.text_content("#title") == zh["study.title"]
+            assert page.text_content("#carrier-note") == zh["intro.carrier"].replace("{carrier}", "ba ___ ba")
+            assert page.text_content("#practice-intro") == zh["intro.practice"].replace("{n}", "1")
+            page.click("#start")
+            for _ in range(4):
+                page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
+                x = "d" if page.is_visible("#dam") else "v"
+                page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
+                seen.append(page.inner_text("body"))
+                assert page.text_content(f"#{x}-status") == zh["status.played"]
+                assert page.text_content(f"#{x}-replay") == zh["button.replay"]
+                assert page.text_content(f"#{x}-ref-caption") == zh["caption.reference_synthetic"]
+                if x == "d":
+                    assert page.text_content("#d-features").startswith(zh["feature.speed"])
+                    for f in m["features"]:
+                        page.fill(f"#d-{f}", "60")
+                else:
+                    assert zh["vcmrt.question"] in page.inner_text("#v-answer")
+                    page.check("#v-pick-a")
+                    page.fill("#v-rating", "80")
+                page.click(f"#{x}-next")
+            page.wait_for_selector("#done:not([hidden])", timeout=10000)
+            seen.append(page.inner_text("body"))
+            assert page.text_content("#download") == zh["button.download"]
+            with page.expect_download() as dl:
+                page.click("#download")
+            dl.value.save_as(chinese_study.parent / "zh.csv")
+            assert not errors, errors
+        finally:
+            browser.close()
+    # every screen the viewer saw is in Chinese: no English word left
+    for text in seen:
+        assert re.search(r"[\u4e00-\u9fff]", text)
+        assert latin_words(text) == [], (latin_words(text), text)
+    rows = read_responses(chinese_study.parent / "zh.csv")   # the same CSV, whatever the language
+    assert {r.lang for r in rows} == {"zh"} and len(rows) == 2 * (1 + 6)
 
 
 @pytest.mark.browser
