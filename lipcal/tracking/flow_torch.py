@@ -41,11 +41,14 @@ is in its batch, so every video's tracks are those it gets alone. How often
 requests can be merged depends on the crops: each follows its own lips, so two
 videos' crops share a size only by chance (``tools/bench_corpus.py`` counts it).
 
-torch is imported only here, and only when called.
+It takes the image gradients from kornia; the pyramid, the warps and the rest are written here, as kornia's do
+other arithmetic than OpenCV's (docs/design/kornia.md). torch and kornia are imported only here, and only when
+called.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import threading
 import time
@@ -60,18 +63,27 @@ __all__ = ["available", "require_torch", "default_device", "dense_flow", "dis_sc
            "BatchCancelled", "check_batch_options", "TorchLipFlow"]
 
 
+def _missing():
+    """The first of the backend's packages (torch, kornia) that cannot be imported, or None."""
+    for name in ("torch", "kornia"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            return name
+    return None
+
+
 def available():
-    """Whether torch can be imported."""
-    try:
-        import torch  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether torch and kornia can be imported."""
+    return _missing() is None
 
 
 def require_torch():
-    if not available():
-        raise ParameterError("the torch backend needs torch: pip install 'lipcal[torch]'")
+    """torch, once torch and kornia are known to import; else a ParameterError that names the missing one."""
+    missing = _missing()
+    if missing is not None:
+        raise ParameterError(f"the torch backend needs torch and kornia ({missing} is not installed): "
+                             f"pip install 'lipcal[torch]'")
     import torch
 
     return torch
@@ -86,15 +98,16 @@ def default_device():
 # OpenCV's DIS PRESET_MEDIUM: patch size, patch stride, I1 border, EPS and INF of dis_flow.cpp
 PSZ, PSTR, BSZ, EPS, INF = 8, 3, 16, 0.001, 1e10
 DIS_VR_EPSILON = 0.01  # OpenCV 5's DIS refines with epsilon 0.01 (getVariationalRefinementEpsilon), not VR's 0.001
-torch = F = None  # bound by _load() on first use (torch stays optional)
+torch = F = kfilters = None  # bound by _load() on first use (torch and kornia stay optional)
 
 
 def _load():
-    global torch, F
+    global torch, F, kfilters
     torch = require_torch()
+    import kornia.filters as kfilters_
     import torch.nn.functional as F_
 
-    F = F_
+    F, kfilters = F_, kfilters_
     return torch
 
 
@@ -145,11 +158,18 @@ def area_half(img, h, w):
 
 
 def sobel3(img):
-    """cv2.spatialGradient (3x3 Sobel, BORDER_REFLECT_101) of (B, h, w) float -> (gx, gy)."""
-    p = F.pad(img[:, None], (1, 1, 1, 1), mode="reflect")[:, 0]
-    gx = (p[:, :-2, 2:] - p[:, :-2, :-2]) + 2 * (p[:, 1:-1, 2:] - p[:, 1:-1, :-2]) + (p[:, 2:, 2:] - p[:, 2:, :-2])
-    gy = (p[:, 2:, :-2] - p[:, :-2, :-2]) + 2 * (p[:, 2:, 1:-1] - p[:, :-2, 1:-1]) + (p[:, 2:, 2:] - p[:, :-2, 2:])
+    """cv2.spatialGradient (3x3 Sobel, BORDER_REFLECT_101) of (B, h, w) float -> (gx, gy), with kornia's filters.
+
+    kornia's Sobel kernels correlated over a reflected border (``spatial_gradient`` itself replicates the border, which
+    OpenCV does not). The images are integer grey levels (the pyramid's), so the result is exact on any device and
+    precision of convolution, TF32 included (docs/design/kornia.md).
+    """
+    k = kfilters.get_spatial_gradient_kernel2d("sobel", 1)   # (2, 3, 3): d/dx, d/dy
+    x = img[:, None]
+    gx = kfilters.filter2d(x, k[0:1], border_type="reflect")[:, 0]
+    gy = kfilters.filter2d(x, k[1:2], border_type="reflect")[:, 0]
     return gx, gy
+
 
 def _ssd_setup(I1e, i, j, ux, uy, h, w, psz=PSZ):
     """Bilinear weights and the (psz+1)^2 I1 window of patches at top-left (i, j) shifted by (ux, uy). Shapes (n,)."""

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("torch", reason="the torch backend needs the optional extra lipcal[torch] (torch)")
+pytest.importorskip("kornia", reason="the torch backend needs the optional extra lipcal[torch] (kornia)")
 
 import cv2  # noqa: E402
 
@@ -241,6 +242,15 @@ def test_bad_arguments():
     with pytest.raises(ParameterError, match="batch"):
         TorchLipFlow([a[0]], batch=0)
     assert default_device() in ("cpu", "cuda")
+
+
+def test_a_missing_kornia_is_named(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "kornia", None)   # as if not installed
+    assert not FT.available()
+    with pytest.raises(ParameterError, match=r"kornia is not installed.*lipcal\[torch\]"):
+        FT.require_torch()
 
 
 @pytest.fixture(scope="module")
