@@ -71,10 +71,21 @@ def rate_task(index, path, opts, spans=None, report=None):
     """Stage 2 of one video: its utterances, from the audio or from given spans (a worker's task)."""
     from ..rate import measure_rate
 
+    from ..errors import NoAudioError, NotEnoughDataError
+
     wall, cpu = {}, {}
     with stopwatch(wall, cpu, "rate"):
         if spans is None:
-            utts = tuple(measure_rate(path, text=opts["text"]).utterances)
+            try:
+                utts = tuple(measure_rate(path, text=opts["text"]).utterances)
+            except NoAudioError:
+                raise NoAudioError(f"{path}: has no audio track, so the speech rate cannot be measured; give the "
+                                   "utterances (--utterances FILE with start,end,syllables) or the transcript "
+                                   "(--text)") from None
+            except NotEnoughDataError as exc:
+                raise NotEnoughDataError(f"{path}: no speech found in the audio; give the utterances "
+                                         "(--utterances FILE with start,end,syllables) or the transcript (--text)",
+                                         found=exc.found, needed=exc.needed) from None
         else:
             from ..utterances import utterances_from_spans
 

@@ -87,7 +87,7 @@ def test_fit_refuses_a_file_that_is_not_a_video(corpus, sentinel, case, needles)
 
 
 def test_fit_without_audio_or_text_says_give_text(corpus, sentinel):
-    assert_user_error(lipcal("fit", corpus["video_only"], "-o", sentinel), "no audio", "--text")
+    assert_user_error(lipcal("fit", corpus["video_only"], "-o", sentinel), "no audio", "--text", "--utterances")
     assert sentinel.read_bytes() == b"previous result\n"
 
 
