@@ -69,9 +69,8 @@ def track_task(index, path, opts, report=None):
 
 def rate_task(index, path, opts, spans=None, report=None):
     """Stage 2 of one video: its utterances, from the audio or from given spans (a worker's task)."""
-    from ..rate import measure_rate
-
     from ..errors import NoAudioError, NotEnoughDataError
+    from ..rate import measure_rate
 
     wall, cpu = {}, {}
     with stopwatch(wall, cpu, "rate"):
@@ -233,10 +232,12 @@ class StageProgress:
     def __init__(self, progress, n):
         self.progress, self.n = progress, n
         self.n_fits = n
+        self.n_fits_given = 0
         self.state = {}
 
     def expect_fits(self, n):
         """The gesture stage counts ``n`` stretches (:func:`fit_spans`) instead of one per video."""
+        self.n_fits_given = int(n)
         self.n_fits = max(1, int(n))
 
     def __call__(self, index, stage, done, total):
@@ -362,29 +363,37 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
                 yield (track_task, i, str(paths[i]), opts)
             yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
 
+    labels = {}
+    fitting = set()   # videos whose stretches are out
+
     def fit_stages():
-        labels = {}
-        for lab, members in labelled_groups([o["utterances"] for o in out]):
-            for vi, u in members:
-                labels[(vi, u)] = lab
+        """The fit tasks that can start now: those of each video with its tracks, once every rate is known."""
+        if not all("utterances" in o for o in out):
+            return []
+        if not labels:
+            for lab, members in labelled_groups([o["utterances"] for o in out]):
+                for vi, u in members:
+                    labels[(vi, u)] = lab
+            if on_utterances is not None:   # kept again with the rate group each utterance went to
+                for i, o in enumerate(out):
+                    on_utterances(i, tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"]))
         work = []
         for i, o in enumerate(out):
-            if on_utterances is not None:   # kept again with the rate group each utterance went to
-                on_utterances(i, tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"]))
+            if i in fitting or "tracks" not in o:
+                continue
+            fitting.add(i)
             o["scale"], xs, contact = series(o["tracks"], opts)
             t = o["tracks"].t
             o["series"] = (t, xs, contact)
             stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]]) \
                 if o["utterances"] else [(0, len(t))]
+            bar.expect_fits(bar.n_fits_given + len(stretches))
             for a, b in stretches:
                 work.append((b - a, (fit_task, i, (a, b), t[a:b], xs["upper_lip"][a:b], xs["lower_lip"][a:b],
                                      opts["contact_mm"], len(stretches) == 1)))
-        return [w for _, w in sorted(work, key=lambda w: -w[0])]
+        return [w for _, w in sorted(work, key=lambda w: -w[0])]   # longest first
 
-    run_tasks(list(first_stages()), absorb, jobs=jobs, bar=bar)
-    fits = fit_stages()
-    bar.expect_fits(len(fits))
-    run_tasks(fits, absorb, jobs=jobs, bar=bar)
+    run_tasks(list(first_stages()), absorb, jobs=jobs, bar=bar, more=fit_stages)
     for o in out:
         o["fits"] = merge_fits([f for _, f in sorted(o.pop("parts"), key=lambda p: p[0])])
         if not any(o["fits"][r].gestures for r in REGIONS):
@@ -396,11 +405,19 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     return out
 
 
-def run_tasks(tasks, absorb, *, jobs, bar):
-    """Run ``(fn, index, *args)`` tasks in this process or in ``jobs`` worker processes; ``absorb`` each result."""
+def run_tasks(tasks, absorb, *, jobs, bar, more=None):
+    """Run ``(fn, index, *args)`` tasks in this process or in ``jobs`` worker processes; ``absorb`` each result.
+
+    ``more()``, called after each result is absorbed, gives the tasks that have become ready
+    (run by the same workers); the run ends when every task is done and ``more`` gives none.
+    """
+    more = more if more is not None else list
     if jobs == 0:
-        for fn, i, *args in tasks:
+        todo = list(tasks)
+        while todo:
+            fn, i, *args = todo.pop(0)
             absorb(fn(i, *args, report=lambda s, d, t, i=i: bar(i, s, d, t)))
+            todo += more()
         return
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -411,8 +428,8 @@ def run_tasks(tasks, absorb, *, jobs, bar):
     # the calling script, which needs the ``if __name__ == "__main__":`` guard.
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))), mp_context=ctx,
-                               initializer=_worker_init, initargs=(queue,))
+    pool = ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx, initializer=_worker_init,
+                               initargs=(queue,))
     try:
         with single_threaded_blas_env():  # the workers start (and load BLAS) during submit
             pending = {pool.submit(_worker_task, *task) for task in tasks}
@@ -434,6 +451,8 @@ def run_tasks(tasks, absorb, *, jobs, bar):
                 if "error" in res:
                     _raise_remote(res["error"])
                 absorb(res)
+                with single_threaded_blas_env():
+                    pending |= {pool.submit(_worker_task, *task) for task in more()}
     except BaseException:
         # Ctrl-C or an error: stop every worker now (no orphans left)
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
