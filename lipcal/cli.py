@@ -185,17 +185,23 @@ def _add_rate(sub):
         "rate", help="speech rate per utterance of a video or audio file",
         description=("Split the speech into utterances at pauses and print each one's rate (syllables/min, "
                      "from the first syllable's onset to the last one's end, short pauses included). "
-                     "Syllables are counted in the audio, or from --text. A file without audio needs "
-                     "--text or --rates; utterance times then come from --boundaries or the file's duration."))
+                     "Syllables are counted in the audio, or from --text, or given by --syllables (any "
+                     "language). A count the audio cannot be trusted for is marked low-confidence, with the "
+                     "reason. A file without audio needs --text, --syllables or --rates; utterance times then "
+                     "come from --boundaries or the file's duration."))
     p.add_argument("file", help="video or audio file")
-    p.add_argument("--text", help="transcript (Chinese characters or pinyin); punctuation splits utterances")
-    p.add_argument("--rates", metavar="R1,R2,...", help="rate of each utterance (syllables/min), given")
+    given = p.add_mutually_exclusive_group()
+    given.add_argument("--text", help="transcript (Chinese characters or pinyin); punctuation splits utterances")
+    given.add_argument("--syllables", type=int, metavar="N",
+                       help="the syllable count of the file's one utterance (any language), timed by the audio")
+    given.add_argument("--rates", metavar="R1,R2,...", help="rate of each utterance (syllables/min), given")
     p.add_argument("--boundaries", metavar="T0,T1,...",
-                   help="utterance boundaries in s (n+1 times for n utterances) for --rates or --text")
+                   help="utterance boundaries in s (n+1 times for n utterances) for --rates, --text or --syllables")
     p.add_argument("--min-pause", type=float, default=0.8, metavar="S",
                    help="a silence at least this long ends an utterance (default 0.8 s)")
-    p.add_argument("--counter", choices=("adaptive", "dejong"), default="adaptive",
-                   help="syllable counter: lipcal's adaptive one (default) or plain de Jong & Wempe 2009")
+    p.add_argument("--counter", choices=("twoband", "adaptive", "dejong"), default="twoband",  # lipcal.rate.METHODS
+                   help=("syllable counter: two-band sonorant peaks (default), lipcal's earlier adaptive one, "
+                         "or plain de Jong & Wempe 2009"))
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -203,7 +209,7 @@ def _run_rate(args):
     from .rate import measure_rate
 
     rep = measure_rate(
-        args.file, text=args.text,
+        args.file, text=args.text, syllables=args.syllables,
         rates=None if args.rates is None else _floats(args.rates, "--rates"),
         boundaries=None if args.boundaries is None else _floats(args.boundaries, "--boundaries"),
         min_pause=args.min_pause, method=args.counter)
@@ -213,15 +219,21 @@ def _run_rate(args):
     from rich.table import Table
 
     table = Table(title=f"speech rate of {args.file} (utterance times from {rep.timing})")
-    for col in ("#", "start (s)", "end (s)", "syllables", "rate (syl/min)", "source", "text"):
-        table.add_column(col)
+    for col in ("#", "start (s)", "end (s)", "syl.", "syl/min", "source", "conf."):
+        table.add_column(col, no_wrap=True)
+    table.add_column("text", overflow="fold", min_width=8)
     for i, u in enumerate(rep.utterances):
-        table.add_row(str(i), f"{u.start:.3f}", f"{u.end:.3f}", str(u.syllables), f"{u.rate:.1f}", u.source, u.text)
+        table.add_row(str(i), f"{u.start:.3f}", f"{u.end:.3f}", str(u.syllables), f"{u.rate:.1f}", u.source,
+                      "ok" if u.confident else "low", u.text)
     con = _console()
     con.print(table)
-    if rep.text_utterances and rep.audio_utterances:
+    if rep.utterances is not rep.audio_utterances and rep.audio_utterances:
         counted = ", ".join(f"{u.syllables} ({u.rate:.0f}/min)" for u in rep.audio_utterances)
         con.print(f"counted in the audio: {counted}")
+    for i, why in rep.low_confidence:
+        con.print(f"low confidence, utterance {i}: {why}", markup=False, highlight=False)
+    for note in () if rep.audio_check is None else rep.audio_check.notes():
+        con.print(f"audio: {note}", markup=False, highlight=False)
     return 0
 
 

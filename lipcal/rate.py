@@ -5,28 +5,28 @@ from the onset of its first syllable to the end of its last, short pauses
 inside it included (one Mandarin character is one syllable). An utterance ends
 at a silence of ``min_pause`` seconds or more (0.8 s by default).
 
-Syllables are counted as syllable nuclei after de Jong & Wempe (2009,
-*Behavior Research Methods* 41, 385-390): peaks of the intensity contour that
-stand out from the dip before them by ``min_dip_db`` and fall in voiced
-frames (praat-parselmouth's intensity and pitch). That plain counter merges
-syllables in fast speech: its 64 ms intensity window (minimum pitch 50 Hz) is
-as long as a third of a syllable at 600 syllables/min, and nasals and laterals
-(m, n, l, r) between vowels leave almost no dip in the broadband intensity.
-The counter here (``method="adaptive"``) changes four things, each measured on
-espeak-ng Mandarin at four speeds (``tools/bench_rate.py``):
+Syllables are counted as syllable nuclei, per utterance, by one of three
+counters (``method=``), each measured on real English speech and on espeak-ng
+Mandarin at four speeds (``tools/bench_rate.py``, ``docs/quality.md``):
 
-1. the intensity is taken of the 300-3000 Hz band, where nasal murmur and
-   laterals are weak, so that m/n/l between vowels leave a dip;
-2. its window is adapted to the local rate: a first pass gives the median
-   spacing ``P`` of the nuclei in the utterance, and the second pass uses a
-   window a quarter of ``P`` long;
-3. a voiced stretch of at least 15 ms that is bounded by voicing breaks and
-   holds no nucleus gets one at its intensity maximum (a voiceless initial
-   such as b, d, g, z splits the syllables even when the intensity dip is
-   shallow);
-4. nuclei closer than half the utterance's median spacing are merged
-   (a minimum syllable duration adapted to the local rate), which removes the
-   extra peaks that tone contours and diphthongs make in slow speech.
+``"twoband"`` (default)
+    Peaks of the 1-3 kHz and 0.3-1 kHz band envelopes that are voiced or
+    sonorant (:mod:`lipcal.syllables`): about 9% mean count error per clip on
+    real English read speech, none lost to espeak-ng up to 460 syllables/min.
+``"adaptive"``
+    A sub-band correlation envelope (Wang & Narayanan 2007) with a rate-adapted
+    window, voiced-stretch fill and merge: exact on espeak-ng below 250
+    syllables/min, but it merges the coarticulated syllables of real speech
+    (about 18% error, 11% low).
+``"dejong"``
+    The plain counter of de Jong & Wempe (2009, *Behavior Research Methods* 41,
+    385-390): peaks of the broadband intensity that rise ``min_dip_db`` above
+    the dip before them, in voiced frames (praat-parselmouth).
+
+An audio-counted utterance carries ``low_confidence``, the reasons not to trust
+its count (clipping, noise, a steady sound, fewer than three syllables, a rate
+outside speech), and the report the recording's :class:`~lipcal.syllables.AudioCheck`.
+A count given by the user (``syllables=``, any language) replaces the audio's.
 
 With a transcript (characters or pinyin), the syllables are counted from the
 text, punctuation splits it into utterances, and the text's utterances are
@@ -59,9 +59,11 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import NoAudioError, NotEnoughDataError, ParameterError, TextError
+from .syllables import analyse_audio, low_confidence, mono
 
 __all__ = [
     "DEFAULT_MIN_PAUSE",
+    "METHODS",
     "Utterance",
     "TextUtterance",
     "RateReport",
@@ -74,6 +76,9 @@ __all__ = [
 
 DEFAULT_MIN_PAUSE = 0.8
 """A silence this long (s) or longer ends an utterance."""
+
+METHODS = ("twoband", "adaptive", "dejong")
+"""The syllable counters, the default first."""
 
 _STEP = 0.005  # analysis time step (s)
 _PAD_S = 0.1  # silence added before and after a recording for the analysis (s)
@@ -105,9 +110,15 @@ class Utterance:
         ``source="given"`` the rate that was given.
     source : str
         ``"audio"`` (counted nuclei), ``"transcript"`` (counted in the text,
-        timed by the audio) or ``"given"`` (rates given by the user).
+        timed by the audio) or ``"given"`` (the rate or the syllable count given
+        by the user).
     text : str
         The transcript of the utterance (``""`` when there is none).
+    nuclei : tuple of float
+        Times (s) of the syllable nuclei the audio found in it (audio utterances).
+    low_confidence : str
+        Why its rate is not to be trusted, ``"; "``-joined (``""``: no reason
+        known), e.g. ``"audio clipped (2.1% of samples at full scale)"``.
     """
 
     start: float
@@ -116,18 +127,27 @@ class Utterance:
     rate: float
     source: str
     text: str = ""
+    nuclei: tuple = ()
+    low_confidence: str = ""
 
     @property
     def duration(self):
         """``end - start`` (s)."""
         return self.end - self.start
 
+    @property
+    def confident(self):
+        """No reason known not to trust the rate (``low_confidence`` is empty)."""
+        return not self.low_confidence
+
     def to_dict(self):
-        """``{"start", "end", "syllables", "rate"}`` (and ``"text"`` when there is one)."""
+        """``{"start", "end", "syllables", "rate", "source"}``, and ``"text"``, ``"low_confidence"`` when set."""
         d = {"start": round(self.start, 4), "end": round(self.end, 4),
-             "syllables": int(self.syllables), "rate": round(self.rate, 2)}
+             "syllables": int(self.syllables), "rate": round(self.rate, 2), "source": self.source}
         if self.text:
             d["text"] = self.text
+        if self.low_confidence:
+            d["low_confidence"] = self.low_confidence
         return d
 
 
@@ -158,6 +178,11 @@ class RateReport:
         Where the utterance times came from: ``"audio"``, ``"boundaries"``
         (given), ``"duration split"`` (the file's duration split evenly, or in
         proportion to the text's syllables).
+    audio_check : AudioCheck or None
+        What the recording says about the trust in its count
+        (:class:`lipcal.syllables.AudioCheck`); ``None`` without audio.
+    method : str
+        The syllable counter of ``audio_utterances``.
     """
 
     utterances: tuple
@@ -165,22 +190,35 @@ class RateReport:
     text_utterances: tuple
     min_pause: float
     timing: str
+    audio_check: object = None
+    method: str = METHODS[0]
+
+    @property
+    def low_confidence(self):
+        """``(index, reason)`` of each utterance whose rate is not to be trusted."""
+        return tuple((i, u.low_confidence) for i, u in enumerate(self.utterances) if u.low_confidence)
 
     def to_dict(self):
         return {
             "utterances": [u.to_dict() for u in self.utterances],
-            "audio_utterances": [u.to_dict() for u in self.audio_utterances],
+            "audio_utterances": [dict(u.to_dict(), nuclei=[round(v, 3) for v in u.nuclei])
+                                 for u in self.audio_utterances],
             "text_utterances": [{"text": u.text, "syllables": u.syllables} for u in self.text_utterances],
             "min_pause": self.min_pause,
             "timing": self.timing,
+            "method": self.method,
+            "audio_check": None if self.audio_check is None else self.audio_check.to_dict(),
         }
 
 
 # ----------------------------------------------------------- validation
-def _samples(samples, sr):
+def _samples(samples, sr, *, channels=False):
     x = np.asarray(samples, dtype=float)
-    if x.ndim == 2:  # (n, channels) or (channels, n): mix to mono
-        x = x.mean(axis=0 if x.shape[0] < x.shape[1] else 1)
+    silent, n_ch = 0, 1
+    if x.ndim == 2:  # (n, channels) or (channels, n): mix to mono, silent channels left out
+        if not np.all(np.isfinite(x)):
+            raise ParameterError("audio samples contain NaN or infinity; pass finite samples")
+        x, silent, n_ch = mono(x)
     if x.ndim != 1:
         raise ParameterError(f"audio samples must be a 1-D array (or 2-D with channels), got shape {x.shape}")
     if not isinstance(sr, (int, float, np.integer, np.floating)) or not 1000 <= sr <= 384000:
@@ -190,7 +228,7 @@ def _samples(samples, sr):
     if x.size < 0.2 * sr:
         raise NotEnoughDataError(f"audio is {x.size / sr:.3f} s long; at least 0.2 s is needed to find syllables",
                                  found=int(x.size), needed=int(0.2 * sr))
-    return x, float(sr)
+    return (x, float(sr), silent, n_ch) if channels else (x, float(sr))
 
 
 def _min_pause(min_pause):
@@ -338,57 +376,73 @@ def _sounding_bounds(tt, I, thr, first, last):
     return float(tt[i]) - _STEP / 2, float(tt[j]) + _STEP / 2
 
 
-def _analyse(x, sr, *, min_pause, method, min_dip):
+def _analyse(x, sr, *, min_pause, method, min_dip, silent_channels=0, channels=1):
+    """``([(nuclei, (start, end))] per utterance, AudioCheck)``."""
     import parselmouth
     from scipy.ndimage import gaussian_filter1d
 
+    two = analyse_audio(x, sr, silent_channels=silent_channels, channels=channels)
     pad = int(round(_PAD_S * sr))  # silence around the signal, so that analysis windows cover its edges
     x = np.concatenate([np.zeros(pad), x, np.zeros(pad)])
     snd = parselmouth.Sound(x, sampling_frequency=sr, start_time=-pad / sr)
     spans, _ = _spans(snd, min_pause=min_pause)
     if not spans:
-        return []
-    vt, voiced = _voicing(snd)
-    ti, I = _intensity(snd, 50.0)  # de Jong & Wempe's intensity: silences, edges, the plain counter
-    thr_i = float(np.quantile(I, 0.99)) - _SILENCE_DB
-    if method == "adaptive":
-        te, env = _subband_envelope(x, sr)
-        te = te - pad / sr
-        thr_e = float(np.quantile(env, 0.99)) - _SILENCE_DB
-    else:
-        te, env, thr_e = ti, I, thr_i
-    ve = _voiced_at(te, vt, voiced)
+        return [], two.check
+    if method != "twoband":
+        vt, voiced = _voicing(snd)
+        ti, I = _intensity(snd, 50.0)  # de Jong & Wempe's intensity: the plain counter
+        thr_i = float(np.quantile(I, 0.99)) - _SILENCE_DB
+        if method == "adaptive":
+            te, env = _subband_envelope(x, sr)
+            te = te - pad / sr
+            thr_e = float(np.quantile(env, 0.99)) - _SILENCE_DB
+        else:
+            te, env, thr_e = ti, I, thr_i
+        ve = _voiced_at(te, vt, voiced)
     tf, F = _frame_energy(x, sr)  # sharp (10 ms) energy for the utterances' edges
     tf = tf - pad / sr
     thr_f = float(np.quantile(F, 0.99)) - _SILENCE_DB
+    dur = (x.size - 2 * pad) / sr
     out = []
     for t0, t1 in spans:
-        sel = np.flatnonzero((te >= t0 - 0.1) & (te <= t1 + 0.1))
-        if sel.size < 3:
-            continue
-        tt, e, v = te[sel], env[sel], ve[sel]
-        if method == "adaptive":
-            nuclei = _pick(tt, gaussian_filter1d(e, 2.0), v, thr_e, min_dip=min_dip, fill=True, merge=True)
-            if nuclei.size >= 3:  # second pass: smoothing adapted to the utterance's syllable spacing
-                sigma = max(1.0, _SMOOTH_FRAC * float(np.median(np.diff(nuclei))) / _STEP)
-                nuclei = _pick(tt, gaussian_filter1d(e, sigma), v, thr_e, min_dip=min_dip, fill=True, merge=True)
+        if method == "twoband":
+            nuclei = two.nuclei(t0, t1)
         else:
-            nuclei = _pick(tt, e, v, thr_e, min_dip=min_dip, fill=False, merge=False)
+            sel = np.flatnonzero((te >= t0 - 0.1) & (te <= t1 + 0.1))
+            if sel.size < 3:
+                continue
+            tt, e, v = te[sel], env[sel], ve[sel]
+            if method == "adaptive":
+                nuclei = _pick(tt, gaussian_filter1d(e, 2.0), v, thr_e, min_dip=min_dip, fill=True, merge=True)
+                if nuclei.size >= 3:  # second pass: smoothing adapted to the utterance's syllable spacing
+                    sigma = max(1.0, _SMOOTH_FRAC * float(np.median(np.diff(nuclei))) / _STEP)
+                    nuclei = _pick(tt, gaussian_filter1d(e, sigma), v, thr_e, min_dip=min_dip, fill=True,
+                                   merge=True)
+            else:
+                nuclei = _pick(tt, e, v, thr_e, min_dip=min_dip, fill=False, merge=False)
         nuclei = nuclei[(nuclei >= t0) & (nuclei <= t1)]
         if nuclei.size:
             a, b = _sounding_bounds(tf, F, thr_f, nuclei[0], nuclei[-1])
-            dur = (x.size - 2 * pad) / sr
             out.append((np.clip(nuclei, 0.0, dur), (max(a, 0.0), min(b, dur))))
-    return out
+    return out, two.check
 
 
 def _method(method):
-    if method not in ("adaptive", "dejong"):
-        raise ParameterError(f"method must be 'adaptive' or 'dejong', got {method!r}")
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(repr(m) for m in METHODS)}, got {method!r}")
     return method
 
 
-def syllable_nuclei(samples, sr, *, method="adaptive", min_pause=DEFAULT_MIN_PAUSE, min_dip_db=2.0):
+def _utterances(found, check):
+    out = []
+    for nuclei, (start, end) in found:
+        out.append(Utterance(start=start, end=end, syllables=int(nuclei.size),
+                             rate=60.0 * nuclei.size / (end - start), source="audio",
+                             nuclei=tuple(float(v) for v in nuclei), low_confidence=low_confidence(nuclei, check)))
+    return tuple(out)
+
+
+def syllable_nuclei(samples, sr, *, method="twoband", min_pause=DEFAULT_MIN_PAUSE, min_dip_db=2.0):
     """Times of the syllable nuclei (s) in a recording.
 
     Parameters
@@ -397,13 +451,15 @@ def syllable_nuclei(samples, sr, *, method="adaptive", min_pause=DEFAULT_MIN_PAU
         Mono audio (a 2-D array is mixed down), any scale.
     sr : float
         Sample rate (Hz).
-    method : {"adaptive", "dejong"}
-        ``"adaptive"`` (default): lipcal's counter (see the module). ``"dejong"``:
-        the plain counter of de Jong & Wempe (2009), for comparison.
+    method : {"twoband", "adaptive", "dejong"}
+        ``"twoband"`` (default): the two-band sonorant-peak counter
+        (:mod:`lipcal.syllables`); ``"adaptive"`` and ``"dejong"``, for
+        comparison (see the module).
     min_pause : float
         Silence (s) that separates utterances; nuclei are searched per utterance.
     min_dip_db : float
-        Dip (dB) a peak must rise above the valley before it.
+        Dip (dB) a peak must rise above the valley before it (``"adaptive"`` and
+        ``"dejong"`` only).
 
     Returns
     -------
@@ -421,33 +477,34 @@ def syllable_nuclei(samples, sr, *, method="adaptive", min_pause=DEFAULT_MIN_PAU
     array([0.3, 0.6])
     """
     x, sr = _samples(samples, sr)
-    found = _analyse(x, sr, min_pause=_min_pause(min_pause), method=_method(method),
-                     min_dip=float(min_dip_db))
+    found, _ = _analyse(x, sr, min_pause=_min_pause(min_pause), method=_method(method),
+                        min_dip=float(min_dip_db))
     return np.concatenate([n for n, _ in found]) if found else np.zeros(0)
 
 
-def utterances_from_audio(samples, sr, *, min_pause=DEFAULT_MIN_PAUSE, method="adaptive", min_dip_db=2.0):
+def utterances_from_audio(samples, sr, *, min_pause=DEFAULT_MIN_PAUSE, method="twoband", min_dip_db=2.0):
     """Split a recording into utterances at pauses and measure each one's rate.
 
     Parameters
     ----------
-    samples : array_like, shape (n,)
-        Mono audio.
+    samples : array_like, shape (n,) or (n, channels)
+        Audio; channels are mixed, silent ones left out.
     sr : float
         Sample rate (Hz).
     min_pause : float
         A silence at least this long (s) ends an utterance (default 0.8).
-    method : {"adaptive", "dejong"}
+    method : {"twoband", "adaptive", "dejong"}
         Syllable counter, see :func:`syllable_nuclei`.
     min_dip_db : float
-        Intensity dip (dB) between two nuclei.
+        Intensity dip (dB) between two nuclei (``"adaptive"``, ``"dejong"``).
 
     Returns
     -------
     tuple of Utterance
-        With ``source="audio"``; empty when the recording holds no speech.
-        Silence is what lies more than 25 dB below the 99th percentile of the
-        intensity (de Jong & Wempe's threshold).
+        With ``source="audio"``, their nuclei and ``low_confidence`` reasons;
+        empty when the recording holds no speech. Silence is what lies more than
+        25 dB below the 99th percentile of the intensity (de Jong & Wempe's
+        threshold).
 
     Examples
     --------
@@ -459,14 +516,10 @@ def utterances_from_audio(samples, sr, *, min_pause=DEFAULT_MIN_PAUSE, method="a
     >>> [(u.syllables, round(u.start, 1), round(u.end, 1)) for u in utterances_from_audio(x, sr)]
     [(3, 0.2, 0.9), (2, 2.1, 2.6)]
     """
-    x, sr = _samples(samples, sr)
-    found = _analyse(x, sr, min_pause=_min_pause(min_pause), method=_method(method),
-                     min_dip=float(min_dip_db))
-    out = []
-    for nuclei, (start, end) in found:
-        out.append(Utterance(start=start, end=end, syllables=int(nuclei.size),
-                             rate=60.0 * nuclei.size / (end - start), source="audio"))
-    return tuple(out)
+    x, sr, silent, n_ch = _samples(samples, sr, channels=True)
+    found, check = _analyse(x, sr, min_pause=_min_pause(min_pause), method=_method(method),
+                            min_dip=float(min_dip_db), silent_channels=silent, channels=n_ch)
+    return _utterances(found, check)
 
 
 # ------------------------------------------------------------------ text
@@ -670,14 +723,24 @@ def _boundaries(boundaries, n, duration):
 
 def _duration(path, samples, sr):
     if samples is not None:
-        return samples.size / sr
+        return samples.shape[0] / sr
     from .tracking.video import probe
 
     return float(probe(path).duration)
 
 
-def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFAULT_MIN_PAUSE,
-                 method="adaptive"):
+def _syllables(n):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer, float, np.floating)) or not (
+            np.isfinite(n) and n == int(n) and 1 <= n <= 100000):
+        raise ParameterError(f"syllables must be a whole number >= 1 (the utterance's syllable count), got {n!r}")
+    return int(n)
+
+
+_HINT = "give the transcript (--text), the syllable count (--syllables N) or the rates (--rates R1,R2,...)"
+
+
+def measure_rate(path, *, text=None, rates=None, syllables=None, boundaries=None, min_pause=DEFAULT_MIN_PAUSE,
+                 method=METHODS[0]):
     """Speech rate per utterance of a video or audio file.
 
     Parameters
@@ -693,28 +756,40 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
         audio. Utterance times then come from ``boundaries`` if given, else from
         the audio's utterances when there are as many, else from the file's
         duration split evenly.
+    syllables : int, optional
+        The syllable count of the file's one utterance (any language). It is
+        timed from the onset of the audio's first utterance to the end of its
+        last (pauses inside included), or by two ``boundaries``, or (no audio)
+        by the file's duration.
     boundaries : sequence of float, optional
         ``n + 1`` times (s) bounding the ``n`` utterances of ``rates`` (or of
-        ``text`` when the file has no audio).
+        ``text`` when the file has no audio; two for ``syllables``).
     min_pause : float
         A silence at least this long (s) ends an utterance.
-    method : {"adaptive", "dejong"}
-        Syllable counter for the audio.
+    method : {"twoband", "adaptive", "dejong"}
+        Syllable counter for the audio (:func:`syllable_nuclei`).
 
     Returns
     -------
     RateReport
+        Audio-counted utterances carry ``low_confidence`` reasons; a given count
+        that the audio's differs from by more than 35% says so there too.
 
     Raises
     ------
+    ParameterError
+        More than one of ``text``, ``rates`` and ``syllables``; a bad count.
     NoAudioError
-        The file has no audio track and neither ``text`` nor ``rates`` is given.
+        The file has no audio track and none of ``text``, ``rates`` and
+        ``syllables`` is given.
     NotEnoughDataError
-        The audio holds no speech (and neither ``text`` nor ``rates`` is given).
+        The audio holds no syllables (silence, or a sound without any: the
+        message names what the audio check found), and none of ``text``,
+        ``rates`` and ``syllables`` is given.
     TextError
         The transcript's syllables differ from the audio's count by more than 35%
-        (the counter's error is under 15% even at 600 syllables/min): it is not
-        the transcript of this recording.
+        (about three times the counter's error on real speech): it is not the
+        transcript of this recording.
     VideoError
         The file is not readable media.
 
@@ -729,22 +804,50 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
 
     min_pause = _min_pause(min_pause)
     method = _method(method)
+    given = [k for k, v in (("text", text), ("rates", rates), ("syllables", syllables)) if v is not None]
+    if len(given) > 1:
+        raise ParameterError(f"give one of text, rates and syllables, not {' and '.join(given)}")
+    n_given = None if syllables is None else _syllables(syllables)
     rates_arr = None if rates is None else _rates(rates)
     text_utts = () if text is None else text_syllables(text)
     try:
-        samples, sr = read_audio(path)
+        samples, sr = read_audio(path, mono=False)
     except NoAudioError:
-        if rates is None and text is None:
+        if not given:
             raise NoAudioError(
                 f"{path}: has no audio track, so the speech rate cannot be measured; give the transcript "
-                "(--text) to count syllables from it, or the rate of each utterance (--rates R1,R2,...)"
+                "(--text) to count syllables from it, the syllable count (--syllables N) or the rate of each "
+                "utterance (--rates R1,R2,...)"
             ) from None
         samples, sr = None, None
-    audio_utts = ()
-    if samples is not None:
-        if samples.size >= 0.2 * sr:
-            audio_utts = utterances_from_audio(samples, sr, min_pause=min_pause, method=method)
+    audio_utts, check = (), None
+    if samples is not None and samples.shape[0] >= 0.2 * sr:
+        x, sr, silent, n_ch = _samples(samples, sr, channels=True)
+        found, check = _analyse(x, sr, min_pause=min_pause, method=method, min_dip=2.0,
+                                silent_channels=silent, channels=n_ch)
+        audio_utts = _utterances(found, check)
     duration = _duration(path, samples, sr)
+
+    def report(utts, timing, text_u=()):
+        return RateReport(tuple(utts), audio_utts, tuple(text_u), min_pause, timing, audio_check=check,
+                          method=method)
+
+    if n_given is not None:
+        if boundaries is not None:
+            (a, e), timing = _boundaries(boundaries, 1, duration), "boundaries"
+        elif audio_utts:
+            a, e, timing = audio_utts[0].start, audio_utts[-1].end, "audio"
+        else:
+            a, e, timing = 0.0, duration, "duration split"
+        note = ""
+        inside = [u for u in audio_utts if u.end > a and u.start < e]
+        n_audio = sum(u.syllables for u in inside)
+        if inside and abs(n_given - n_audio) > _MAX_TEXT_MISMATCH * n_audio:
+            note = (f"the audio counts about {n_audio} syllables, not {n_given}: is the count that of this "
+                    "recording (repetitions included)?")
+        return report([Utterance(start=float(a), end=float(e), syllables=n_given,
+                                 rate=60.0 * n_given / (float(e) - float(a)), source="given",
+                                 low_confidence=note)], timing)
 
     if rates_arr is not None:
         n = rates_arr.size
@@ -759,7 +862,7 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
         utts = tuple(Utterance(start=float(a), end=float(e), syllables=int(round(r * (e - a) / 60.0)),
                                rate=float(r), source="given")
                      for (a, e), r in zip(spans, rates_arr))
-        return RateReport(utts, audio_utts, text_utts, min_pause, timing)
+        return report(utts, timing, text_utts)
 
     if text is not None:
         if audio_utts:
@@ -770,7 +873,7 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
                     f"the transcript has {n_text} syllables but the audio about {n_audio}: it does not seem to "
                     "be the transcript of this recording; give the whole text that is spoken (repetitions "
                     "included), or leave --text out")
-            return RateReport(align_utterances(text_utts, audio_utts), audio_utts, text_utts, min_pause, "audio")
+            return report(align_utterances(text_utts, audio_utts), "audio", text_utts)
         counts = np.array([u.syllables for u in text_utts], dtype=float)
         if boundaries is not None:
             b, timing = _boundaries(boundaries, len(text_utts), duration), "boundaries"
@@ -779,11 +882,14 @@ def measure_rate(path, *, text=None, rates=None, boundaries=None, min_pause=DEFA
         utts = tuple(Utterance(start=float(b[i]), end=float(b[i + 1]), syllables=u.syllables,
                                rate=60.0 * u.syllables / (b[i + 1] - b[i]), source="transcript", text=u.text)
                      for i, u in enumerate(text_utts))
-        return RateReport(utts, audio_utts, text_utts, min_pause, timing)
+        return report(utts, timing, text_utts)
 
     if not audio_utts:
+        why = () if check is None else check.reasons()
+        if why:
+            raise NotEnoughDataError(f"{path}: no syllables found in the audio: {'; '.join(why)}; {_HINT}",
+                                     found=0, needed=1)
         raise NotEnoughDataError(
             f"{path}: no speech found in the audio (all of it is within {_SILENCE_DB:g} dB of silence or "
-            "shorter than 0.2 s); give the transcript (--text) or the rates (--rates R1,R2,...)",
-            found=0, needed=1)
-    return RateReport(audio_utts, audio_utts, (), min_pause, "audio")
+            f"shorter than 0.2 s); {_HINT}", found=0, needed=1)
+    return report(audio_utts, "audio")

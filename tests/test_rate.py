@@ -15,6 +15,7 @@ from scipy.io import wavfile
 
 from lipcal import rate as R
 from lipcal.errors import NoAudioError, NotEnoughDataError, ParameterError, TextError
+from tests.helpers import DATA
 
 SENTENCES = ["八百标兵奔北坡炮兵并排北边跑", "中国科学技术大学位于安徽省合肥市", "今天天气很好我们去公园散步吧",
              "老师让我们每天练习写字", "他说明天会来这里看你"]
@@ -263,3 +264,106 @@ def test_sample_videos(sample_videos, label):
         for u, tu in zip(rep.utterances, truth["utterances"]):
             assert u.syllables == tu["syllables"]
             assert u.rate == pytest.approx(tu["rate"], rel=0.05)
+
+
+# ------------------------------------------------------- a given count
+@needs_espeak
+def test_a_given_count_times_one_utterance_over_the_audio(files):
+    # three sentences with 1 s pauses, given as one utterance: timed from the first onset to the
+    # last end (pauses included), the rate within the project's 5% of the truth
+    spans = files["spans"]
+    n = sum(k for *_, k in spans)
+    rep = R.measure_rate(files["wav"], syllables=n)
+    (u,) = rep.utterances
+    assert (u.source, u.syllables, rep.timing) == ("given", n, "audio")
+    assert u.rate == pytest.approx(60 * n / (spans[-1][1] - spans[0][0]), rel=0.05)
+    assert u.confident and len(rep.audio_utterances) == 3
+    # a count far from the audio's is kept, with the doubt stated
+    rep = R.measure_rate(files["wav"], syllables=3 * n)
+    assert rep.utterances[0].syllables == 3 * n
+    assert "the audio counts about" in rep.utterances[0].low_confidence
+    # given boundaries; no audio: the file's duration
+    rep = R.measure_rate(files["wav"], syllables=n, boundaries=[0.5, 2.5])
+    assert rep.timing == "boundaries" and rep.utterances[0].rate == pytest.approx(30.0 * n)
+    rep = R.measure_rate(files["silent"], syllables=n)
+    assert rep.timing == "duration split" and rep.utterances[0].end == pytest.approx(files["duration"])
+
+
+@needs_espeak
+def test_a_given_count_is_checked(files):
+    with pytest.raises(ParameterError, match="whole number"):
+        R.measure_rate(files["wav"], syllables=0)
+    with pytest.raises(ParameterError, match="whole number"):
+        R.measure_rate(files["wav"], syllables=2.5)
+    with pytest.raises(ParameterError, match="not text and syllables"):
+        R.measure_rate(files["wav"], syllables=5, text="八百标兵")
+    with pytest.raises(ParameterError, match="2 increasing"):
+        R.measure_rate(files["wav"], syllables=5, boundaries=[0.0, 1.0, 2.0])
+
+
+def test_a_given_count_on_real_english():
+    # English: no transcript counter, but the count given; GRID's "lay red with p nine again"
+    rep = R.measure_rate(DATA / "speech" / "grid_lrwp9a.flac", syllables=7)
+    (u,) = rep.utterances
+    assert u.syllables == 7 and u.source == "given"
+    # timed by the audio: its edges lie within 0.25 s of the forced-aligned speech (0.61-2.26 s)
+    assert u.start == pytest.approx(0.61, abs=0.25) and u.end == pytest.approx(2.26, abs=0.25)
+
+
+# -------------------------------------------------------- bad input
+@pytest.fixture(scope="module")
+def bad(tmp_path_factory):
+    """WAV files of bad input: silence, a tone, clipping, one syllable, 8 kHz, a silent channel."""
+    from scipy.signal import resample_poly
+
+    from lipcal.tracking.video import read_audio
+
+    tmp = tmp_path_factory.mktemp("bad_audio")
+    g, sr = read_audio(DATA / "speech" / "grid_bbaf2n.flac")
+    five, _ = read_audio(DATA / "speech" / "cards_004_five.flac")
+    t = np.arange(3 * SR) / SR
+    c = 0.05 * np.abs(g).max()
+    out = {}
+    for name, x, rate in (("silence", np.zeros(3 * SR), SR), ("tone", 0.3 * np.sin(2 * np.pi * 440 * t), SR),
+                          ("clipped", np.clip(g, -c, c) / c * 0.99, SR), ("one_syllable", five, SR),
+                          ("8k", resample_poly(g, 1, 2), 8000), ("stereo", np.stack([g, 0 * g], axis=1), SR),
+                          ("mono", g, SR)):
+        out[name] = tmp / f"{name}.wav"
+        wavfile.write(out[name], rate, (np.clip(x, -1, 1) * 32767).astype(np.int16))
+    return out
+
+
+def test_bad_input_gives_a_message_or_a_stated_low_confidence(bad):
+    with pytest.raises(NotEnoughDataError, match="no speech found"):
+        R.measure_rate(bad["silence"])
+    with pytest.raises(NotEnoughDataError, match="steady sound"):
+        R.measure_rate(bad["tone"])
+    (u,) = R.measure_rate(bad["clipped"]).utterances
+    assert "clipped" in u.low_confidence and not u.confident
+    (u,) = R.measure_rate(bad["one_syllable"]).utterances
+    assert u.syllables == 1 and "only 1 syllable" in u.low_confidence
+    # 8 kHz and a silent channel: counted as well as the 16 kHz mono file, and said so
+    mono = R.measure_rate(bad["mono"])
+    for key, note in (("8k", "band-limited"), ("stereo", "1 of 2 channels silent")):
+        rep = R.measure_rate(bad[key])
+        assert [u.syllables for u in rep.utterances] == [u.syllables for u in mono.utterances], key
+        assert all(u.confident for u in rep.utterances)
+        assert note in rep.audio_check.notes()[0]
+
+
+def test_cli_states_low_confidence(bad, capsys):
+    from lipcal.cli import main
+
+    assert main(["rate", str(bad["one_syllable"])]) == 0
+    out = capsys.readouterr().out
+    assert "low confidence, utterance 0: only 1 syllable" in out
+    assert main(["rate", str(bad["stereo"]), "--syllables", "6", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["utterances"][0]["source"] == "given" and rep["utterances"][0]["syllables"] == 6
+    assert rep["audio_check"]["silent_channels"] == 1
+    assert main(["rate", str(bad["tone"])]) == 2
+    err = capsys.readouterr().err
+    assert "steady sound" in err and len(err.strip().splitlines()) == 1
+    assert main(["rate", str(bad["clipped"]), "--counter", "adaptive", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["method"] == "adaptive" and "clipped" in rep["utterances"][0]["low_confidence"]

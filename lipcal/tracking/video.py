@@ -361,7 +361,7 @@ def iter_frames(path, *, gray=False, stop=None, threads=True):
         container.close()
 
 
-def read_audio(path, *, sr=16000):
+def read_audio(path, *, sr=16000, mono=True):
     """Decode a file's first audio track as mono float32 at ``sr`` Hz.
 
     Parameters
@@ -370,6 +370,8 @@ def read_audio(path, *, sr=16000):
         A video or audio file.
     sr : int, optional
         Sample rate to resample to (Hz), default 16000.
+    mono : bool, optional
+        Mix the channels down (default); ``False`` keeps them, ``(n, channels)``.
 
     Sample 0 is at the video's first frame (``t = 0`` of :func:`iter_frames`):
     when the audio track starts later or earlier than the video, the samples are
@@ -377,7 +379,7 @@ def read_audio(path, *, sr=16000):
 
     Returns
     -------
-    samples : ndarray, shape (n,), float32
+    samples : ndarray, shape (n,) (or (n, channels) with ``mono=False``), float32
         In [-1, 1].
     sr : int
         The sample rate of ``samples``.
@@ -399,28 +401,30 @@ def read_audio(path, *, sr=16000):
             raise NoAudioError(f"{path}: has no audio track")
         stream = container.streams.audio[0]
         offset = _audio_offset(container, stream)
-        resampler = av.AudioResampler(format="flt", layout="mono", rate=int(sr))
+        layout = "mono" if mono else stream.layout.name
+        n_ch = 1 if mono else max(1, len(stream.layout.channels))
+        resampler = av.AudioResampler(format="flt", layout=layout, rate=int(sr))
         chunks = []
         try:
             for frame in container.decode(stream):
                 for out in resampler.resample(frame):
-                    chunks.append(out.to_ndarray().reshape(-1))
+                    chunks.append(out.to_ndarray().reshape(-1, n_ch))
             for out in resampler.resample(None):
-                chunks.append(out.to_ndarray().reshape(-1))
+                chunks.append(out.to_ndarray().reshape(-1, n_ch))
         except av.error.FFmpegError as exc:
             raise VideoError(f"{path}: damaged audio track ({_reason(exc)})") from None
     finally:
         container.close()
-    samples = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros(0, np.float32)
+    samples = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros((0, n_ch), np.float32)
     if samples.size == 0:
         raise NoAudioError(f"{path}: the audio track holds no samples")
     # Put sample 0 at the video's first frame (t = 0 of iter_frames).
     shift = int(round(offset * sr))
     if shift > 0:
-        samples = np.concatenate([np.zeros(shift, np.float32), samples])
+        samples = np.concatenate([np.zeros((shift, n_ch), np.float32), samples])
     elif shift < 0:
         samples = samples[-shift:]
-    return samples, int(sr)
+    return (samples[:, 0] if mono else samples), int(sr)
 
 
 def _audio_offset(container, audio_stream):

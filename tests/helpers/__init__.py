@@ -16,6 +16,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SAMPLE_VIDEOS = ROOT / "sample_videos"
 """The bundled sample videos (each sub-folder: video.mp4, truth.json, points.csv)."""
 
+DATA = ROOT / "tests" / "data"
+"""Test data (``speech/``: real speech clips with their syllable counts, CREDITS.md)."""
+
 
 def sample_truth(folder):
     """The six points' true positions (n, 6, 2) px from a sample folder's ``points.csv``."""
