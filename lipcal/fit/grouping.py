@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import NotEnoughDataError
 from ..profile import REGIONS, Estimate
-from .budget import EDGE_SD_SYLLABLES
+from .budget import COUNT_BIAS_SD, COUNT_SD, COUNT_SD_SHORT, EDGE_SD_SYLLABLES
 
 __all__ = ["MIN_GESTURES", "RATE_JUMP", "RateGroup", "rate_labels", "group_utterances", "utterance_groups",
            "group_gestures", "groups_with_gestures"]
@@ -65,11 +65,18 @@ def _group_rate(utts, fps=30.0):
     rates = np.array([u.rate for _, u in utts])
     # spread between utterances, or (one utterance) a frame of timing error at each end
     timing = rate * math.sqrt(2.0) / (fps * dur)
-    sd = max(float(rates.std(ddof=1) / math.sqrt(rates.size)) if rates.size > 1 else 0.0, timing)
+    spread = float(rates.std(ddof=1) / math.sqrt(rates.size)) if rates.size > 1 else 0.0
+    # syllables counted in the audio: a random error per utterance (COUNT_SD, which the spread
+    # between utterances also holds, so the larger of the two is taken) and a systematic one common
+    # to them all (COUNT_BIAS_SD); a count given or from a transcript has neither
+    counted = [u.syllables for _, u in utts if u.source == "audio"]
+    count = rate * math.sqrt(sum(((COUNT_SD_SHORT if n <= 6 else COUNT_SD) * n) ** 2 for n in counted)) / syl
+    bias = rate * COUNT_BIAS_SD * sum(counted) / syl
+    sd = max(spread, timing, count)
     # where the acoustic edges lie against the syllables (EDGE_SD_SYLLABLES at each end of each
     # utterance, the same for every utterance): a systematic error added to the random ones
     edge = rate * math.sqrt(2.0) * EDGE_SD_SYLLABLES * len(utts) / syl
-    return Estimate.normal(rate, math.hypot(sd, edge))
+    return Estimate.normal(rate, math.sqrt(sd ** 2 + edge ** 2 + bias ** 2))
 
 
 def group_utterances(utterances, *, jump=RATE_JUMP, fps=30.0):
