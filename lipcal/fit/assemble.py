@@ -63,6 +63,9 @@ def build_profile(post, groups, *, scale, diagnostics, sources, seed, rate_sourc
     for i, g in enumerate(groups):
         rec = {"label": g.label, "source": "lipcal fit", "start": float(g.start), "end": float(g.end),
                "syllables": int(g.syllables), "rate": g.rate.to_dict(), "rate_source": rate_source}
+        doubts = sorted({u.low_confidence for _, u in g.utterances if getattr(u, "low_confidence", "")})
+        if doubts:  # why some of the group's utterance rates are not to be trusted (lipcal.rate)
+            rec["low_confidence"] = doubts
         for r in post.regions:
             at = post.at_rates[r][i]
             rec[r] = {"s": at["s"].to_dict(), "v": at["v"].to_dict(), "wn": at["wn"].to_dict(),
