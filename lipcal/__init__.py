@@ -38,6 +38,7 @@ _API = {
     "find_lips": "lipcal.tracking.face",
     # speech rate
     "measure_rate": "lipcal.rate",
+    "combine_with_lips": "lipcal.witness",
     # gestures and the model
     "pixel_scale": "lipcal.scale",
     "fit_lips": "lipcal.gestures",

@@ -90,8 +90,12 @@ def load_set(folder):
     out = []
     for c in meta["clips"]:
         x, sr = read_audio(folder / c["file"])
-        out.append(dict(c, x=x.astype(float), sr=sr))
+        out.append(dict(c, x=x.astype(float), sr=sr, shipped=folder.resolve() == SPEECH.resolve()))
     return out
+
+
+def _in(c, s):
+    return s == "all" or c["set"] == s or (s == "shipped" and c["shipped"])
 
 
 def active_power(x, sr):
@@ -167,17 +171,17 @@ def real_section(clips):
     from lipcal.rate import utterances_from_audio
 
     real = [c for c in clips if c["set"] != "word"]
-    sets = sorted({c["set"] for c in real}) + ["all"]
+    sets = sorted({c["set"] for c in real}) + (["shipped"] if not all(c["shipped"] for c in real) else []) + ["all"]
     print(f"\n2. real speech: {len(real)} clips, {sum(c['syllables'] for c in real)} syllables; per clip mean "
           "|count/true - 1| / mean signed error (bias)")
-    size = {s: sum(1 for c in real if s in ("all", c["set"])) for s in sets}
+    size = {s: sum(1 for c in real if _in(c, s)) for s in sets}
     print(f"{'counter':>9} | " + " | ".join(f"{f'{s} ({size[s]})':>15}" for s in sets) + " | outside the truth range")
     counts = {}
     for m in COUNTERS:
         cells = []
         counts[m] = {c["id"]: count(c["x"], c["sr"], m) for c in clips}
         for s in sets:
-            e = [counts[m][c["id"]] / c["syllables"] - 1 for c in real if s in ("all", c["set"])]
+            e = [counts[m][c["id"]] / c["syllables"] - 1 for c in real if _in(c, s)]
             cells.append(f"{mae(e):6.1f}% {pct(e):+6.1f}%")
         out = [0 if lo <= counts[m][c["id"]] <= hi else min(abs(counts[m][c["id"]] - lo), abs(counts[m][c["id"]] - hi))
                / c["syllables"] for c in real for lo, hi in [c["syllables_range"]]]

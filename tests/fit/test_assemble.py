@@ -71,3 +71,21 @@ def test_knee_model_with_well_placed_knee_keeps_the_means():
     assert "note" not in block
     for k in ("knee", "at_knee", "slope_low", "slope_high"):
         assert block[k] == post.estimates[f"upper_lip.{k}"].to_dict()
+
+
+def test_a_rate_record_may_name_why_its_rates_are_doubtful():
+    # build_profile copies the utterances' low-confidence reasons into the group's rate record;
+    # the schema takes them as a list of strings and nothing else
+    from lipcal.errors import ProfileError
+    from lipcal.profile import Estimate, Profile, default_profile
+
+    d = default_profile().to_dict()
+    e = Estimate.normal(5.0, 0.5).to_dict()
+    rec = {"label": "single", "start": 0.5, "end": 3.0, "syllables": 6, "rate": Estimate.normal(144.0, 15.0).to_dict(),
+           "rate_source": "audio", "upper_lip": {"s": e, "v": e, "wn": e}, "lower_lip": {"s": e, "v": e, "wn": e},
+           "low_confidence": ["audio clipped (2.0% of samples at full scale)"]}
+    d["rates"] = [rec]
+    assert Profile.from_dict(d).to_dict()["rates"][0]["low_confidence"] == rec["low_confidence"]
+    d["rates"] = [dict(rec, low_confidence="clipped")]
+    with pytest.raises(ProfileError):
+        Profile.from_dict(d)
