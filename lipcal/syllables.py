@@ -344,12 +344,16 @@ def analyse_audio(samples, sr, *, silent_channels=0, channels=1):
     xp = np.r_[np.zeros(pad), x, np.zeros(pad)]
     n = int(_WIN * SR)
     hop = int(_STEP * SR)
-    f, t, Z = stft(xp, fs=SR, nperseg=n, noverlap=n - hop, boundary=None, padded=False)
+    # single precision: a 10-minute recording's spectrogram is 120 000 frames of 201 bins
+    f, t, Z = stft(xp.astype(np.float32), fs=SR, nperseg=n, noverlap=n - hop, boundary=None, padded=False)
     t = t - pad / SR
-    P = np.abs(Z) ** 2 + 1e-20
+    P = np.abs(Z) ** 2
+    del Z
+    P += np.float32(1e-20)
 
-    def band(lo, hi):
-        return 10.0 * np.log10(P[(f >= lo) & (f < hi)].sum(axis=0) + 1e-20)
+    def band(lo, hi):  # (f is increasing: a slice, not a copy)
+        i0, i1 = np.searchsorted(f, lo), np.searchsorted(f, hi)
+        return 10.0 * np.log10(P[i0:i1].sum(axis=0, dtype=np.float64) + 1e-20)
 
     e_a, e_b, e_w = band(*_BAND_A), band(*_BAND_B), band(100.0, 8000.0)
     hf = band(4000.0, 8000.0)
