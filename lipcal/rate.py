@@ -12,7 +12,8 @@ Mandarin at four speeds (``tools/bench_rate.py``, ``docs/quality.md``):
 ``"twoband"`` (default)
     Peaks of the 1-3 kHz and 0.3-1 kHz band envelopes that are voiced or
     sonorant (:mod:`lipcal.syllables`): about 9% mean count error per clip on
-    real English read speech, none lost to espeak-ng up to 460 syllables/min.
+    real English read speech; on espeak-ng Mandarin 0.3% low up to 460
+    syllables/min (one syllable of 12 sentences) and 4% low at 620.
 ``"adaptive"``
     A sub-band correlation envelope (Wang & Narayanan 2007) with a rate-adapted
     window, voiced-stretch fill and merge: exact on espeak-ng below 250

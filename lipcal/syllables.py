@@ -24,8 +24,9 @@ sonorant test is off.
 
 Measured on 38 real English clips (372 syllables) and espeak-ng Mandarin at four
 speeds in ``docs/quality.md`` (``python tools/bench_rate.py``): a mean absolute
-count error of about 9% per clip on the real speech, and no syllable lost to
-espeak-ng up to 460 syllables/min.
+count error of about 9% per clip on the real speech (5% low on average), and on
+espeak-ng one syllable lost in 12 sentences at 250 and at 460 syllables/min, 4%
+at 620.
 
 :class:`AudioCheck` holds what the recording says about the trust to put in a
 count: clipping, noise, a steady sound (a tone, hiss), band limits, silent
