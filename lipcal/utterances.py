@@ -200,7 +200,7 @@ def read_utterances(path, *, tier=None, duration=None):
     return tuple(spans)
 
 
-def count_syllables(samples, sr, start, end, *, method="adaptive"):
+def count_syllables(samples, sr, start, end, *, method="twoband"):
     """Syllable nuclei the audio holds between ``start`` and ``end`` (s), at least 1.
 
     The span's audio is analysed alone (with a little of what is around it, so that a

@@ -606,6 +606,8 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
         "sindy": sindy,
         "tracking": [{"frames": int(tr.n_frames), "confident": float(tr.valid.mean()), "fps": float(tr.fps)}
                      for tr in tracks],
+        # per video and utterance: syllables the audio counted, removed as outside the lips' speech span
+        "rate_witness": [d.get("witness") for d in done],
     }
     rate_source = rate_sources[0] if rate_sources[0] in ("audio", "transcript", "given") else "audio"
     res = fit_trajectories(trajectories, groups, seed=seed, scale=scale, sources=sources, extra_diagnostics=extra,

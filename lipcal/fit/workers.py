@@ -21,7 +21,7 @@ from ..errors import LipcalError, ParameterError
 from ..profile import REGIONS
 from .stopwatch import stopwatch
 
-__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "fit_task", "series", "fit_spans",
+__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "fit_task", "series", "witness", "fit_spans",
            "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
 
 
@@ -137,6 +137,25 @@ def series(tracks, opts):
     xs = {r: np.where(tracks.valid, px_to_mm(getattr(tracks, f"{r}_px"), sc), np.nan) for r in REGIONS}
     contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
     return sc, xs, contact
+
+
+def witness(utterances, tracks):
+    """The audio's utterances checked against the lips: nuclei outside the lips' speech span removed.
+
+    A voice in the background or a noise burst moves no lips (:func:`lipcal.witness.combine_with_lips`);
+    utterances counted from a transcript or given pass unchanged. Returns the utterances and, per
+    utterance, what the audio and the lips contributed (None where the lips could not witness).
+    """
+    from ..errors import NotEnoughDataError
+    from ..witness import combine_with_lips, lip_opening
+
+    if not utterances or not any(u.nuclei for u in utterances):
+        return tuple(utterances), None
+    try:
+        combined = combine_with_lips(utterances, *lip_opening(tracks))
+    except NotEnoughDataError:
+        return tuple(utterances), None
+    return tuple(combined.utterances), tuple(c.to_dict() for c in combined.contributions)
 
 
 def fit_spans(t, utterances, labels):
@@ -367,10 +386,16 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     fitting = set()   # videos whose stretches are out
 
     def fit_stages():
-        """The fit tasks that can start now: those of each video with its tracks, once every rate is known."""
-        if not all("utterances" in o for o in out):
+        """The fit tasks that can start now: those of each video with its tracks, once every rate is known.
+
+        The audio's utterances are first checked against the lips (:func:`witness`), so grouping waits for
+        every video's tracks.
+        """
+        if not all("utterances" in o and "tracks" in o for o in out):
             return []
         if not labels:
+            for o in out:
+                o["utterances"], o["witness"] = witness(o["utterances"], o["tracks"])
             for lab, members in labelled_groups([o["utterances"] for o in out]):
                 for vi, u in members:
                     labels[(vi, u)] = lab
