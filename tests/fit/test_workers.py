@@ -148,3 +148,24 @@ def test_a_video_is_fitted_in_stretches_cut_in_the_pauses_between_rate_groups():
         pooled = np.sqrt(sum(p[r].rmse ** 2 * p[r].n_frames for p in parts) / merged[r].n_frames)
         assert merged[r].rmse == pytest.approx(pooled)
     assert len([g for g in merged["lower_lip"].gestures if g.kind == "opening"]) == len(onsets)
+
+
+def test_the_lips_witness_the_audio_utterances_before_grouping():
+    # An audio utterance whose first nucleus (a cough 0.6 s before the lips move) lies outside the
+    # lips' speech span loses it; a transcript's utterance (no nuclei) passes as it is.
+    from lipcal.fit.workers import witness
+    from lipcal.rate import Utterance
+    from lipcal.tracking.track import Tracks
+
+    t = np.arange(0, 3, 1 / 30)
+    opening = np.where((t > 0.9) & (t < 2.1), 4.0 * (1 + np.cos(2 * np.pi * 4 * t)), 0.0)
+    pts = np.zeros((t.size, 6, 2)) + [100.0, 100.0]
+    pts[:, 4, 1] += opening                      # lower inner point moves down as the lips open
+    tracks = Tracks(t=t, frame=np.arange(t.size), points=pts, conf=np.ones((t.size, 6)),
+                    upper_lip_px=np.zeros(t.size), lower_lip_px=opening, width_px=np.full(t.size, 50.0), fps=30.0)
+    nuclei = (0.3, 1.0, 1.25, 1.5, 1.75, 2.0)
+    audio = Utterance(0.2, 2.1, 6, 60 * 6 / 1.9, "audio", nuclei=nuclei)
+    utts, contrib = witness([audio], tracks)
+    assert utts[0].syllables == 5 and contrib[0]["removed"] == 1 and contrib[0]["audio"] == 6
+    given = Utterance(0.2, 2.1, 6, 60 * 6 / 1.9, "transcript")
+    assert witness([given], tracks) == ((given,), None)
