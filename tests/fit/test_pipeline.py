@@ -89,7 +89,9 @@ def test_closed_loop_recovers_the_speaker(closed_loop):
     p = res.profile
     assert isinstance(p, Profile) and p.data["provenance"]["seed"] == 0
     assert len(p.data["rates"]) == len(res.groups) and p.data["rates"][0]["lower_lip"]["gestures"] >= 5
-    assert p.region("upper_lip").force_block["model"] == "piecewise_linear"
+    # the upper lip's knee is seen in three rates; with two it is a line, as the lower lip's
+    assert p.region("upper_lip").force_block["model"] == ("piecewise_linear" if len(res.groups) >= 3 else "linear")
+    assert p.region("lower_lip").force_block["model"] == "linear"
 
 
 def test_same_seed_same_profile():
