@@ -321,36 +321,125 @@ def _initial_changes(tt, xs, h):
 
 
 # --------------------------------------------------------------- fitting
-def _basis(t, t0, changes, wn, xi):
+class _Offsets:
+    """The frames' times after the run's start and after each change: what :func:`_basis` needs of them.
+
+    A change's step response is evaluated only where its time is >= 0 (about half of
+    the columns' frames); the mask and those times depend on the change times alone,
+    so one set serves every ``(wn, xi)`` at the same changes (the grid of dynamics).
+    """
+
+    def __init__(self, t, t0, changes):
+        self.n = t.size
+        self.tau0 = t - t0
+        self.changes = np.asarray(changes, float).ravel()
+        tau = t[:, None] - self.changes[None, :]
+        self.on = tau >= 0
+        self.tp = tau[self.on]
+
+
+class _Responses:
+    """The unit-step responses of :func:`_basis` at one ``(wn, xi)``, and their derivatives.
+
+    ``step(tau) = 1 - exp(-sigma tau) (cos wd tau + xi / r sin wd tau)`` with
+    ``r = sqrt(1 - xi^2)``, ``sigma = xi wn``, ``wd = wn r``; the free response to a unit
+    initial velocity ``h(tau) = exp(-sigma tau) sin(wd tau) / wd``. Derivatives
+    (docs/design/gesture-fit.md#speed): in the change time, minus the impulse response
+    ``g = wn / r exp(-sigma tau) sin(wd tau)``; in ``log wn``, ``tau g`` (a step
+    response is a function of ``wn tau``) and ``-h + tau exp(-sigma tau) (cos - xi / r
+    sin)``; in ``xi``, ``exp(-sigma tau) (wn tau cos - sin / r) / r^2`` and
+    ``exp(-sigma tau) (xi sin / (wn r^3) - tau sin / r - xi tau cos / r^2)``.
+    """
+
+    def __init__(self, off, wn, xi):
+        self.off, self.wn, self.xi = off, wn, xi
+        r = math.sqrt(1.0 - xi * xi)
+        self.r, self.sig, self.wd = r, xi * wn, wn * r
+        k = xi / r
+        self.parts0 = self._parts(off.tau0)
+        self.parts = self._parts(off.tp)
+        e, c, sn = self.parts0
+        self.h0 = e * sn / self.wd
+        self.step0 = 1.0 - e * (c + k * sn)
+
+    def _parts(self, tau):
+        arg = self.wd * tau
+        return np.exp(-self.sig * tau), np.cos(arg), np.sin(arg)
+
+    def basis(self):
+        off = self.off
+        K = off.changes.size
+        Phi = np.empty((off.n, 3 + K))
+        Phi[:, 0] = self.step0
+        Phi[:, 1] = 1.0 - self.step0
+        Phi[:, 2] = self.h0
+        if K:
+            e, c, sn = self.parts
+            cols = Phi[:, 3:]
+            cols[:] = 0.0
+            cols[off.on] = 1.0 - e * (c + (self.xi / self.r) * sn)
+        return Phi
+
+    def impulse(self):
+        """``g`` of the change columns' frames (those with tau >= 0, in the order of ``off.tp``)."""
+        e, _, sn = self.parts
+        return (self.wn / self.r) * e * sn
+
+    def dynamics_jacobian(self, beta, want_wn, want_xi):
+        """Derivatives of ``basis() @ beta`` in ``log wn`` and ``xi`` (the columns asked for)."""
+        off, wn, xi, r = self.off, self.wn, self.xi, self.r
+        k = xi / r
+        e0, c0, s0 = self.parts0
+        tau0 = off.tau0
+        e, c, sn = self.parts
+        tp = off.tp
+        w0 = beta[0] - beta[1]
+        out = []
+        K = off.changes.size
+        if want_wn:
+            g0 = (wn / r) * e0 * s0
+            d = w0 * tau0 * g0 + beta[2] * (-self.h0 + tau0 * e0 * (c0 - k * s0))
+            if K:
+                M = np.zeros((off.n, K))
+                M[off.on] = tp * ((wn / r) * e * sn)
+                d = d + M @ beta[3:]
+            out.append(d)
+        if want_xi:
+            d = (w0 * e0 * (wn * tau0 * c0 - s0 / r) / (r * r)
+                 + beta[2] * e0 * (xi * s0 / (wn * r ** 3) - tau0 * s0 / r - xi * tau0 * c0 / (r * r)))
+            if K:
+                M = np.zeros((off.n, K))
+                M[off.on] = e * (wn * tp * c - sn / r) / (r * r)
+                d = d + M @ beta[3:]
+            out.append(d)
+        return out
+
+
+def _basis(t, t0, changes, wn, xi, offsets=None):
     """Superposition basis of the piecewise response (the system is linear).
 
     ``x(t) = u0 * step(t - t0) + x0 * (1 - step(t - t0)) + v0 * h(t - t0)
     + sum_k d_k * step(t - c_k)``, with ``step`` the unit-step response (eq. 5),
     ``h`` the free response to a unit initial velocity and ``d_k`` the step of the
     target at change ``c_k``. Columns: ``[u0, x0, v0, d_1 .. d_K]``.
+
+    ``offsets`` (:class:`_Offsets` of ``t``, ``t0``, ``changes``) saves recomputing them.
     """
-    root = math.sqrt(1.0 - xi * xi)
-    sig, wd, phi = xi * wn, wn * root, math.atan(xi / root)
+    off = _Offsets(t, t0, changes) if offsets is None else offsets
+    return _Responses(off, wn, xi).basis()
 
-    def step(tau):
-        # evaluated only where tau >= 0 (about half of the columns' frames): the same numbers
-        # as np.where(tau < 0, 0, ...) over the whole matrix, at about half the cost
-        out = np.zeros(tau.shape)
-        on = tau >= 0
-        tp = tau[on]
-        out[on] = 1.0 - np.exp(-sig * tp) / root * np.cos(wd * tp - phi)
-        return out
 
-    tau0 = t - t0
-    changes = np.asarray(changes, float).ravel()
-    Phi = np.empty((t.size, 3 + changes.size))
-    s0 = step(tau0)
-    Phi[:, 0] = s0
-    Phi[:, 1] = 1.0 - s0
-    Phi[:, 2] = np.exp(-sig * tau0) * np.sin(wd * tau0) / wd
-    if changes.size:
-        Phi[:, 3:] = step(t[:, None] - changes[None, :])
-    return Phi
+def _spd_solve(A, b):
+    """``A^-1 b`` for a symmetric positive semi-definite ``A`` (a normal matrix): Cholesky of ``A``
+    scaled to a unit diagonal; None where that fails (singular to round-off)."""
+    from scipy.linalg.lapack import dpotrf, dpotrs
+
+    d = np.sqrt(np.diagonal(A))
+    d = np.where(d > 0, d, 1.0)
+    L, info = dpotrf(A / np.outer(d, d), lower=1, clean=1, overwrite_a=1)
+    if info != 0:
+        return None
+    return dpotrs(L, b / d, lower=1)[0] / d
 
 
 def _solve_linear(Phi, x, contact, ridge):
@@ -358,22 +447,31 @@ def _solve_linear(Phi, x, contact, ridge):
 
     ``ridge`` (per column) adds rows ``ridge * beta``: a weak prior that keeps the
     steps within a few times the observed range where the frames cannot tell.
-    Returns the amplitudes and the residuals (frames, then prior rows).
+    Returns the amplitudes and the residuals (frames, then prior rows). Solved by
+    the normal equations (the amplitudes only start the nonlinear fit, and the cost
+    is second-order in their error); by ``lstsq`` where those are singular.
     """
     active = np.ones(x.size, bool) if contact is None else ~contact
-    R = np.diag(ridge)
+    p = ridge.size
+    diag = np.arange(p)
+    r2 = ridge * ridge
     beta = np.zeros(Phi.shape[1])
+    m = None
     for _ in range(8):
-        A = np.vstack([Phi[active], R])
-        b = np.r_[x[active], np.zeros(ridge.size)]
-        beta = np.linalg.lstsq(A, b, rcond=None)[0]
+        Pa = Phi[active]
+        A = Pa.T @ Pa
+        A[diag, diag] += r2
+        beta = _spd_solve(A, Pa.T @ x[active])
+        if beta is None:
+            beta = np.linalg.lstsq(np.vstack([Pa, np.diag(ridge)]), np.r_[x[active], np.zeros(p)], rcond=None)[0]
+        m = Phi @ beta
         if contact is None:
             break
-        new = ~contact | (Phi @ beta > x)
+        new = ~contact | (m > x)
         if np.array_equal(new, active):
             break
         active = new
-    return beta, np.r_[_residuals(Phi @ beta, x, contact), ridge * beta]
+    return beta, np.r_[_residuals(m, x, contact), ridge * beta]
 
 
 class _RunProblem:
@@ -382,18 +480,178 @@ class _RunProblem:
     def __init__(self, t, x, contact, t0):
         self.t, self.x, self.contact, self.t0 = t, x, contact, t0
         self.range = float(np.ptp(x)) + 0.1
+        self._ridge = {}
 
     def ridge(self, K):
         """Prior rows: a step of three times the observed range costs one frame at 0.05 mm of noise."""
-        return np.r_[0.0, 0.0, 0.0, np.full(K, _PRIOR_NOISE_MM / (3.0 * self.range))]
+        if K not in self._ridge:
+            self._ridge[K] = np.r_[0.0, 0.0, 0.0, np.full(K, _PRIOR_NOISE_MM / (3.0 * self.range))]
+        return self._ridge[K]
 
-    def residual(self, wn, xi, changes):
-        return _solve_linear(_basis(self.t, self.t0, changes, wn, xi), self.x, self.contact,
+    def offsets(self, changes):
+        return _Offsets(self.t, self.t0, changes)
+
+    def residual(self, wn, xi, changes, offsets=None):
+        return _solve_linear(_basis(self.t, self.t0, changes, wn, xi, offsets=offsets), self.x, self.contact,
                              self.ridge(len(changes)))
 
-    def cost(self, wn, xi, changes):
-        r = self.residual(wn, xi, changes)[1]
+    def cost(self, wn, xi, changes, offsets=None):
+        r = self.residual(wn, xi, changes, offsets)[1]
         return float(r @ r)
+
+
+class _LMResult:
+    """What :func:`_levenberg_marquardt` found: ``x``, ``fun`` there, ``cost = fun @ fun / 2``, counts, ``status``."""
+
+    __slots__ = ("x", "fun", "cost", "nfev", "njev", "status")
+
+    def __init__(self, x, fun, nfev, njev, status):
+        self.x, self.fun, self.nfev, self.njev, self.status = x, fun, nfev, njev, status
+        self.cost = 0.5 * float(fun @ fun)
+
+
+def _lm_parameter(As, gs, delta, par, nonzero):
+    """MINPACK's ``lmpar`` in the scaled variables: ``par`` and the step ``y = (As + par I)^-1 gs``
+    with ``||y||`` within 10% of ``delta`` (or ``par = 0`` and the Gauss-Newton step inside it).
+
+    ``As`` is the scaled normal matrix ``D^-1 J^T J D^-1``, ``gs = D^-1 J^T f``; ``nonzero``
+    marks the Jacobian's columns that are not all zero (a column of zeros, as a change
+    time whose frames are all censored gives, has a zero Gauss-Newton step, as MINPACK's
+    pivoted QR gives it).
+    """
+    from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
+
+    dwarf = np.finfo(float).tiny
+    n = gs.size
+    full_rank = bool(nonzero.all())
+    y = np.zeros(n)
+    fp = math.inf
+    parl = 0.0
+    Anz = As if full_rank else As[np.ix_(nonzero, nonzero)]
+    L, info = dpotrf(Anz, lower=1, clean=1, overwrite_a=0)
+    if info == 0:
+        y[nonzero] = dpotrs(L, gs[nonzero], lower=1)[0]
+        dxnorm = math.sqrt(float(y @ y))
+        fp = dxnorm - delta
+        if fp <= 0.1 * delta:
+            return 0.0, y
+        if full_rank and dxnorm > 0:
+            w = dtrtrs(L, y / dxnorm, lower=1)[0]
+            with np.errstate(over="ignore", invalid="ignore"):
+                ww = float(w @ w)
+            parl = fp / delta / ww if math.isfinite(ww) and ww > 0 else 0.0
+    else:  # singular to round-off: no Gauss-Newton step, no lower bound
+        dxnorm = math.inf
+    gnorm = math.sqrt(float(gs @ gs))
+    paru = gnorm / delta
+    if paru == 0:
+        paru = dwarf / min(delta, 0.1)
+    par = min(max(par, parl), paru)
+    if par == 0:
+        par = gnorm / dxnorm
+    for it in range(1, 11):
+        if par == 0:
+            par = max(dwarf, 0.001 * paru)
+        M = As.copy()
+        M.flat[::n + 1] += par
+        L, info = dpotrf(M, lower=1, clean=1, overwrite_a=1)
+        while info != 0:  # positive definite but for round-off: a little more damping
+            par = max(2.0 * par, np.finfo(float).eps * float(np.abs(As).max()))
+            M = As.copy()
+            M.flat[::n + 1] += par
+            L, info = dpotrf(M, lower=1, clean=1, overwrite_a=1)
+        y = dpotrs(L, gs, lower=1)[0]
+        dxnorm = math.sqrt(float(y @ y))
+        temp, fp = fp, dxnorm - delta
+        if abs(fp) <= 0.1 * delta or (parl == 0 and fp <= temp and temp < 0) or it == 10:
+            break
+        w = dtrtrs(L, y / dxnorm, lower=1)[0]
+        parc = fp / delta / float(w @ w)
+        if fp > 0:
+            parl = max(parl, par)
+        elif fp < 0:
+            paru = min(paru, par)
+        par = max(parl, par + parc)
+    return par, y
+
+
+def _levenberg_marquardt(fun, jac, x0, *, ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=400, factor=100.0):
+    """Least squares by MINPACK's ``lmder`` (More 1978), the algorithm of scipy's ``method="lm"``.
+
+    The same trust region, damping parameter, scaling (``x_scale="jac"``: the
+    Jacobian's largest column norms so far), step-bound ``factor`` and stopping
+    tests (``ftol``, ``xtol``, ``gtol``, ``max_nfev`` evaluations of ``fun``), on
+    LAPACK's Cholesky factor of the scaled normal equations instead of MINPACK's
+    unblocked pivoted QR of the Jacobian, at a tenth of its cost for the gesture
+    fits' Jacobians (300 x 100). The steps agree with MINPACK's to round-off
+    amplified by the Jacobian's condition, so where the cost is flat (below
+    contact) the fit may stop elsewhere, as with another BLAS kernel
+    (docs/design/gesture-fit.md#speed).
+    """
+    eps = np.finfo(float).eps
+    x = np.array(x0, dtype=float)
+    f = fun(x)
+    nfev, njev = 1, 0
+    fnorm = math.sqrt(float(f @ f))
+    par, delta, xnorm, diag = 0.0, 0.0, 0.0, None
+    first = True
+    while True:
+        J = jac(x)
+        njev += 1
+        acnorm = np.sqrt(np.einsum("ij,ij->j", J, J))
+        if diag is None:
+            diag = np.where(acnorm == 0, 1.0, acnorm)
+            xnorm = math.sqrt(float((diag * x) @ (diag * x)))
+            delta = factor * xnorm if xnorm else factor
+        g = J.T @ f
+        nonzero = acnorm != 0
+        gnorm = 0.0
+        if fnorm != 0 and nonzero.any():
+            gnorm = float(np.max(np.abs(g[nonzero]) / acnorm[nonzero])) / fnorm
+        if gnorm <= gtol:
+            return _LMResult(x, f, nfev, njev, 4)
+        diag = np.maximum(diag, acnorm)
+        As = (J.T @ J) / np.outer(diag, diag)
+        gs = g / diag
+        while True:
+            par, y = _lm_parameter(As, gs, delta, par, nonzero)
+            p = -y / diag
+            pnorm = math.sqrt(float(y @ y))
+            if first:
+                delta = min(delta, pnorm)
+            x_new = x + p
+            f_new = fun(x_new)
+            nfev += 1
+            fnorm1 = math.sqrt(float(f_new @ f_new))
+            actred = 1.0 - (fnorm1 / fnorm) ** 2 if 0.1 * fnorm1 < fnorm else -1.0
+            jp = J @ p
+            temp1 = math.sqrt(float(jp @ jp)) / fnorm
+            temp2 = math.sqrt(par) * pnorm / fnorm
+            prered = temp1 ** 2 + temp2 ** 2 / 0.5
+            dirder = -(temp1 ** 2 + temp2 ** 2)
+            ratio = actred / prered if prered != 0 else 0.0
+            if ratio <= 0.25:
+                temp = 0.5 if actred >= 0 else 0.5 * dirder / (dirder + 0.5 * actred)
+                if 0.1 * fnorm1 >= fnorm or temp < 0.1:
+                    temp = 0.1
+                delta = temp * min(delta, pnorm / 0.1)
+                par = par / temp
+            elif par == 0 or ratio >= 0.75:
+                delta = pnorm / 0.5
+                par = 0.5 * par
+            if ratio >= 1e-4:
+                x, f, fnorm = x_new, f_new, fnorm1
+                xnorm = math.sqrt(float((diag * x) @ (diag * x)))
+                first = False
+            small_f = abs(actred) <= ftol and prered <= ftol and 0.5 * ratio <= 1
+            if small_f or delta <= xtol * xnorm:
+                return _LMResult(x, f, nfev, njev, 1 if small_f else 2)
+            if nfev >= max_nfev:
+                return _LMResult(x, f, nfev, njev, 0)
+            if (abs(actred) <= eps and prered <= eps and 0.5 * ratio <= 1) or delta <= eps * xnorm or gnorm <= eps:
+                return _LMResult(x, f, nfev, njev, 3)
+            if ratio >= 1e-4:
+                break
 
 
 def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None, fix_changes=False, seed=None):
@@ -407,8 +665,6 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
     leads are still searched). With ``start = (wn, xi)`` (a refit) only the last
     step is done, from ``changes`` as they are.
     """
-    from scipy.optimize import least_squares
-
     changes = np.asarray(changes, float)
     K = changes.size
     full = _FullProblem(prob, K, wn0=wn0, xi0=xi0, fix_wn=fix_wn, fix_xi=fix_xi,
@@ -423,9 +679,10 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
         starts = []
         for lead in [0.0] if fix_changes else spacing * np.array([0.0, 0.2, 0.4, 0.6, 0.8]):
             c = np.clip(changes - lead, t_lo + 1e-4, t_hi - 1e-4)
+            off = prob.offsets(c)
             for wn in wn_grid:
                 for xi in xi_grid:
-                    starts.append((prob.cost(wn, xi, c), wn, xi, c))
+                    starts.append((prob.cost(wn, xi, c, off), wn, xi, c))
         starts.sort(key=lambda s: s[0])
         best, tried = None, []
         for _, wn, xi, c in starts:
@@ -435,8 +692,8 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
                 continue
             tried.append((wn, xi))
             beta, _ = prob.residual(wn, xi, c)
-            res = least_squares(full.fun, full.pack(wn, xi, c, beta), jac=full.jac, method="lm",
-                                max_nfev=_SHORT_NFEV, x_scale="jac", ftol=1e-5, xtol=1e-5)
+            res = _levenberg_marquardt(full.fun, full.jac, full.pack(wn, xi, c, beta), max_nfev=_SHORT_NFEV,
+                                       ftol=1e-5, xtol=1e-5)
             if best is None or res.cost < best.cost:
                 best = res
         q0 = best.x
@@ -444,7 +701,7 @@ def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None,
         wn, xi = start
         beta, _ = prob.residual(wn, xi, changes)
         q0 = full.pack(wn, xi, changes, beta)
-    res = least_squares(full.fun, q0, jac=full.jac, method="lm", max_nfev=400, x_scale="jac")
+    res = _levenberg_marquardt(full.fun, full.jac, q0, max_nfev=400)
     wn, xi, ch, beta = full.unpack(res.x)
     r, _ = full.evaluate(res.x)
     return wn, xi, ch, beta, r[:prob.t.size], full.covariance(res.x)
@@ -468,6 +725,7 @@ class _FullProblem:
         self.fixed_changes = None if fixed_changes is None else np.asarray(fixed_changes, float)
         self.n_dyn = int(not fix_wn) + int(not fix_xi)
         self.n_c = 0 if fixed_changes is not None else K
+        self.ridge = prob.ridge(K)
         self._key, self._val = None, None
 
     def pack(self, wn, xi, c, beta):
@@ -491,57 +749,70 @@ class _FullProblem:
         K = self.K
         return wn, xi, q[i:i + K], q[i + K:]
 
-    def evaluate(self, q):
+    def _model(self, q):
+        """The responses and the model at ``q`` (kept for the last ``q``: the Jacobian follows the residuals)."""
         key = q.tobytes()
-        if key == self._key:
-            return self._val
-        self._key, self._val = key, self._evaluate(q)[:2]
+        if key != self._key:
+            prob = self.prob
+            wn, xi, c, beta = self.unpack(q)
+            resp = _Responses(prob.offsets(c), wn, xi)
+            Phi = resp.basis()
+            m = Phi @ beta
+            r = m - prob.x
+            dead = None if prob.contact is None else prob.contact & (r < 0)
+            self._key = key
+            self._val = dict(wn=wn, xi=xi, beta=beta, resp=resp, Phi=Phi, r=r, dead=dead, fun=None, jac=None)
         return self._val
+
+    def _residuals(self, ev, censor=True):
+        r = ev["r"]
+        if censor and ev["dead"] is not None:
+            r = np.where(ev["dead"], 0.0, r)
+        return np.r_[r, self.ridge * ev["beta"]]
+
+    def _jacobian(self, q, ev, censor=True):
+        prob, K, nd = self.prob, self.K, self.n_dyn
+        xi, beta, resp, dead = ev["xi"], ev["beta"], ev["resp"], ev["dead"]
+        n = prob.t.size
+        J = np.zeros((n + K + 3, q.size))
+        cols = resp.dynamics_jacobian(beta, not self.fix_wn, not self.fix_xi)
+        if not self.fix_xi:  # from xi to the logistic z
+            lo, hi = ve.XI_BOUNDS
+            cols[-1] = cols[-1] * ((xi - lo) * (hi - xi) / (hi - lo))
+        for i, col in enumerate(cols):
+            J[:n, i] = col
+        nc = self.n_c
+        if nc:
+            g = J[:n, nd:nd + K]
+            g[resp.off.on] = resp.impulse()
+            g *= -beta[3:][None, :]
+        J[:n, nd + nc:] = ev["Phi"]
+        if censor and dead is not None:
+            J[:n][dead] = 0.0
+        J[n:, nd + nc:] = np.diag(self.ridge)
+        return J
+
+    def evaluate(self, q):
+        """Residuals and Jacobian at ``q``, as the fit sees them (censored frames zeroed)."""
+        return self.fun(q), self.jac(q)
 
     def _evaluate(self, q, censor=True):
         """Residuals, Jacobian and the censored frames (contact, model below): those rows
         zeroed with ``censor``, as the fit sees them; as they are without."""
-        prob, K, nd = self.prob, self.K, self.n_dyn
-        t, x, contact = prob.t, prob.x, prob.contact
-        wn, xi, c, beta = self.unpack(q)
-        Phi = _basis(t, prob.t0, c, wn, xi)
-        m = Phi @ beta
-        r = m - x
-        dead = None
-        if contact is not None:
-            dead = contact & (r < 0)
-            if censor:
-                r = np.where(dead, 0.0, r)
-        ridge = prob.ridge(K)
-        n = t.size
-        J = np.zeros((n + K + 3, q.size))
-        for i in range(nd):
-            h = 1e-6
-            q2 = q.copy()
-            q2[i] += h
-            wn2, xi2, _, _ = self.unpack(q2)
-            J[:n, i] = (_basis(t, prob.t0, c, wn2, xi2) @ beta - m) / h
-        nc = self.n_c
-        if nc:
-            root = math.sqrt(1.0 - xi * xi)
-            sig, wd = xi * wn, wn * root
-            tau = t[:, None] - c[None, :]
-            g = np.zeros(tau.shape)   # only where tau > 0 (the same numbers as np.where over all)
-            on = tau > 0
-            tp = tau[on]
-            g[on] = wn / root * np.exp(-sig * tp) * np.sin(wd * tp)
-            J[:n, nd:nd + K] = -g * beta[3:][None, :]
-        J[:n, nd + nc:] = Phi
-        if censor and dead is not None:
-            J[:n][dead] = 0.0
-        J[n:, nd + nc:] = np.diag(ridge)
-        return np.r_[r, ridge * beta], J, dead
+        ev = self._model(q)
+        return self._residuals(ev, censor), self._jacobian(q, ev, censor), ev["dead"]
 
     def fun(self, q):
-        return self.evaluate(q)[0]
+        ev = self._model(q)
+        if ev["fun"] is None:
+            ev["fun"] = self._residuals(ev)
+        return ev["fun"]
 
     def jac(self, q):
-        return self.evaluate(q)[1]
+        ev = self._model(q)
+        if ev.get("jac") is None:
+            ev["jac"] = self._jacobian(q, ev)
+        return ev["jac"]
 
     def covariance(self, q):
         """Covariance of ``[log wn, xi, changes, u0, x0, v0, steps]`` (zeros for fixed ones): ``s^2 (J^T J)^+``.
@@ -556,7 +827,7 @@ class _FullProblem:
         ever so slightly different track made the step "undetermined" or not
         (docs/design/gesture-fit.md#contact-frames-in-the-standard-error).
         """
-        from scipy.stats import norm
+        from scipy.special import ndtr  # scipy.stats.norm's cdf and sf, without importing scipy.stats
 
         r, J, dead = self._evaluate(q, censor=False)
         n, K, nd = self.prob.t.size, self.K, self.n_dyn
@@ -583,7 +854,8 @@ class _FullProblem:
         if dead is not None and dead.any():
             if s2 > 0:
                 z = -depth / math.sqrt(s2)
-                w = norm.pdf(z) ** 2 / np.maximum(norm.cdf(z) * norm.sf(z), 1e-300)
+                pdf = np.exp(-z ** 2 / 2.0) / math.sqrt(2.0 * math.pi)
+                w = pdf ** 2 / np.maximum(ndtr(z) * ndtr(-z), 1e-300)
                 J[:n][dead] *= np.sqrt(w)[:, None]
             else:
                 J[:n][dead] = 0.0
@@ -916,6 +1188,21 @@ def _tidy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp
     return fit
 
 
+def _state_at_start(t0, changes, steps, wn, xi, x0, v0):
+    """The state at the run's start with the changes that the fit moved before it (``changes < t0``).
+
+    In the fit such a change's step response has run since its time, so at ``t0`` it adds
+    its position and velocity to ``(x0, v0)``; :func:`lipcal.model.response.response_with_states`
+    takes a switch before the start as acting from the start, so the state given it must
+    hold them for its response to be the fitted one.
+    """
+    pre = changes < t0
+    if not pre.any():
+        return x0, v0
+    resp = _Responses(_Offsets(np.array([t0]), t0, changes[pre]), wn, xi)
+    return x0 + float(resp.basis()[0, 3:] @ steps[pre]), v0 + float(resp.impulse() @ steps[pre])
+
+
 def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, wn0, xi0, fix_wn, fix_xi,
                  known=None, start=None):
     from scipy.ndimage import gaussian_filter1d
@@ -949,6 +1236,7 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     d = beta[3:][order]
     u0, x0, v0 = beta[0], beta[1], beta[2]
     levels = np.r_[u0, u0 + np.cumsum(d)]
+    x0, v0 = _state_at_start(tt[0], ch_sorted, d, wn, xi, x0, v0)
     resp = response_with_states(t_obs, switch_times=np.r_[tt[0], ch_sorted], targets=levels, wn=wn, xi=xi,
                                 x0=x0, v0=v0)
     model, pos, vel = resp.x, resp.position, resp.velocity
