@@ -510,36 +510,54 @@ class _LMResult:
         self.cost = 0.5 * float(fun @ fun)
 
 
-def _lm_parameter(As, gs, delta, par, nonzero):
+def _gauss_newton(As, gs, nonzero):
+    """The Gauss-Newton step of the scaled normal equations and what :func:`_lm_parameter` needs of it:
+    ``(y, ||y||, w.w)`` with ``w = L^-1 y / ||y||`` (``L`` the Cholesky factor of ``As``; None where
+    a column is all zero), or None where ``As`` is singular to round-off.
+
+    A column of zeros (as a change time whose frames are all censored gives) has a zero
+    Gauss-Newton step, as MINPACK's pivoted QR gives it.
+    """
+    from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
+
+    full_rank = bool(nonzero.all())
+    Anz = As if full_rank else As[np.ix_(nonzero, nonzero)]
+    L, info = dpotrf(Anz, lower=1, clean=1, overwrite_a=0)
+    if info != 0:
+        return None
+    y = np.zeros(gs.size)
+    y[nonzero] = dpotrs(L, gs[nonzero], lower=1)[0]
+    dxnorm = math.sqrt(float(y @ y))
+    ww = None
+    if full_rank and dxnorm > 0:
+        w = dtrtrs(L, y / dxnorm, lower=1)[0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            ww = float(w @ w)
+        if not (math.isfinite(ww) and ww > 0):
+            ww = None
+    return y, dxnorm, ww
+
+
+def _lm_parameter(As, gs, delta, par, gn):
     """MINPACK's ``lmpar`` in the scaled variables: ``par`` and the step ``y = (As + par I)^-1 gs``
     with ``||y||`` within 10% of ``delta`` (or ``par = 0`` and the Gauss-Newton step inside it).
 
-    ``As`` is the scaled normal matrix ``D^-1 J^T J D^-1``, ``gs = D^-1 J^T f``; ``nonzero``
-    marks the Jacobian's columns that are not all zero (a column of zeros, as a change
-    time whose frames are all censored gives, has a zero Gauss-Newton step, as MINPACK's
-    pivoted QR gives it).
+    ``As`` is the scaled normal matrix ``D^-1 J^T J D^-1``, ``gs = D^-1 J^T f``, ``gn``
+    their :func:`_gauss_newton` (the same for every trial step of one iteration).
     """
     from scipy.linalg.lapack import dpotrf, dpotrs, dtrtrs
 
     dwarf = np.finfo(float).tiny
     n = gs.size
-    full_rank = bool(nonzero.all())
-    y = np.zeros(n)
     fp = math.inf
     parl = 0.0
-    Anz = As if full_rank else As[np.ix_(nonzero, nonzero)]
-    L, info = dpotrf(Anz, lower=1, clean=1, overwrite_a=0)
-    if info == 0:
-        y[nonzero] = dpotrs(L, gs[nonzero], lower=1)[0]
-        dxnorm = math.sqrt(float(y @ y))
+    if gn is not None:
+        y, dxnorm, ww = gn
         fp = dxnorm - delta
         if fp <= 0.1 * delta:
             return 0.0, y
-        if full_rank and dxnorm > 0:
-            w = dtrtrs(L, y / dxnorm, lower=1)[0]
-            with np.errstate(over="ignore", invalid="ignore"):
-                ww = float(w @ w)
-            parl = fp / delta / ww if math.isfinite(ww) and ww > 0 else 0.0
+        if ww is not None:
+            parl = fp / delta / ww
     else:  # singular to round-off: no Gauss-Newton step, no lower bound
         dxnorm = math.inf
     gnorm = math.sqrt(float(gs @ gs))
@@ -563,10 +581,12 @@ def _lm_parameter(As, gs, delta, par, nonzero):
         y = dpotrs(L, gs, lower=1)[0]
         dxnorm = math.sqrt(float(y @ y))
         temp, fp = fp, dxnorm - delta
-        if abs(fp) <= 0.1 * delta or (parl == 0 and fp <= temp and temp < 0) or it == 10:
+        if abs(fp) <= 0.1 * delta or (parl == 0 and fp <= temp and temp < 0) or it == 10 or dxnorm == 0:
             break
         w = dtrtrs(L, y / dxnorm, lower=1)[0]
-        parc = fp / delta / float(w @ w)
+        with np.errstate(over="ignore"):
+            ww = float(w @ w)
+        parc = fp / delta / ww if ww > 0 else 0.0
         if fp > 0:
             parl = max(parl, par)
         elif fp < 0:
@@ -613,8 +633,9 @@ def _levenberg_marquardt(fun, jac, x0, *, ftol=1e-8, xtol=1e-8, gtol=1e-8, max_n
         diag = np.maximum(diag, acnorm)
         As = (J.T @ J) / np.outer(diag, diag)
         gs = g / diag
+        gn = _gauss_newton(As, gs, nonzero)
         while True:
-            par, y = _lm_parameter(As, gs, delta, par, nonzero)
+            par, y = _lm_parameter(As, gs, delta, par, gn)
             p = -y / diag
             pnorm = math.sqrt(float(y @ y))
             if first:
