@@ -32,23 +32,24 @@ How :func:`fit_gestures` finds them
    smoothed series (alternating minima and maxima that differ by at least
    ``min_amplitude_mm / 2``): a change precedes each movement from one turning
    point to the next.
-3. The whole run is fitted at once by least squares
-   (:func:`scipy.optimize.least_squares`, Levenberg-Marquardt with an analytic
-   Jacobian): the exact piecewise response, written as a superposition of
-   step responses (the system is linear), with the initial state, every change
-   time and step, and one ``(wn, xi)`` for the run. The starts come from a grid
-   of ``(wn, xi)`` and of leads of the changes over the turning points, scored
-   with the steps solved linearly; the eight best starts of distinct dynamics
-   are run and the lowest cost wins. Continuity of position and velocity across
-   changes is built in, so a gesture cut off after two or three frames still
-   has a final value: the target that the curvature of those frames points to.
-   Changes closer than 1.5 frames are merged, steps below ``min_amplitude_mm /
-   4`` dropped, and small changes that do not lower the cost by the BIC's
-   ``2 ln n`` residual variances removed; the run is then refitted, its
-   dynamics searched again (the refit from where the first fit stopped could
-   converge far away), the lowest cost with that penalty winning. A weak
-   prior keeps steps within a few times the observed range where the frames
-   cannot tell.
+3. The whole run is fitted at once by least squares (Levenberg-Marquardt with
+   an analytic Jacobian: MINPACK's ``lmder``, the algorithm of
+   :func:`scipy.optimize.least_squares`'s ``method="lm"``, on LAPACK's Cholesky
+   factor of the normal equations): the exact piecewise response, written as a
+   superposition of step responses (the system is linear), with the initial
+   state, every change time and step, and one ``(wn, xi)`` for the run. The
+   starts come from a grid of ``(wn, xi)`` and of leads of the changes over the
+   turning points, scored with the steps solved linearly; the eight best starts
+   of distinct dynamics are run and the lowest cost wins. Continuity of
+   position and velocity across changes is built in, so a gesture cut off after
+   two or three frames still has a final value: the target that the curvature
+   of those frames points to. Changes closer than 1.5 frames are merged, steps
+   below ``min_amplitude_mm / 4`` dropped, and small changes that do not lower
+   the cost by the BIC's ``2 ln n`` residual variances removed; the run is then
+   refitted, its dynamics searched again (the refit from where the first fit
+   stopped could converge far away), the lowest cost with that penalty winning.
+   A weak prior keeps steps within a few times the observed range where the
+   frames cannot tell.
 4. Each gesture whose window (change to next change) holds at least
    ``local_min_frames`` frames is refitted alone with the five parameters
    ``x_f, A, B, wn, xi`` of the formula above: its own ``wn`` and ``xi``
@@ -735,8 +736,8 @@ class _FullProblem:
     Levenberg-Marquardt); ``wn`` or ``xi`` held fixed are left out. The model is
     linear in the amplitudes (columns of :func:`_basis`); the derivative in a
     change time is minus its step times the impulse response
-    ``(wn / sqrt(1 - xi^2)) exp(-xi wn tau) sin(wd tau)``; in ``wn`` and ``xi`` it
-    is taken by forward differences.
+    ``(wn / sqrt(1 - xi^2)) exp(-xi wn tau) sin(wd tau)``; in ``log wn`` and ``xi``
+    it is in closed form too (:class:`_Responses`).
     """
 
     def __init__(self, prob, K, *, wn0, xi0, fix_wn, fix_xi, fixed_changes=None):

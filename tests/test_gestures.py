@@ -268,3 +268,70 @@ def test_assign_utterances():
     assert [h.utterance for h in assign_utterances(g, utts, margin=0.0)] == [-1, 0, -1, 1]
     with pytest.raises(ParameterError, match="margin"):
         assign_utterances(g, utts, margin=-1)
+
+
+# ------------------------------------------------------------------ the fit's parts
+def test_levenberg_marquardt_takes_minpacks_steps(rng):
+    # MINPACK's lmder on the Cholesky factor of the normal equations: on a sum of decaying
+    # exponentials (a classic nonlinear least-squares problem) the same evaluations as scipy's
+    # method="lm" and the same minimum, to round-off amplified by the problem's condition
+    from scipy.optimize import least_squares
+
+    from lipcal.gestures import _levenberg_marquardt
+
+    t = np.linspace(0.0, 3.0, 60)
+    y = 2.0 * np.exp(-0.7 * t) + 1.0 * np.exp(-3.0 * t) + rng.normal(0, 0.01, t.size)
+
+    def fun(p):
+        return p[0] * np.exp(-p[2] * t) + p[1] * np.exp(-p[3] * t) - y
+
+    def jac(p):
+        e2, e3 = np.exp(-p[2] * t), np.exp(-p[3] * t)
+        return np.column_stack([e2, e3, -p[0] * t * e2, -p[1] * t * e3])
+
+    p0 = np.array([1.0, 1.0, 0.5, 2.0])
+    for tol in (1e-8, 1e-5):
+        ref = least_squares(fun, p0, jac=jac, method="lm", x_scale="jac", ftol=tol, xtol=tol, max_nfev=400)
+        got = _levenberg_marquardt(fun, jac, p0, ftol=tol, xtol=tol, max_nfev=400)
+        assert got.nfev == ref.nfev
+        np.testing.assert_allclose(got.x, ref.x, rtol=1e-6)
+        assert got.cost == pytest.approx(ref.cost, rel=1e-9)
+
+
+def test_closed_form_jacobian_matches_differences(rng):
+    # every column of the run's Jacobian (log wn, the logistic of xi, change times, amplitudes)
+    # against central differences of the uncensored residuals: 1e-6 of the column's size
+    from lipcal.gestures import _FullProblem, _RunProblem
+
+    t = np.arange(0, 2.0, 1 / 30)
+    changes = np.array([0.3, 0.8, 1.1, 1.6])
+    x = trajectory(t, changes, [0.0, 5.0, -0.5, 4.0, 0.0], wn=35.0, xi=0.3) + rng.normal(0, NOISE, t.size)
+    prob = _RunProblem(t, x, x < 0.2, t[0])
+    full = _FullProblem(prob, changes.size, wn0=30.0, xi0=0.35, fix_wn=False, fix_xi=False)
+    c = changes + 0.01
+    beta, _ = prob.residual(38.0, 0.25, c)
+    q = full.pack(38.0, 0.25, c, beta)
+    J = full._evaluate(q, censor=False)[1]
+    for i in range(q.size):
+        h = 1e-6 * max(1.0, abs(q[i]))
+        up, dn = q.copy(), q.copy()
+        up[i] += h
+        dn[i] -= h
+        col = (full._evaluate(up, censor=False)[0] - full._evaluate(dn, censor=False)[0]) / (2 * h)
+        np.testing.assert_allclose(J[:, i], col, atol=1e-6 * np.abs(col).max() + 1e-9)
+
+
+def test_a_change_before_the_run_goes_into_the_start_state():
+    # the fit's model with a change before the run's start equals the response from the start
+    # whose state holds that change's motion (what the gestures and the residual are computed with)
+    from lipcal.gestures import _basis, _state_at_start
+    from lipcal.model.response import response_with_states
+
+    t = np.arange(0.0, 1.5, 1 / 30)
+    changes = np.array([-0.12, 0.4, 0.9])
+    beta = np.array([1.0, 0.3, -2.0, 4.0, -3.0, 2.5])  # u0, x0, v0, steps
+    model = _basis(t, t[0], changes, 40.0, 0.3) @ beta
+    x0, v0 = _state_at_start(t[0], changes, beta[3:], 40.0, 0.3, beta[1], beta[2])
+    levels = np.r_[beta[0], beta[0] + np.cumsum(beta[3:])]
+    resp = response_with_states(t, switch_times=np.r_[t[0], changes], targets=levels, wn=40.0, xi=0.3, x0=x0, v0=v0)
+    np.testing.assert_allclose(resp.x, model, atol=1e-12)
