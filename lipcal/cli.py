@@ -14,6 +14,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 from ._version import __version__
@@ -185,17 +186,23 @@ def _add_rate(sub):
         "rate", help="speech rate per utterance of a video or audio file",
         description=("Split the speech into utterances at pauses and print each one's rate (syllables/min, "
                      "from the first syllable's onset to the last one's end, short pauses included). "
-                     "Syllables are counted in the audio, or from --text. A file without audio needs "
-                     "--text or --rates; utterance times then come from --boundaries or the file's duration."))
+                     "Syllables are counted in the audio, or from --text, or given by --syllables (any "
+                     "language). A count the audio cannot be trusted for is marked low-confidence, with the "
+                     "reason. A file without audio needs --text, --syllables or --rates; utterance times then "
+                     "come from --boundaries or the file's duration."))
     p.add_argument("file", help="video or audio file")
-    p.add_argument("--text", help="transcript (Chinese characters or pinyin); punctuation splits utterances")
-    p.add_argument("--rates", metavar="R1,R2,...", help="rate of each utterance (syllables/min), given")
+    given = p.add_mutually_exclusive_group()
+    given.add_argument("--text", help="transcript (Chinese characters or pinyin); punctuation splits utterances")
+    given.add_argument("--syllables", type=int, metavar="N",
+                       help="the syllable count of the file's one utterance (any language), timed by the audio")
+    given.add_argument("--rates", metavar="R1,R2,...", help="rate of each utterance (syllables/min), given")
     p.add_argument("--boundaries", metavar="T0,T1,...",
-                   help="utterance boundaries in s (n+1 times for n utterances) for --rates or --text")
+                   help="utterance boundaries in s (n+1 times for n utterances) for --rates, --text or --syllables")
     p.add_argument("--min-pause", type=float, default=0.8, metavar="S",
                    help="a silence at least this long ends an utterance (default 0.8 s)")
-    p.add_argument("--counter", choices=("adaptive", "dejong"), default="adaptive",
-                   help="syllable counter: lipcal's adaptive one (default) or plain de Jong & Wempe 2009")
+    p.add_argument("--counter", choices=("twoband", "adaptive", "dejong"), default="twoband",  # lipcal.rate.METHODS
+                   help=("syllable counter: two-band sonorant peaks (default), lipcal's earlier adaptive one, "
+                         "or plain de Jong & Wempe 2009"))
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -203,7 +210,7 @@ def _run_rate(args):
     from .rate import measure_rate
 
     rep = measure_rate(
-        args.file, text=args.text,
+        args.file, text=args.text, syllables=args.syllables,
         rates=None if args.rates is None else _floats(args.rates, "--rates"),
         boundaries=None if args.boundaries is None else _floats(args.boundaries, "--boundaries"),
         min_pause=args.min_pause, method=args.counter)
@@ -213,15 +220,21 @@ def _run_rate(args):
     from rich.table import Table
 
     table = Table(title=f"speech rate of {args.file} (utterance times from {rep.timing})")
-    for col in ("#", "start (s)", "end (s)", "syllables", "rate (syl/min)", "source", "text"):
-        table.add_column(col)
+    for col in ("#", "start (s)", "end (s)", "syl.", "syl/min", "source", "conf."):
+        table.add_column(col, no_wrap=True)
+    table.add_column("text", overflow="fold", min_width=8)
     for i, u in enumerate(rep.utterances):
-        table.add_row(str(i), f"{u.start:.3f}", f"{u.end:.3f}", str(u.syllables), f"{u.rate:.1f}", u.source, u.text)
+        table.add_row(str(i), f"{u.start:.3f}", f"{u.end:.3f}", str(u.syllables), f"{u.rate:.1f}", u.source,
+                      "ok" if u.confident else "low", u.text)
     con = _console()
     con.print(table)
-    if rep.text_utterances and rep.audio_utterances:
+    if rep.utterances is not rep.audio_utterances and rep.audio_utterances:
         counted = ", ".join(f"{u.syllables} ({u.rate:.0f}/min)" for u in rep.audio_utterances)
         con.print(f"counted in the audio: {counted}")
+    for i, why in rep.low_confidence:
+        con.print(f"low confidence, utterance {i}: {why}", markup=False, highlight=False)
+    for note in () if rep.audio_check is None else rep.audio_check.notes():
+        con.print(f"audio: {note}", markup=False, highlight=False)
     return 0
 
 
@@ -255,12 +268,16 @@ def _add_eval(sub):
     make.add_argument("--dam-text", help="text of the DAM clips without a real video (default 八百标兵奔北坡)")
     make.add_argument("--tree", help="confusion tree JSON for the weights recorded in the study")
     make.add_argument("--size", default="320x240", help="clip size WxH in px (default 320x240)")
+    make.add_argument("--practice", type=int, default=1, metavar="N",
+                      help="practice trials opening each test, 0-3 (default 1; marked in the CSV, not scored)")
+    make.add_argument("--lang", default="en", metavar="LANG",
+                      help="language of the page the viewers see: en (English, default) or zh (Chinese)")
     make.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
     score = esub.add_parser("score", help="score responses CSVs (VCMRT weighted, DAM mean and sd)",
                             description=("Score the CSVs the study page downloads: VCMRT per rate x syllable "
                                          "count (weights by visual distance; weight-0 items dropped), DAM mean "
-                                         "and sd per rate x feature."))
+                                         "and sd per rate x feature; practice trials are left out."))
     score.add_argument("responses", nargs="+", help="responses CSV file(s)")
     score.add_argument("-o", "--output", metavar="JSON", help="write scores.json here (else print it)")
     score.add_argument("--table", action="store_true", help="print the scores beside the paper's Table 1")
@@ -330,7 +347,8 @@ def _run_eval(args):
         if args.output:
             atomic_write_json(args.output, scores.to_dict())
             print(f"{args.output}: {scores.n_vcmrt} VCMRT rows ({scores.n_dropped} of weight 0 dropped), "
-                  f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s)")
+                  f"{scores.n_dam} DAM rows, {len(scores.viewers)} viewer(s), "
+                  f"{scores.n_practice} practice rows left out")
         elif not args.table:
             print(scores.to_json(), end="")
         if args.table:
@@ -361,10 +379,11 @@ def _run_eval_make(args):
                             real_text=args.real_text, real_rate=args.real_rate, rates=args.rates, pairs=pairs,
                             n_double=args.n_double, n_triple=args.n_triple, carrier=args.carrier,
                             dam_text=args.dam_text, seed=args.seed, size=(w, h), tree=tree, overwrite=args.overwrite,
+                            practice=args.practice, lang=args.lang,
                             progress=lambda done, total: bar.update(task, completed=done, total=total))
-    print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items, {result.n_stimuli} clips, "
-          f"study seed {result.seed}, reference clips {result.reference_kind}; open "
-          f"{result.path / 'index.html'} in a browser")
+    print(f"{result.path}: {result.n_vcmrt} VCMRT and {result.n_dam} DAM items ({result.n_practice} practice), "
+          f"{result.n_stimuli} clips, study seed {result.seed}, reference clips {result.reference_kind}, "
+          f"page in {result.lang}; open {result.path / 'index.html'} in a browser")
     for warning in result.warnings:
         print(f"lipcal: warning: {warning}", file=sys.stderr)
     return 0
@@ -516,9 +535,21 @@ def _add_synth(sub):
     p.add_argument("--rate", type=float, help="speech rate, syllables/min (default: the profile's reference rate)")
     p.add_argument("--profile", help="profile JSON (default: the bundled default profile)")
     p.add_argument("-o", "--output", metavar="OUT.mp4", help="video to write")
-    p.add_argument("--curves", metavar="C.csv", help="per-frame region curves CSV")
-    p.add_argument("--arkit", metavar="A.csv", help="ARKit-52 blendshape CSV (Live Link Face layout)")
-    p.add_argument("--cues", metavar="C.json", help="Rhubarb-style mouth cues JSON")
+    p.add_argument("--curves", metavar="C.csv", help="per-frame region curves CSV (- for standard output)")
+    p.add_argument("--arkit", metavar="A.csv",
+                   help="ARKit-52 blendshape CSV as Live Link Face records it (- for standard output)")
+    p.add_argument("--timecode", metavar="HH:MM:SS:FF",
+                   help=("timecode of the --arkit CSV's first frame, Live Link Face's HH:MM:SS:FF[.mmm] "
+                         "(default 00:00:00:00; FF counts 30 fps frames, 60 fps above --fps 30)"))
+    p.add_argument("--cues", metavar="C.json",
+                   help="Rhubarb Lip Sync mouth cues, JSON (TSV for a .tsv name) (- for standard output)")
+    p.add_argument("--cues-format", metavar="FORMAT",
+                   help="format of --cues: json or tsv, Rhubarb's export formats (default: tsv for a .tsv name, "
+                        "else json)")
+    p.add_argument("--extended-shapes", metavar="SHAPES", default=None,
+                   help=("Rhubarb extended mouth shapes the --cues may use besides A-F, as Rhubarb's "
+                         "--extendedShapes: letters of GHX (default GHX; '' for A-F only; a shape left out "
+                         "becomes G->A, H->C, X->A)"))
     p.add_argument("--gif", metavar="OUT.gif", help="also write an animated GIF (320 px wide, 15 fps)")
     p.add_argument("--png", metavar="DIR", help="also write every frame as DIR/frame_NNNNN.png")
     p.add_argument("--audio", action="store_true", help="add Mandarin speech from espeak-ng to the video")
@@ -531,9 +562,59 @@ def _add_synth(sub):
     p.add_argument("--seed", type=int, default=0, help="seed of head motion and noise (default 0)")
 
 
-def _run_synth(args):
-    from pathlib import Path
+_STDOUT = "-"
 
+
+def _write_output(path, data):
+    """Write an export's bytes to ``path`` atomically, or to standard output for ``-``."""
+    if path == _STDOUT:
+        sys.stdout.flush()
+        out = getattr(sys.stdout, "buffer", None)
+        if out is None:
+            sys.stdout.write(data.decode("utf-8"))
+        else:
+            out.write(data)
+        sys.stdout.flush()
+        return
+    from .atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, data)
+
+
+def _synth_exports(args, anim):
+    """The export files' bytes by path, built (and so checked) before anything is rendered or written."""
+    from .synth import arkit, rhubarb
+
+    if args.timecode is not None and not args.arkit:
+        raise ParameterError("--timecode sets the start of the --arkit CSV; give --arkit A.csv too")
+    if (args.cues_format is not None or args.extended_shapes is not None) and not args.cues:
+        raise ParameterError("--cues-format and --extended-shapes shape the Rhubarb cues; give --cues C.json too")
+    to_stdout = [name for name, path in (("--curves", args.curves), ("--arkit", args.arkit), ("--cues", args.cues))
+                 if path == _STDOUT]
+    if len(to_stdout) > 1:
+        raise ParameterError(f"{' and '.join(to_stdout)} both ask for standard output (-); send one there and "
+                             "write the others to files")
+    for option, path in (("-o", args.output), ("--gif", args.gif), ("--png", args.png)):
+        if path == _STDOUT:
+            raise ParameterError(f"{option} cannot write to standard output; give a file name "
+                                 "(- is for --curves, --arkit or --cues)")
+    exports = []
+    if args.curves:
+        from .synth.export import curves_csv
+
+        exports.append((args.curves, curves_csv(anim)))
+    if args.arkit:
+        exports.append((args.arkit, arkit.arkit_csv(anim, start_timecode=args.timecode)))
+    if args.cues:
+        fmt = args.cues_format
+        if fmt is None:
+            fmt = "tsv" if Path(args.cues).suffix.lower() == ".tsv" else "json"
+        shapes = rhubarb.EXTENDED_SHAPES if args.extended_shapes is None else args.extended_shapes
+        exports.append((args.cues, rhubarb.rhubarb_cues(anim, format=fmt.strip().lower(), extended_shapes=shapes)))
+    return [(path, text.encode("utf-8")) for path, text in exports]
+
+
+def _run_synth(args):
     from .errors import OutOfRangeError
     from .synth import animate
 
@@ -550,6 +631,7 @@ def _run_synth(args):
         raise OutOfRangeError(f"rate {exc.rate:g} syllables/min is outside the profile's valid range [{lo:g}, {hi:g}]; "
                               "the synthesizer does not extrapolate: ask for a rate inside it, or use a profile "
                               "fitted at that rate", rate=exc.rate, valid_range=exc.valid_range) from None
+    exports = _synth_exports(args, anim)
     written = []
     try:
         if args.output:
@@ -589,20 +671,21 @@ def _run_synth(args):
                     os.replace(f, png_dir / f.name)
             finally:
                 shutil.rmtree(staging, ignore_errors=True)
-        from .synth import export
-
-        for path, writer in ((args.curves, export.write_curves_csv), (args.arkit, export.write_arkit_csv),
-                             (args.cues, export.write_rhubarb_json)):
-            if path:
-                writer(anim, path)
+        # files first (atomic; undone below on failure), standard output last: it cannot be taken back
+        for path, data in sorted(exports, key=lambda e: e[0] == _STDOUT):
+            _write_output(path, data)
+            if path != _STDOUT:
                 written.append(path)
     except BaseException:
         # each writer is atomic (a failed one leaves its file as it was); remove what this run completed
         for path in written:
             Path(path).unlink(missing_ok=True)
         raise
-    print(f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
-          f"{anim.rate:g} syllables/min) -> {', '.join(outputs)}")
+    names = ", ".join("standard output" if o == _STDOUT else o for o in outputs)
+    summary = (f"{anim.n_frames} frames ({anim.duration:.2f} s, {len(anim.syllables)} syllables at "
+               f"{anim.rate:g} syllables/min) -> {names}")
+    # with an export on standard output, the summary goes to stderr: stdout holds the export only
+    print(summary, file=sys.stderr if _STDOUT in outputs else sys.stdout)
     return 0
 
 
@@ -613,9 +696,20 @@ def _add_fit(sub):
         description=("Track the lips, measure the speech rate, find the gestures, identify the lip dynamics "
                      "and sample the posterior of the speaker's parameters; write the profile JSON (every "
                      "number with mean, sd and 95% interval) and, with --report, an HTML uncertainty report. "
-                     "Give one video with several rates separated by pauses, or one video per rate."))
-    p.add_argument("videos", nargs="+", metavar="VIDEO", help="video file(s)")
+                     "Give one video with several rates separated by pauses, or one video per rate. The tracks "
+                     "and the utterances are written beside the profile (PROFILE.tracks.csv, "
+                     "PROFILE.utterances.csv; PROFILE.VIDEO.* for several videos) as soon as each is known, "
+                     "and --tracks and --utterances take them back."))
+    p.add_argument("videos", nargs="*", metavar="VIDEO",
+                   help="video file(s); may be left out when --tracks and --utterances are given")
     p.add_argument("-o", "--output", required=True, help="profile JSON to write")
+    p.add_argument("--tracks", action="append", metavar="CSV",
+                   help=("lip tracks made earlier, instead of tracking (once per video, in the videos' order): "
+                         "lipcal's, OpenFace 2.0's (x_48 ... y_67) or a MediaPipe mesh CSV"))
+    p.add_argument("--utterances", action="append", metavar="FILE",
+                   help=("the utterances of a video (once per video): CSV or JSON of start,end[,syllables]"
+                         "[,group] (s), or a Praat TextGrid; syllables not given are counted in the audio"))
+    p.add_argument("--utterance-tier", metavar="NAME", help="the TextGrid tier that holds the utterances")
     p.add_argument("--report", metavar="DIR", help="also write report.html and its PNG figures into DIR")
     text = p.add_mutually_exclusive_group()
     text.add_argument("--text", help="transcript (Chinese characters or pinyin): syllables counted from it")
@@ -634,6 +728,23 @@ def _add_fit(sub):
                          "depend on N >= 1"))
 
 
+def _kept_paths(output, videos, tracks, utterances):
+    """Where ``lipcal fit`` keeps each video's tracks and utterances: beside the profile."""
+    out = Path(output)
+    stem = out.with_suffix("") if out.suffix.lower() == ".json" else out
+    n = max(len(videos), len(tracks or ()), len(utterances or ()))
+    if n <= 1:
+        return [Path(f"{stem}.tracks.csv")], [Path(f"{stem}.utterances.csv")]
+    files = [Path(v) for v in videos] if videos else [Path(t) for t in tracks]
+    names = [f.stem for f in files]
+    if len(set(names)) < len(names):
+        names = [f"{f.parent.name}-{f.stem}" for f in files]
+    if len(set(names)) < len(names):
+        names = [f"{i + 1}-{f.stem}" for i, f in enumerate(files)]
+    return ([Path(f"{stem}.{name}.tracks.csv") for name in names],
+            [Path(f"{stem}.{name}.utterances.csv") for name in names])
+
+
 def _run_fit(args):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -642,6 +753,7 @@ def _run_fit(args):
     from .profile import atomic_write_bytes
 
     _check_output_folders(args.output, args.report)
+    keep_tracks, keep_utterances = _kept_paths(args.output, args.videos, args.tracks, args.utterances)
     names = {"track": "tracking", "rate": "speech rate", "gestures": "gestures", "identify": "identification",
              "posterior": "posterior (emcee)"}
     with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
@@ -653,9 +765,20 @@ def _run_fit(args):
                 tasks[stage] = bar.add_task(names.get(stage, stage), total=total)
             bar.update(tasks[stage], completed=min(done, total), total=total)
 
-        res = fit_videos(args.videos, text=args.text, transcript=args.transcript, mm_per_px=args.mm_per_px,
-                         mouth_width_mm=args.mouth_width_mm, seed=args.seed, progress=progress,
-                         backend=args.backend, jobs=args.jobs)
+        started = time.time()
+        try:
+            res = fit_videos(args.videos, tracks=args.tracks, utterances=args.utterances,
+                             utterance_tier=args.utterance_tier, keep_tracks=keep_tracks,
+                             keep_utterances=keep_utterances, text=args.text, transcript=args.transcript,
+                             mm_per_px=args.mm_per_px, mouth_width_mm=args.mouth_width_mm, seed=args.seed,
+                             progress=progress, backend=args.backend, jobs=args.jobs)
+        except LipcalError as exc:
+            kept = [p for p in (*keep_tracks, *keep_utterances) if p.exists() and p.stat().st_mtime >= started - 1]
+            if not kept:
+                raise
+            again = " ".join(f"--tracks {p}" for p in keep_tracks if p in kept)
+            raise LipcalError(f"{exc}; kept: {', '.join(map(str, kept))}"
+                              + (f" (rerun with {again})" if again else "")) from None
         if args.report:
             from .report import write_report
 
