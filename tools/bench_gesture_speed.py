@@ -1,11 +1,11 @@
 """CPU time of the gesture fits (``lipcal.gestures.fit_lips``) on the series ``lipcal fit`` gives them.
 
-For each sample video (sample_videos/<slow|habitual|fast>/video.mp4) the series is made as
-``lipcal fit`` makes it (:func:`lipcal.fit.workers.video_work`: unsmoothed tracks, the
-assumed-mouth-width scale, contact below 0.5 mm), then ``fit_lips`` is timed alone, in this
-process with BLAS on one thread: the CPU seconds (the least of ``--repeat`` runs), their
-ratio to the video's duration, and per lip the accepted gestures, the openings and their
-mean ``s`` and ``v``, all from one run.
+For each sample video of one rate (sample_videos/<slow|habitual|fast>/video.mp4, one stretch
+each) the series is made as ``lipcal fit`` makes it (unsmoothed tracks, then
+:func:`lipcal.fit.workers.series`: the assumed-mouth-width scale, contact below 0.5 mm),
+then ``fit_lips`` is timed alone, in this process with BLAS on one thread: the CPU seconds
+(the least of ``--repeat`` runs), their ratio to the video's duration, and per lip the
+accepted gestures, the openings and their mean ``s`` and ``v``, all from one run.
 
     python tools/bench_gesture_speed.py                      # tracks each video first (~15 s of CPU)
     python tools/bench_gesture_speed.py --cache DIR          # keeps the series in DIR/<video>.npz
@@ -34,25 +34,19 @@ def sample_series(label, cache=None):
     if path is not None and path.exists():
         d = np.load(path)
         return d["t"], d["upper"], d["lower"]
-    from lipcal import gestures as G
-    from lipcal.fit.workers import video_work
-
-    seen = {}
-
-    def capture(t, upper, lower, **kw):  # the series, without fitting them here
-        seen.update(t=np.asarray(t), upper=np.asarray(upper), lower=np.asarray(lower))
-        return {}
+    from lipcal.blas import one_blas_thread
+    from lipcal.fit.workers import series
+    from lipcal.tracking.track import track_video
 
     opts = {"backend": "opencv", "text": None, "mm_per_px": None, "mouth_width_mm": None, "contact_mm": CONTACT_MM}
-    real, G.fit_lips = G.fit_lips, capture
-    try:
-        video_work(0, str(ROOT / "sample_videos" / label / "video.mp4"), opts)
-    finally:
-        G.fit_lips = real
+    with one_blas_thread():
+        tracks = track_video(str(ROOT / "sample_videos" / label / "video.mp4"), backend="opencv", smooth=False)
+    _, xs, _ = series(tracks, opts)
+    out = {"t": tracks.t, "upper": xs["upper_lip"], "lower": xs["lower_lip"]}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, **seen)
-    return seen["t"], seen["upper"], seen["lower"]
+        np.savez(path, **out)
+    return out["t"], out["upper"], out["lower"]
 
 
 def main(argv=None):
