@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 from ..errors import ParameterError, ProfileError
 from ..model.force import force_from_dict
 from ..profile import Profile, default_profile, provenance
 
-__all__ = ["force_block", "build_profile", "posterior_diagnostics", "range_warnings"]
+__all__ = ["force_block", "build_profile", "posterior_diagnostics", "range_warnings", "null_non_finite"]
 
 
 def force_block(post, region):
@@ -17,7 +19,7 @@ def force_block(post, region):
         return {"model": "constant", "value": est[f"{region}.value"].to_dict(), "valid_range": [lo, hi],
                 "note": (f"all gestures come from one rate ({post.rates[0]:.0f} syllables/min): the force per "
                          "mass there; its change with rate is not identifiable")}
-    if region == "upper_lip":
+    if f"{region}.knee" in est:
         block = {"model": "piecewise_linear", "knee": est[f"{region}.knee"].to_dict(),
                  "at_knee": est[f"{region}.at_knee"].to_dict(), "slope_low": est[f"{region}.slope_low"].to_dict(),
                  "slope_high": est[f"{region}.slope_high"].to_dict(), "valid_range": [lo, hi]}
@@ -63,6 +65,9 @@ def build_profile(post, groups, *, scale, diagnostics, sources, seed, rate_sourc
     for i, g in enumerate(groups):
         rec = {"label": g.label, "source": "lipcal fit", "start": float(g.start), "end": float(g.end),
                "syllables": int(g.syllables), "rate": g.rate.to_dict(), "rate_source": rate_source}
+        doubts = sorted({u.low_confidence for _, u in g.utterances if getattr(u, "low_confidence", "")})
+        if doubts:  # why some of the group's utterance rates are not to be trusted (lipcal.rate)
+            rec["low_confidence"] = doubts
         for r in post.regions:
             at = post.at_rates[r][i]
             rec[r] = {"s": at["s"].to_dict(), "v": at["v"].to_dict(), "wn": at["wn"].to_dict(),
@@ -129,3 +134,30 @@ def range_warnings(groups):
             out.append(f"rate group {g.label} at {g.rate.mean:.0f} syllables/min lies outside the model's "
                        f"literature range {lo:.0f}-{hi:.0f}; the fit there is an extrapolation of the model")
     return out
+
+
+def null_non_finite(obj, where="diagnostics"):
+    """``obj`` with every NaN or infinite number replaced by None, and the paths of those replaced.
+
+    A diagnostic that could not be computed (a library comparison on too few
+    trajectories, an autocorrelation time of a constant chain) is recorded as null
+    with a warning; it never stops a fit whose estimates are finite.
+
+    Examples
+    --------
+    >>> null_non_finite({"a": 1.0, "b": [float("nan"), 2], "c": {"d": float("inf")}})
+    ({'a': 1.0, 'b': [None, 2], 'c': {'d': None}}, ['diagnostics.b[0]', 'diagnostics.c.d'])
+    """
+    found = []
+
+    def clean(x, path):
+        if isinstance(x, dict):
+            return {k: clean(v, f"{path}.{k}") for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v, f"{path}[{i}]") for i, v in enumerate(x)]
+        if isinstance(x, float) and not math.isfinite(x):
+            found.append(path)
+            return None
+        return x
+
+    return clean(obj, where), found
