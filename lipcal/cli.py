@@ -687,7 +687,10 @@ def _add_fit(sub):
                      "Give one video with several rates separated by pauses, or one video per rate. The tracks "
                      "and the utterances are written beside the profile (PROFILE.tracks.csv, "
                      "PROFILE.utterances.csv; PROFILE.VIDEO.* for several videos) as soon as each is known, "
-                     "and --tracks and --utterances take them back."))
+                     "and --tracks and --utterances take them back; so are every gesture (PROFILE.gestures.csv), "
+                     "a Praat TextGrid per video of the utterances, syllable nuclei and gestures "
+                     "(PROFILE.TextGrid) and the posterior samples (PROFILE.posterior.npz), from which "
+                     "'lipcal report PROFILE -o DIR' draws the report again."))
     p.add_argument("videos", nargs="*", metavar="VIDEO",
                    help="video file(s); may be left out when --tracks and --utterances are given")
     p.add_argument("-o", "--output", required=True, help="profile JSON to write")
@@ -698,7 +701,8 @@ def _add_fit(sub):
                    help=("the utterances of a video (once per video): CSV or JSON of start,end[,syllables]"
                          "[,group] (s), or a Praat TextGrid; syllables not given are counted in the audio"))
     p.add_argument("--utterance-tier", metavar="NAME", help="the TextGrid tier that holds the utterances")
-    p.add_argument("--report", metavar="DIR", help="also write report.html and its PNG figures into DIR")
+    p.add_argument("--report", metavar="DIR", help="also write report.html and its PNG figures into DIR "
+                                                   "(lipcal report draws it again later)")
     text = p.add_mutually_exclusive_group()
     text.add_argument("--text", help="transcript (Chinese characters or pinyin): syllables counted from it")
     text.add_argument("--transcript", metavar="FILE", help="transcript in a UTF-8 file")
@@ -716,21 +720,12 @@ def _add_fit(sub):
                          "depend on N >= 1"))
 
 
-def _kept_paths(output, videos, tracks, utterances):
-    """Where ``lipcal fit`` keeps each video's tracks and utterances: beside the profile."""
-    out = Path(output)
-    stem = out.with_suffix("") if out.suffix.lower() == ".json" else out
+def _kept(output, videos, tracks, utterances):
+    """Where ``lipcal fit`` keeps its files beside the profile (:func:`lipcal.results.kept_files`)."""
+    from .results import kept_files, kept_names
+
     n = max(len(videos), len(tracks or ()), len(utterances or ()))
-    if n <= 1:
-        return [Path(f"{stem}.tracks.csv")], [Path(f"{stem}.utterances.csv")]
-    files = [Path(v) for v in videos] if videos else [Path(t) for t in tracks]
-    names = [f.stem for f in files]
-    if len(set(names)) < len(names):
-        names = [f"{f.parent.name}-{f.stem}" for f in files]
-    if len(set(names)) < len(names):
-        names = [f"{i + 1}-{f.stem}" for i, f in enumerate(files)]
-    return ([Path(f"{stem}.{name}.tracks.csv") for name in names],
-            [Path(f"{stem}.{name}.utterances.csv") for name in names])
+    return kept_files(output, kept_names(videos, tracks, n))
 
 
 def _run_fit(args):
@@ -741,7 +736,8 @@ def _run_fit(args):
     from .profile import atomic_write_bytes
 
     _check_output_folders(args.output, args.report)
-    keep_tracks, keep_utterances = _kept_paths(args.output, args.videos, args.tracks, args.utterances)
+    kept = _kept(args.output, args.videos, args.tracks, args.utterances)
+    keep_tracks, keep_utterances = list(kept.tracks), list(kept.utterances)
     names = {"track": "tracking", "rate": "speech rate", "gestures": "gestures", "identify": "identification",
              "posterior": "posterior (emcee)"}
     with Progress(TextColumn("{task.description:<20}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
@@ -757,20 +753,26 @@ def _run_fit(args):
         try:
             res = fit_videos(args.videos, tracks=args.tracks, utterances=args.utterances,
                              utterance_tier=args.utterance_tier, keep_tracks=keep_tracks,
-                             keep_utterances=keep_utterances, text=args.text, transcript=args.transcript,
+                             keep_utterances=keep_utterances, keep_gestures=kept.gestures,
+                             keep_textgrids=list(kept.textgrids), text=args.text, transcript=args.transcript,
                              mm_per_px=args.mm_per_px, mouth_width_mm=args.mouth_width_mm, seed=args.seed,
                              progress=progress, backend=args.backend, jobs=args.jobs)
         except LipcalError as exc:
-            kept = [p for p in (*keep_tracks, *keep_utterances) if p.exists() and p.stat().st_mtime >= started - 1]
-            if not kept:
+            made = [p for p in (*keep_tracks, *keep_utterances, *kept.textgrids, kept.gestures)
+                    if p.exists() and p.stat().st_mtime >= started - 1]
+            if not made:
                 raise
-            again = " ".join(f"--tracks {p}" for p in keep_tracks if p in kept)
-            raise LipcalError(f"{exc}; kept: {', '.join(map(str, kept))}"
+            again = " ".join(f"--tracks {p}" for p in keep_tracks if p in made)
+            raise LipcalError(f"{exc}; kept: {', '.join(map(str, made))}"
                               + (f" (rerun with {again})" if again else "")) from None
+        from .results import FitRecord
+
+        record = FitRecord.from_fit(res)
         if args.report:
             from .report import write_report
 
-            report = write_report(res, args.report)
+            report = write_report(record, args.report)
+    record.write(args.output, names=kept.names)
     atomic_write_bytes(args.output, res.profile.to_json().encode("utf-8"))
     post = res.posterior
     con = _console()
@@ -793,6 +795,29 @@ def _run_fit(args):
         con.print(f"[yellow]warning:[/yellow] {w}")
     if args.report:
         con.print(f"report: {report.html}")
+    return 0
+
+
+# ---------------------------------------------------------------- report
+def _add_report(sub):
+    p = sub.add_parser(
+        "report", help="draw a fit's HTML report again from the files kept beside its profile",
+        description=("Draw the HTML report of a fit again, without refitting, from the profile and the files "
+                     "lipcal fit kept beside it: PROFILE.posterior.npz (the posterior samples), "
+                     "PROFILE.gestures.csv, and each video's PROFILE.tracks.csv and PROFILE.utterances.csv. "
+                     "A missing or damaged file is named (exit status 2)."))
+    p.add_argument("profile", metavar="PROFILE", help="the profile JSON written by lipcal fit")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for report.html and its PNGs")
+
+
+def _run_report(args):
+    from .report import redraw_report
+
+    if not Path(args.profile).is_file():
+        raise ParameterError(f"{args.profile}: no such profile; give the profile JSON that lipcal fit -o wrote")
+    _check_output_folders(args.output)
+    out = redraw_report(args.profile, args.output)
+    print(f"report: {out.html} ({len(out.images)} figures)")
     return 0
 
 
@@ -846,7 +871,7 @@ def _run_fit_corpus(args):
 
 
 # ------------------------------------------------------------------ main
-_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit", "fit-corpus")
+_COMMANDS = ("profile", "model", "rate", "eval", "track", "synth", "fit", "report", "fit-corpus")
 
 
 def build_parser():

@@ -100,6 +100,7 @@ from .model.response import piecewise_response, response_with_states
 __all__ = [
     "Gesture",
     "RejectedGesture",
+    "REJECTION_REASONS",
     "GestureFit",
     "fit_gestures",
     "fit_lips",
@@ -193,12 +194,26 @@ class Gesture:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
+REJECTION_REASONS = {
+    "too small": ("its step |s| is below min_amplitude_mm (0.5 mm by default, about 1.4 px at a typical "
+                  "0.36 mm/px): the size of tracking noise, not a movement"),
+    "too short": ("fewer than min_frames observed frames (2 by default) lie between its change and the next: "
+                  "nothing to fit the response to"),
+    "poor fit": ("the residual of its frames is over four times the run's and over 0.1 mm: the step-response "
+                 "model does not describe this movement (a tracking glitch, a swallow, a smile)"),
+    "undetermined": ("the standard error of s from the fit is over 25% of s: the frames do not fix the step, "
+                     "usually because the next change cuts the gesture off after a frame or two, or lip contact "
+                     "hides most of it (frequent at fast rates and 30 fps)"),
+}
+"""Each reason a candidate gesture is rejected for, explained in words (:class:`RejectedGesture`)."""
+
+
 @dataclass(frozen=True)
 class RejectedGesture:
     """A candidate gesture that was not kept, and why.
 
     ``reason`` is ``"too small"``, ``"too short"``, ``"poor fit"`` or ``"undetermined"``
-    (see :mod:`lipcal.gestures`).
+    (explained in :data:`REJECTION_REASONS`).
     """
 
     region: str
@@ -234,6 +249,9 @@ class GestureFit:
         Residual of the whole fit (mm): an estimate of the tracking noise.
     n_frames : int
         Observed frames used.
+    states : tuple of (float, float, float)
+        Per run, the fitted target, displacement (mm) and speed (mm/s) at its start:
+        with the changes' steps they make the fitted response (:meth:`response`).
     """
 
     region: str
@@ -247,6 +265,45 @@ class GestureFit:
     changes: np.ndarray
     rmse: float
     n_frames: int
+    states: tuple = ()
+
+    def response(self, t):
+        """The fitted model at times ``t`` (mm): each run's piecewise step response, NaN outside the runs.
+
+        The response of every target change, accepted or rejected, with the run's
+        shared ``(wn, xi)`` from the run's fitted start: the curve the gestures'
+        steps were read from (a gesture's "local" dynamics are its own refit).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from lipcal.model import viscoelastic as ve
+        >>> t = np.arange(0, 2.0, 1 / 60)
+        >>> x = 6.0 * (ve.step_response(t - 0.3, xi=0.35, wn=30.0) - ve.step_response(t - 1.1, xi=0.35, wn=30.0))
+        >>> fit = fit_gestures(t, x, region="lower_lip")
+        >>> bool(np.nanmax(np.abs(fit.response(t) - x)) < 0.01)
+        True
+        """
+        t = np.asarray(t, dtype=float)
+        out = np.full(t.shape, np.nan)
+        if len(self.states) != len(self.runs):
+            return out
+        changes = sorted([(g.onset, g.s) for g in (*self.gestures, *self.rejected)])
+        onsets = np.array([c for c, _ in changes])
+        steps = np.array([d for _, d in changes])
+        # a change belongs to the run it lies in (a run's first change may lie up to half a
+        # frame before its first frame): runs are cut at the midpoints between them
+        ends = [run[1] for run in self.runs]
+        cuts = [-np.inf] + [0.5 * (a[1] + b[0]) for a, b in zip(self.runs, self.runs[1:])] + [np.inf]
+        for i, ((t0, t1), wn, xi, (u0, x0, v0)) in enumerate(zip(self.runs, self.wn, self.xi, self.states)):
+            mine = (onsets > cuts[i]) & (onsets <= cuts[i + 1]) if onsets.size else np.zeros(0, bool)
+            sel = (t >= t0) & (t <= ends[i])
+            if not sel.any():
+                continue
+            levels = np.r_[u0, u0 + np.cumsum(steps[mine])]
+            out[sel] = piecewise_response(t[sel], switch_times=np.r_[t0, onsets[mine]], targets=levels,
+                                          wn=float(wn), xi=float(xi), x0=x0, v0=v0)
+        return out
 
     def reasons(self):
         """Counts of the rejection reasons, e.g. ``{"too small": 3}``."""
@@ -782,8 +839,9 @@ def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, l
                 if float(alt[4] @ alt[4]) < float(out[4] @ out[4]):
                     out = alt
             pieces[i] = (tt, xx, cc, kw, out)
-    gestures, rejected, wns, xis, runs, resid, sds, all_changes = [], [], [], [], [], [], [], []
+    gestures, rejected, wns, xis, runs, resid, sds, all_changes, states = [], [], [], [], [], [], [], [], []
     for tt, xx, cc, kw, out in pieces:
+        states.append(out[7])
         gestures += out[0]
         rejected += out[1]
         wns.append(out[2])
@@ -800,7 +858,7 @@ def _fit_gestures(t, x, contact, obs, *, region, min_amp, max_gap, min_frames, l
     return GestureFit(region=region, gestures=tuple(gestures), rejected=tuple(rejected), wn=np.array(wns),
                       xi=np.array(xis), wn_sd=sds[:, 0], xi_sd=sds[:, 1], runs=tuple(runs),
                       changes=np.sort(np.concatenate(all_changes)),
-                      rmse=float(np.sqrt(np.mean(r ** 2))), n_frames=int(r.size))
+                      rmse=float(np.sqrt(np.mean(r ** 2))), n_frames=int(r.size), states=tuple(states))
 
 
 def _tidy_changes(changes, steps, *, dt, t0, t1, min_step):
@@ -1003,7 +1061,7 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
                                 start_level=float(levels[k]), final=final, dynamics=dyn,
                                 cut_off=bool(offset - onset < rise), s_sd=s_sd))
     sd = (wn * math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0)))
-    return accepted, rejected, wn, xi, r_all, sd, ch_sorted
+    return accepted, rejected, wn, xi, r_all, sd, ch_sorted, (float(u0), float(x0), float(v0))
 
 
 def fit_lips(t, upper_mm, lower_mm, *, contact_mm=0.3, **options):

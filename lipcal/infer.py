@@ -134,7 +134,10 @@ from .profile import Estimate
 
 __all__ = ["Observation", "StrategyDecision", "Posterior", "infer", "predict_kinematics",
            "observations_from_profile", "sample_prior_profile", "classify_strategy",
-           "PRIOR_SLOPE_MEAN", "PRIOR_SLOPE_SD", "KNEE_PRIOR", "ROPE"]
+           "PRIOR_SLOPE_MEAN", "PRIOR_SLOPE_SD", "KNEE_PRIOR", "ROPE", "POSTERIOR_FORMAT"]
+
+POSTERIOR_FORMAT = "lipcal-posterior/1"
+"""The ``format`` of :meth:`Posterior.to_arrays` (a new number where the arrays change meaning)."""
 
 PRIOR_SLOPE_MEAN = 0.003
 PRIOR_SLOPE_SD = 0.003
@@ -610,11 +613,111 @@ class Posterior:
         except ValueError:
             raise ParameterError(f"no parameter {name!r}; the posterior has {', '.join(self.names)}") from None
 
+    def _model(self):
+        return _Model(self.observations, self.reference_rate, self.valid_range, self.alpha,
+                      self.nonlinear_unit_mm, self.gain_sd, self.offset_sd, self.xi_spread_floor, self.speed_sd)
+
     def predict(self, region, rates):
         """Posterior samples of ``(s, v, wn, force_per_mass)`` at ``rates``, each ``(n_samples, len(rates))``."""
-        model = _Model(self.observations, self.reference_rate, self.valid_range, self.alpha,
-                       self.nonlinear_unit_mm, self.gain_sd, self.offset_sd, self.xi_spread_floor, self.speed_sd)
-        return model.predict(self.samples, region, np.atleast_1d(np.asarray(rates, dtype=float)))
+        return self._model().predict(self.samples, region, np.atleast_1d(np.asarray(rates, dtype=float)))
+
+    def quantities(self):
+        """Samples of every reported quantity in natural units (mm, mm/s, rad/s, mm/s^2, syllables/min).
+
+        ``{name: array of shape (n_samples,)}``, named as :attr:`estimates` (``lambda``,
+        ``lower_lip.s_ref``, ``upper_lip.knee``, ...) plus the rate elasticities
+        ``<region>.elasticity_v`` and ``.elasticity_s``; from these a median and any
+        interval can be read (the force slopes are heavy-tailed: their mean and sd say little).
+
+        Examples
+        --------
+        >>> from lipcal.profile import default_profile
+        >>> post = infer(observations_from_profile(default_profile(), [190], n=20), seed=1)
+        >>> q = post.quantities()
+        >>> bool(abs(float(np.median(q["lower_lip.s_ref"])) - 6.0) < 0.5)
+        True
+        """
+        return _quantities(self._model(), self.samples)
+
+    def to_arrays(self):
+        """The posterior as named numpy arrays (:func:`numpy.savez`-ready; :meth:`from_arrays` reads them).
+
+        Everything a later session needs to rebuild this :class:`Posterior` without
+        sampling again: the samples and their names, the chain's diagnostics, the
+        observations and the model's settings. Strings are unicode arrays, so
+        ``numpy.load(..., allow_pickle=False)`` reads them.
+        """
+        obs = self.observations
+        nan = float("nan")
+        return {
+            "format": np.array(POSTERIOR_FORMAT),
+            "names": np.array(self.names, dtype=str),
+            "samples": np.asarray(self.samples, dtype=float),
+            "log_prob": np.asarray(self.log_prob, dtype=float),
+            "tau": np.asarray(self.tau, dtype=float),
+            "chain": np.array([self.acceptance_fraction, self.n_steps, self.n_walkers, self.burn, self.thin,
+                               self.seed], dtype=float),
+            "settings": np.array([self.reference_rate, *self.valid_range, self.alpha, self.nonlinear_unit_mm,
+                                  self.gain_sd, self.offset_sd, self.xi_spread_floor, self.speed_sd,
+                                  self.strategy.rope], dtype=float),
+            "obs_region": np.array([o.region for o in obs], dtype=str),
+            "obs_label": np.array([o.label or "" for o in obs], dtype=str),
+            "obs_values": np.array([[o.rate, o.s, o.v, o.s_se, o.v_se, o.n, o.corr,
+                                     nan if o.xi is None else o.xi, nan if o.xi_se is None else o.xi_se]
+                                    for o in obs], dtype=float).reshape(len(obs), 9),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays):
+        """The :class:`Posterior` of :meth:`to_arrays`, its summaries and strategy computed again from the samples.
+
+        Raises
+        ------
+        ParameterError
+            The arrays are not a lipcal posterior (a key missing, of the wrong shape or format).
+
+        Examples
+        --------
+        >>> from lipcal.profile import default_profile
+        >>> post = infer(observations_from_profile(default_profile(), [117, 190, 286], n=20), seed=1)
+        >>> back = Posterior.from_arrays(post.to_arrays())
+        >>> back.strategy.label == post.strategy.label, back.estimates["lower_lip.wn"] == post.estimates["lower_lip.wn"]
+        (True, True)
+        """
+        try:
+            fmt = str(arrays["format"])
+            if fmt != POSTERIOR_FORMAT:
+                raise ParameterError(f"format {fmt!r}, not {POSTERIOR_FORMAT!r}")
+            names = tuple(str(n) for n in arrays["names"])
+            samples = np.asarray(arrays["samples"], dtype=float)
+            log_prob = np.asarray(arrays["log_prob"], dtype=float)
+            tau = np.asarray(arrays["tau"], dtype=float)
+            acc, n_steps, n_walkers, burn, thin, seed = (float(x) for x in arrays["chain"])
+            ref, lo, hi, alpha, unit, gain_sd, offset_sd, xi_floor, speed_sd, rope = (
+                float(x) for x in arrays["settings"])
+            values = np.asarray(arrays["obs_values"], dtype=float)
+            regions, labels = list(arrays["obs_region"]), list(arrays["obs_label"])
+            if samples.ndim != 2 or samples.shape[1] != len(names) or log_prob.shape != samples.shape[:1] \
+                    or tau.shape != (len(names),) or values.shape != (len(regions), 9) or len(labels) != len(regions):
+                raise ParameterError("arrays of inconsistent shapes")
+            obs = tuple(Observation(region=str(r), rate=v[0], s=v[1], v=v[2], s_se=v[3], v_se=v[4], n=int(v[5]),
+                                    corr=v[6], xi=None if np.isnan(v[7]) else v[7],
+                                    xi_se=None if np.isnan(v[8]) else v[8], label=str(lab) or None)
+                        for r, lab, v in zip(regions, labels, values))
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise ParameterError(f"not a lipcal posterior ({type(exc).__name__}: {exc})") from None
+        model = _Model(obs, ref, (lo, hi), alpha, unit, gain_sd, offset_sd, xi_floor, speed_sd)
+        if model.names != names:
+            raise ParameterError(f"not a lipcal posterior: its parameters {', '.join(names)} are not the model's "
+                                 f"for its observations ({', '.join(model.names)})")
+        est, at_rates, ev, es, classes = _summaries(model, samples)
+        decision = _decide(model, ev, es, classes, rope, None if model.single else samples[:, model.idx["lambda"]])
+        return cls(names=names, samples=samples, log_prob=log_prob, tau=tau, acceptance_fraction=acc,
+                   n_steps=int(n_steps), n_walkers=int(n_walkers), burn=int(burn), thin=int(thin), converged=True,
+                   reference_rate=ref, valid_range=(lo, hi), rates=model.rates, regions=model.regions,
+                   estimates=est, at_rates=at_rates, strategy=decision, observations=obs, seed=int(seed),
+                   alpha=alpha, nonlinear_unit_mm=unit, single_rate=model.single, gain_sd=gain_sd,
+                   offset_sd=offset_sd, xi_spread_floor=xi_floor, speed_sd=speed_sd)
 
 
 # ---------------------------------------------------------------- model
@@ -907,56 +1010,80 @@ def _bounded_estimate(x, lower, upper, mass=0.95, bins=40):
     return Estimate(float(x.mean()), float(x.std(ddof=1)) if x.size > 1 else 0.0, lo, hi)
 
 
-def _summaries(model, samples):
-    est = {}
-    at_rates = {}
+def _quantities(model, samples):
+    """Samples of every quantity the posterior reports, in natural units: ``{name: array}``.
+
+    ``lambda``; per region ``xi``, ``s_ref`` (mm), ``v_ref`` (mm/s), ``wn`` (rad/s),
+    ``force_per_mass_ref`` (mm/s^2), ``gain`` (with ``gain_sd > 0``), the force
+    coefficients of its model (``value``; ``slope``, ``intercept``, ``b``; or ``knee``,
+    ``at_knee``, ``slope_low``, ``slope_high``, ``b_low``, ``b_high``, ``d_low``,
+    ``d_high``) and, with two or more rates, the rate elasticities ``elasticity_v`` and
+    ``elasticity_s`` (``d log v / d log R`` and ``d log s / d log R`` over the valid range).
+    """
+    q = {}
     rates = np.asarray(model.rates)
     if not model.single:
-        est["lambda"] = _bounded_estimate(model.get(samples, "lambda"), 0.0, 1.0)
+        q["lambda"] = model.get(samples, "lambda")
     lo_hi = np.array([model.lo, model.hi])
-    ev, es = {}, {}
-    classes = []
     for r in model.regions:
         xi, s_ref, v_ref, a_ref, _, _ = model.region_state(samples, r, rates)
-        wn_ref = np.pi * v_ref / (2 * s_ref * np.sqrt(1 - xi**2))
-        est[f"{r}.xi"] = Estimate.from_samples(xi)
-        est[f"{r}.s_ref"] = Estimate.from_samples(s_ref)
-        est[f"{r}.v_ref"] = Estimate.from_samples(v_ref)
-        est[f"{r}.wn"] = Estimate.from_samples(wn_ref)
-        est[f"{r}.force_per_mass_ref"] = Estimate.from_samples(a_ref)
-        est[f"{r}.tau_xi"] = Estimate.exact(model.data[r]["tau_xi"])
+        q[f"{r}.xi"] = xi
+        q[f"{r}.s_ref"] = s_ref
+        q[f"{r}.v_ref"] = v_ref
+        q[f"{r}.wn"] = np.pi * v_ref / (2 * s_ref * np.sqrt(1 - xi**2))
+        q[f"{r}.force_per_mass_ref"] = a_ref
         if model.gain_sd > 0:
-            est[f"{r}.gain"] = Estimate.from_samples(np.exp(model.get(samples, f"{r}.log_gain")))
+            q[f"{r}.gain"] = np.exp(model.get(samples, f"{r}.log_gain"))
         kind = model.force_kind(r)
         if kind == "constant":
-            est[f"{r}.value"] = est[f"{r}.force_per_mass_ref"]
+            q[f"{r}.value"] = a_ref
         elif kind == "linear":
-            slope = model.get(samples, f"{r}.b") * a_ref
-            est[f"{r}.slope"] = Estimate.from_samples(slope)
-            est[f"{r}.intercept"] = Estimate.from_samples(a_ref - slope * model.ref)
-            est[f"{r}.b"] = Estimate.from_samples(model.get(samples, f"{r}.b"))
+            b = model.get(samples, f"{r}.b")
+            q[f"{r}.slope"] = b * a_ref
+            q[f"{r}.intercept"] = a_ref - b * a_ref * model.ref
+            q[f"{r}.b"] = b
         else:
             knee = model.get(samples, f"{r}.knee")
             b_lo, b_hi, k_rel = _piecewise_slopes(knee, model.get(samples, f"{r}.d_low"),
                                                   model.get(samples, f"{r}.d_high"), model.ref, model.lo, model.hi)
-            at_knee = a_ref * k_rel
-            est[f"{r}.knee"] = Estimate.from_samples(knee)
-            est[f"{r}.at_knee"] = Estimate.from_samples(at_knee)
-            est[f"{r}.slope_low"] = Estimate.from_samples(b_lo * a_ref)
-            est[f"{r}.slope_high"] = Estimate.from_samples(b_hi * a_ref)
-            est[f"{r}.b_low"] = Estimate.from_samples(b_lo)
-            est[f"{r}.b_high"] = Estimate.from_samples(b_hi)
-            est[f"{r}.d_low"] = Estimate.from_samples(model.get(samples, f"{r}.d_low"))
-            est[f"{r}.d_high"] = Estimate.from_samples(model.get(samples, f"{r}.d_high"))
+            q[f"{r}.knee"] = knee
+            q[f"{r}.at_knee"] = a_ref * k_rel
+            q[f"{r}.slope_low"] = b_lo * a_ref
+            q[f"{r}.slope_high"] = b_hi * a_ref
+            q[f"{r}.b_low"] = b_lo
+            q[f"{r}.b_high"] = b_hi
+            q[f"{r}.d_low"] = model.get(samples, f"{r}.d_low")
+            q[f"{r}.d_high"] = model.get(samples, f"{r}.d_high")
+        if not model.single:
+            s2, v2, _, _ = model.predict(samples, r, lo_hi)
+            dlr = np.log(model.hi / model.lo)
+            q[f"{r}.elasticity_v"] = np.log(v2[:, 1] / v2[:, 0]) / dlr
+            q[f"{r}.elasticity_s"] = np.log(s2[:, 1] / s2[:, 0]) / dlr
+    return q
+
+
+def _summaries(model, samples):
+    q = _quantities(model, samples)
+    est = {}
+    at_rates = {}
+    rates = np.asarray(model.rates)
+    if not model.single:
+        est["lambda"] = _bounded_estimate(q["lambda"], 0.0, 1.0)
+    ev, es = {}, {}
+    classes = []
+    for r in model.regions:
+        for name, x in q.items():
+            if not name.startswith(f"{r}.") or name.endswith((".elasticity_v", ".elasticity_s")):
+                continue
+            est[name] = Estimate.from_samples(x)
+            if name == f"{r}.force_per_mass_ref":
+                est[f"{r}.tau_xi"] = Estimate.exact(model.data[r]["tau_xi"])
         s, v, wn, a = model.predict(samples, r, rates)
         at_rates[r] = tuple({"s": Estimate.from_samples(s[:, i]), "v": Estimate.from_samples(v[:, i]),
                              "wn": Estimate.from_samples(wn[:, i]),
                              "force_per_mass": Estimate.from_samples(a[:, i])} for i in range(rates.size))
         if not model.single:
-            s2, v2, _, _ = model.predict(samples, r, lo_hi)
-            dlr = np.log(model.hi / model.lo)
-            e_v = np.log(v2[:, 1] / v2[:, 0]) / dlr
-            e_s = np.log(s2[:, 1] / s2[:, 0]) / dlr
+            e_v, e_s = q[f"{r}.elasticity_v"], q[f"{r}.elasticity_s"]
             ev[r], es[r] = Estimate.from_samples(e_v), Estimate.from_samples(e_s)
             classes.append((np.abs(e_v) < ROPE, np.abs(e_s) < ROPE))
     return est, at_rates, ev, es, classes

@@ -135,6 +135,13 @@ def test_missing_frames_are_bridged_and_long_gaps_split_runs(rng):
     for h, a, b in zip(g, levels[:-1], levels[1:]):
         assert h.s == pytest.approx(b - a, rel=0.05)
     assert all(np.isfinite([h.s, h.v, h.wn, h.xi, h.rmse]).all() for h in g)
+    # the fitted response, drawn again from the fit: the noiseless curve to within the noise, run by run
+    model = fit.response(t)
+    assert len(fit.states) == len(fit.runs)
+    assert np.isnan(model[(t > 1.65) & (t < 2.15)]).all()          # between the runs: no model
+    inside = np.isfinite(model)
+    truth = trajectory(t, changes, levels, wn=wn, xi=xi)
+    assert np.sqrt(np.mean((model[inside] - truth[inside]) ** 2)) < 2 * NOISE
 
 
 def test_no_movement_is_an_error_with_counts(rng):

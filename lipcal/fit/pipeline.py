@@ -72,6 +72,15 @@ class FitResult:
         With the torch backend ``track`` is the videos' shared tracking in this process.
     cpu_timings : dict of str to float
         CPU time per stage (s), summed over the processes that ran it.
+    videos : tuple of str
+        Per video (video only): its name, the path given (the tracks file's without a video).
+    utterances : tuple
+        Per video: its :class:`~lipcal.rate.Utterance` items, each with the rate group it went to.
+    nuclei : tuple of ndarray
+        Per video: the syllable nuclei of its audio (s; :func:`lipcal.rate.syllable_nuclei`),
+        empty without audio; the report draws them over the trajectories.
+    mm_per_px : tuple of float
+        Per video: the scale its displacements were measured in.
     """
 
     profile: Profile
@@ -88,6 +97,20 @@ class FitResult:
     warnings: tuple = ()
     timings: dict = field(default_factory=dict)
     cpu_timings: dict = field(default_factory=dict)
+    videos: tuple = ()
+    utterances: tuple = ()
+    nuclei: tuple = ()
+    mm_per_px: tuple = ()
+
+    def dataframes(self):
+        """The fit's tables as pandas DataFrames (needs pandas: ``pip install 'lipcal[tables]'``).
+
+        See :meth:`lipcal.results.FitRecord.dataframes`: ``gestures``, ``utterances``,
+        ``nuclei``, ``rates`` and ``parameters``.
+        """
+        from ..results import FitRecord
+
+        return FitRecord.from_fit(self).dataframes()
 
 
 def fit_observations(observations, *, groups=None, seed=0, scale=None, sources=(), extra_diagnostics=None,
@@ -443,8 +466,9 @@ def _inputs(paths, tracks, utterances, tier):
 
 
 def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, keep_tracks=None,
-               keep_utterances=None, text=None, transcript=None, mm_per_px=None, mouth_width_mm=None, seed=0,
-               progress=None, contact_mm=0.5, backend="opencv", jobs=None, **infer_options):
+               keep_utterances=None, keep_gestures=None, keep_textgrids=None, text=None, transcript=None,
+               mm_per_px=None, mouth_width_mm=None, seed=0, progress=None, contact_mm=0.5, backend="opencv",
+               jobs=None, **infer_options):
     """Run the whole ``lipcal fit`` pipeline on one or more videos.
 
     Parameters
@@ -465,6 +489,13 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
         Per video, where to write its tracks CSV and its utterances CSV as soon as each is
         known, so that a fit that fails later keeps them (``lipcal fit`` writes them
         beside the profile).
+    keep_gestures : path, optional
+        Where to write the per-gesture CSV (:func:`lipcal.results.write_gestures_csv`) as
+        soon as the gestures are fitted.
+    keep_textgrids : sequence of path, optional
+        Per video, where to write its Praat TextGrid (:func:`lipcal.results.write_textgrid`:
+        utterances, syllable nuclei, gestures) as soon as the utterances are known, and
+        again with the gestures.
     text : str, optional
         Transcript (every video reads it).
     transcript : path, optional
@@ -547,8 +578,19 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
 
         keep_utterances = _outputs("keep_utterances", keep_utterances, len(paths))
         on_utterances = lambda i, utts: write_utterances(keep_utterances[i], utts)  # noqa: E731
+    names = _video_names(paths, tracks, len(paths))
+    durations = [_duration(p, None if given_tracks is None else given_tracks[i]) for i, p in enumerate(paths)]
+    on_rate = None
+    if keep_textgrids is not None:
+        from ..results import write_textgrid
+
+        keep_textgrids = _outputs("keep_textgrids", keep_textgrids, len(paths))
+        on_rate = lambda i, utts, nuclei: write_textgrid(  # noqa: E731
+            keep_textgrids[i], utterances=utts, nuclei=nuclei, duration=durations[i])
+    if keep_gestures is not None:
+        keep_gestures = Path(keep_gestures)
     done = run_videos(paths, opts, jobs=jobs, progress=progress, tracks=given_tracks,
-                      spans=given_spans, on_tracks=on_tracks, on_utterances=on_utterances)
+                      spans=given_spans, on_tracks=on_tracks, on_utterances=on_utterances, on_rate=on_rate)
     timings["videos"] = time.perf_counter() - t_videos
     cpu = {k: 0.0 for k in ("track", "rate", "gestures")}
     for d in done:
@@ -564,6 +606,17 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
 
     fps = float(np.median([tr.fps for tr in tracks]))
     groups = utterance_groups(utterances, fps=fps)
+    labels = {(vi, u): g.label for g in groups for vi, u in g.utterances}
+    grouped = tuple(tuple(replace(u, group=labels[(vi, u)]) for u in utts) for vi, utts in enumerate(utterances))
+    nuclei = tuple(d["nuclei"] for d in done)
+    if keep_gestures is not None or keep_textgrids is not None:
+        from ..results import gesture_rows, write_gestures_csv, write_textgrid
+
+        if keep_gestures is not None:
+            write_gestures_csv(keep_gestures, gesture_rows(names, fits, grouped))
+        for i in range(len(paths) if keep_textgrids is not None else 0):
+            write_textgrid(keep_textgrids[i], utterances=grouped[i], nuclei=nuclei[i], gesture_fits=fits[i],
+                           duration=max(durations[i], float(tracks[i].t[-1]) + 1.0 / max(tracks[i].fps, 1.0)))
     fallback = group_gestures(groups, fits, utterances)
     trajectories = {}
     for g in groups:
@@ -616,4 +669,33 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
     cpu["identify"] = res.cpu_timings["identify"] + sindy_cpu["sindy"]
     cpu["posterior"] = res.cpu_timings["posterior"]
     return replace(res, sindy=sindy, libraries=libraries, gesture_fits=tuple(fits), tracks=tuple(tracks),
-                    rejected=rejected, timings=timings, cpu_timings=cpu)
+                    rejected=rejected, timings=timings, cpu_timings=cpu, videos=tuple(names), utterances=grouped,
+                    nuclei=nuclei, mm_per_px=tuple(float(sc.mm_per_px) for sc in scales))
+
+
+def _video_names(paths, tracks, n):
+    """Each video's name: its path as given, else its tracks file's."""
+    given = [] if tracks is None else [tracks] if isinstance(tracks, (str, Path)) else list(tracks)
+    out = []
+    for i in range(n):
+        if paths[i] is not None:
+            out.append(str(paths[i]))
+        elif i < len(given) and isinstance(given[i], (str, Path)):
+            out.append(str(given[i]))
+        else:
+            out.append(f"video {i + 1}")
+    return out
+
+
+def _duration(path, tracks):
+    """A video's duration (s): the container's, else its tracks' (0 when neither is known yet)."""
+    from ..tracking.video import probe
+
+    if path is not None:
+        try:
+            return float(probe(path).duration)
+        except LipcalError:
+            pass
+    if tracks is not None and tracks.n_frames:
+        return float(tracks.t[-1]) + 1.0 / max(float(tracks.fps), 1.0)
+    return 0.0

@@ -21,7 +21,7 @@ from ..errors import LipcalError, ParameterError
 from ..profile import REGIONS
 from .stopwatch import stopwatch
 
-__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "fit_task", "series", "fit_spans",
+__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "nuclei_of", "fit_task", "series", "fit_spans",
            "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
 
 
@@ -67,8 +67,24 @@ def track_task(index, path, opts, report=None):
     return {"index": index, "kind": "track", "tracks": tr, "wall": wall, "cpu": cpu}
 
 
+def nuclei_of(path):
+    """The syllable nuclei (s) the audio of ``path`` holds (:func:`lipcal.rate.syllable_nuclei`); none without audio."""
+    from ..errors import NoAudioError, NotEnoughDataError
+    from ..rate import syllable_nuclei
+    from ..tracking.video import read_audio
+
+    if path is None:
+        return np.zeros(0)
+    try:
+        samples, sr = read_audio(path)
+        return np.asarray(syllable_nuclei(samples, sr), dtype=float)
+    except (NoAudioError, NotEnoughDataError):
+        return np.zeros(0)
+
+
 def rate_task(index, path, opts, spans=None, report=None):
-    """Stage 2 of one video: its utterances, from the audio or from given spans (a worker's task)."""
+    """Stage 2 of one video: its utterances, from the audio or from given spans, and the audio's
+    syllable nuclei (drawn in the report to check the rate by eye) (a worker's task)."""
     from ..rate import measure_rate
 
     wall, cpu = {}, {}
@@ -84,9 +100,10 @@ def rate_task(index, path, opts, spans=None, report=None):
 
                 samples, sr = read_audio(path)
             utts = utterances_from_spans(spans, samples=samples, sr=sr, path=path or "utterances file")
+        nuclei = nuclei_of(path)
     if report is not None:
         report("rate", 1, 1)
-    return {"index": index, "kind": "rate", "utterances": utts, "wall": wall, "cpu": cpu}
+    return {"index": index, "kind": "rate", "utterances": utts, "nuclei": nuclei, "wall": wall, "cpu": cpu}
 
 
 def fit_task(index, span, t, upper_mm, lower_mm, contact_mm, alone, report=None):
@@ -183,7 +200,8 @@ def merge_fits(parts):
                             wn=np.concatenate([f.wn for f in fs]), xi=np.concatenate([f.xi for f in fs]),
                             wn_sd=np.concatenate([f.wn_sd for f in fs]), xi_sd=np.concatenate([f.xi_sd for f in fs]),
                             runs=tuple(run for f in fs for run in f.runs),
-                            changes=np.concatenate([f.changes for f in fs]), rmse=rmse, n_frames=n)
+                            changes=np.concatenate([f.changes for f in fs]), rmse=rmse, n_frames=n,
+                            states=tuple(st for f in fs for st in f.states))
     return out
 
 
@@ -277,7 +295,8 @@ def _check_lengths(name, given, n):
         raise ParameterError(f"{len(given)} {name} for {n} video(s); give one per video, in the same order")
 
 
-def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_tracks=None, on_utterances=None):
+def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_tracks=None, on_utterances=None,
+               on_rate=None):
     """Stages 1-3 of every video, in this process (``jobs=0``) or in ``jobs`` worker processes.
 
     Each video is tracked and its rate measured side by side (two tasks); once every
@@ -300,12 +319,15 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     on_tracks, on_utterances : callable, optional
         Called in this process as ``on_tracks(index, tracks)`` and
         ``on_utterances(index, utterances)`` as soon as each is known (to keep them).
+    on_rate : callable, optional
+        Called beside ``on_utterances`` as ``on_rate(index, utterances, nuclei)``.
 
     Returns
     -------
     list of dict
-        Per video: ``tracks``, ``utterances``, ``rate_source``, ``scale``, ``series``
-        (t, displacements, contact), ``fits``, ``wall`` and ``cpu`` per stage.
+        Per video: ``tracks``, ``utterances``, ``nuclei`` (the audio's syllable nuclei, s),
+        ``rate_source``, ``scale``, ``series`` (t, displacements, contact), ``fits``, ``wall``
+        and ``cpu`` per stage.
     """
     from .grouping import labelled_groups
 
@@ -340,8 +362,11 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
                 on_tracks(i, res["tracks"])
         elif res["kind"] == "rate":
             out[i]["utterances"] = res["utterances"]
+            out[i]["nuclei"] = res["nuclei"]
             if on_utterances is not None:
                 on_utterances(i, res["utterances"])
+            if on_rate is not None:
+                on_rate(i, res["utterances"], res["nuclei"])
         else:
             out[i].setdefault("parts", []).append((res["t"][0], res["fits"]))
 
@@ -358,8 +383,11 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
                 labels[(vi, u)] = lab
         work = []
         for i, o in enumerate(out):
+            grouped = tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"])
             if on_utterances is not None:   # kept again with the rate group each utterance went to
-                on_utterances(i, tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"]))
+                on_utterances(i, grouped)
+            if on_rate is not None:
+                on_rate(i, grouped, o["nuclei"])
             o["scale"], xs, contact = series(o["tracks"], opts)
             t = o["tracks"].t
             o["series"] = (t, xs, contact)

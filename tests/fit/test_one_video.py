@@ -34,11 +34,12 @@ def _utterances_csv(path, folder, *, syllables=True, group=None, shift=0.0):
 
 @pytest.fixture(scope="module")
 def single_rate(tmp_path_factory):
-    """The fast sample alone (one rate), from its true points and utterances, through the CLI."""
+    """The fast sample alone (one rate), from its true points and utterances and the video's audio (its
+    syllable nuclei), through the CLI, with the report."""
     d = tmp_path_factory.mktemp("single")
     utts = _utterances_csv(d / "u.csv", FAST)
-    rc = main(["fit", "--tracks", str(FAST / "points.csv"), "--utterances", str(utts), "-o", str(d / "p.json"),
-               "--mm-per-px", "0.3634", "--jobs", "0"])
+    rc = main(["fit", str(FAST / "video.mp4"), "--tracks", str(FAST / "points.csv"), "--utterances", str(utts),
+               "-o", str(d / "p.json"), "--mm-per-px", "0.3634", "--jobs", "0", "--report", str(d / "report")])
     return rc, d
 
 
@@ -69,6 +70,72 @@ def test_tracks_and_utterances_are_kept_beside_the_profile(single_rate):
     assert kept.n_frames == 378
     spans = read_utterances(d / "p.utterances.csv")
     assert [s.syllables for s in spans] == [14, 14, 14] and {s.group for s in spans} == {"single"}
+
+
+def test_gestures_textgrid_and_posterior_are_kept_beside_the_profile(single_rate):
+    from praatio import textgrid
+
+    from lipcal.results import read_gestures_csv
+
+    _, d = single_rate
+    rows = read_gestures_csv(d / "p.gestures.csv")
+    prof = load_profile(d / "p.json")
+    for r in ("upper_lip", "lower_lip"):
+        mine = [g for g in rows if g.region == r]
+        rejected = prof.data["diagnostics"]["gesture_detection"]["rejected"].get(r, {})
+        assert sum(not g.accepted for g in mine) == sum(rejected.values())
+        assert {g.rate_group for g in mine if g.accepted} == {"single"}
+    tg = textgrid.openTextgrid(str(d / "p.TextGrid"), includeEmptyIntervals=False)
+    assert tg.tierNames == ("utterances", "nuclei", "upper_lip", "lower_lip")
+    assert [e.label.split(";")[0] for e in tg.getTier("utterances").entries] == ["single"] * 3
+    # the audio's syllable nuclei: about the 42 syllables read (the counter's error is not tested here)
+    assert 25 <= len(tg.getTier("nuclei").entries) <= 60
+    assert len(tg.getTier("lower_lip").entries) == sum(g.region == "lower_lip" for g in rows)
+    with np.load(d / "p.posterior.npz", allow_pickle=False) as z:
+        assert z["posterior.samples"].shape[1] == len(z["posterior.names"])
+
+
+def _page_text(path):
+    import re
+
+    return re.sub(r"src='data:[^']*'", "", path.read_text("utf-8"))
+
+
+def test_the_single_rate_report_says_so_and_is_redrawn_from_the_kept_files(single_rate, tmp_path, capsys):
+    _, d = single_rate
+    page = _page_text(d / "report" / "report.html")
+    assert "a rate dependence needs at least two rates" in page
+    assert "<figure id='rate_check'>" in page                  # nuclei and utterances over the lips
+    capsys.readouterr()
+    assert main(["report", str(d / "p.json"), "-o", str(tmp_path / "again")]) == 0
+    assert "report: " in capsys.readouterr().out
+    assert _page_text(tmp_path / "again" / "report.html") == page
+    assert sorted(p.name for p in (tmp_path / "again").iterdir()) == sorted(p.name for p in (d / "report").iterdir())
+
+
+@pytest.mark.parametrize("damage, named", [
+    ("p.posterior.npz", "p.posterior.npz: no such file"),
+    ("p.tracks.csv", "p.tracks.csv: no such file"),
+    ("p.gestures.csv", "p.gestures.csv: no such file"),
+    ("bad p.posterior.npz", "p.posterior.npz: damaged"),
+    ("bad p.gestures.csv", "p.gestures.csv"),
+    ("bad p.utterances.csv", "p.utterances.csv"),
+])
+def test_report_names_a_missing_or_damaged_kept_file(single_rate, tmp_path, capsys, damage, named):
+    import shutil
+
+    _, d = single_rate
+    for f in d.glob("p.*"):
+        shutil.copy(f, tmp_path / f.name)
+    bad, _, name = damage.rpartition(" ")
+    if bad:
+        (tmp_path / name).write_bytes(b"\x00 damaged \xff")
+    else:
+        (tmp_path / name).unlink()
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "p.json"), "-o", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lipcal: error: ") and named in err, err
 
 
 def test_a_diagnostic_that_cannot_be_computed_is_null_with_a_warning():

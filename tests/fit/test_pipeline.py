@@ -311,3 +311,43 @@ def test_unreadable_transcript_is_named_before_any_work(tmp_path):
         fit_videos([video], transcript=gbk)
     with pytest.raises(ParameterError, match=r"^transcript .*none\.txt does not exist"):
         fit_videos([video], transcript=tmp_path / "none.txt")
+
+
+def test_the_sample_fit_is_kept_and_its_report_drawn_again_the_same(sample_fit, tmp_path):
+    """The record of a real fit: a step-response fit for every rate group, the fastest included (from the
+    gesture fits where the pooled one cannot resolve its openings), the audio's nuclei per video, and
+    files beside the profile from which the same report is drawn again."""
+    import re
+
+    from lipcal.profile import save_profile
+    from lipcal.report import redraw_report, write_report
+    from lipcal.results import FitRecord, kept_files, kept_names, write_results
+
+    res, _, _ = sample_fit
+    rec = FitRecord.from_fit(res)
+    labels = [g.label for g in res.groups]
+    assert [(f.group, f.region) for f in rec.step_fits] == [(g, r) for g in labels for r in ("upper_lip", "lower_lip")]
+    assert all(v.nuclei.size > 10 and v.utterances for v in rec.videos)
+    path = tmp_path / "p.json"
+    save_profile(res.profile, path)
+    written = write_results(res, path)
+    names = kept_names(res.videos)
+    kept = kept_files(path, names)
+    if len(res.videos) > 1:
+        assert names == ["slow-video", "habitual-video", "fast-video"]
+    assert set(written) == {*kept.tracks, *kept.utterances, *kept.textgrids, kept.gestures, kept.posterior}
+    back = FitRecord.read(path)
+    assert back.tables()["rates"] == rec.tables()["rates"]
+    def kinds(gestures):
+        return [(g.video, g.region, g.status) for g in gestures]
+
+    assert kinds(back.gestures) == kinds(rec.gestures)
+    assert [f.group for f in back.step_fits] == [f.group for f in rec.step_fits]
+    if len(res.videos) > 1:
+        return                      # drawn once, from the one video
+    first = write_report(rec, tmp_path / "first")
+    again = redraw_report(path, tmp_path / "again")
+    text = [re.sub(r"src='data:[^']*'", "", f.html.read_text("utf-8")) for f in (first, again)]
+    assert text[0] == text[1]
+    assert [p.name for p in first.images] == [p.name for p in again.images]
+    assert "rate_check.png" in [p.name for p in first.images]

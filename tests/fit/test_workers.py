@@ -148,3 +148,8 @@ def test_a_video_is_fitted_in_stretches_cut_in_the_pauses_between_rate_groups():
         pooled = np.sqrt(sum(p[r].rmse ** 2 * p[r].n_frames for p in parts) / merged[r].n_frames)
         assert merged[r].rmse == pytest.approx(pooled)
     assert len([g for g in merged["lower_lip"].gestures if g.kind == "opening"]) == len(onsets)
+    # the merged fit's response is each stretch's, where the stretches' runs lie
+    for r, x in (("upper_lip", up), ("lower_lip", lo)):
+        model = merged[r].response(t)
+        assert len(merged[r].states) == len(merged[r].runs)
+        assert np.nanmax(np.abs(model - x)) < 0.05 and np.isfinite(model).mean() > 0.9
