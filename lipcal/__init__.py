@@ -54,6 +54,10 @@ _API = {
     "save_profile": "lipcal.profile",
     "default_profile": "lipcal.profile",
     "write_report": "lipcal.report",
+    "redraw_report": "lipcal.report",
+    "FitRecord": "lipcal.results",
+    "write_results": "lipcal.results",
+    "read_results": "lipcal.results",
     # synthesizer
     "animate": "lipcal.synth.dynamics",
     "render_video": "lipcal.synth.render",

@@ -361,8 +361,11 @@ def _table(headers, rows, cls=""):
 
 
 def _g(x, digits=3):
+    """``digits`` significant digits, never in e-notation below a million (12345, not 1.23e+04)."""
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
+    if 10 ** digits <= abs(x) < 1e6:
+        return f"{x:.0f}"
     return f"{x:.{digits}g}"
 
 

@@ -784,7 +784,7 @@ class FitRecord:
             region, _, what = name.rpartition(".")
             meaning, unit = PARAMETERS.get(what, (what, ""))
             if "reference rate" in meaning:
-                meaning = meaning.replace("reference rate", f"reference rate ({ref:g} syllables/min)")
+                meaning = meaning.replace("reference rate", f"reference rate ({ref:.0f} syllables/min)")
             x = np.asarray(x, dtype=float)
             x = x[np.isfinite(x)]
             med, lo, hi = (float(v) for v in np.quantile(x, [0.5, 0.025, 0.975])) if x.size else (math.nan,) * 3
