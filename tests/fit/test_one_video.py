@@ -209,6 +209,8 @@ def test_a_fit_that_fails_after_the_tracking_keeps_the_tracks_and_says_so(tmp_pa
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "kept:" in err and f"--tracks {tmp_path / 'p.tracks.csv'}" in err, err
     assert (tmp_path / "p.tracks.csv").exists() and not (tmp_path / "p.json").exists()
+    # the utterances were known too: their TextGrid (no gestures yet) is kept, for Praat
+    assert (tmp_path / "p.TextGrid").exists() and str(tmp_path / "p.TextGrid") in err
 
 
 def test_two_rates_give_a_line_for_both_lips():
