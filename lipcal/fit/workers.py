@@ -21,8 +21,8 @@ from ..errors import LipcalError, ParameterError
 from ..profile import REGIONS
 from .stopwatch import stopwatch
 
-__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "nuclei_of", "fit_task", "series", "fit_spans",
-           "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
+__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "nuclei_of", "fit_task", "series", "witness",
+           "fit_spans", "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
 
 
 def available_cores():
@@ -85,12 +85,22 @@ def nuclei_of(path):
 def rate_task(index, path, opts, spans=None, report=None):
     """Stage 2 of one video: its utterances, from the audio or from given spans, and the audio's
     syllable nuclei (drawn in the report to check the rate by eye) (a worker's task)."""
+    from ..errors import NoAudioError, NotEnoughDataError
     from ..rate import measure_rate
 
     wall, cpu = {}, {}
     with stopwatch(wall, cpu, "rate"):
         if spans is None:
-            utts = tuple(measure_rate(path, text=opts["text"]).utterances)
+            try:
+                utts = tuple(measure_rate(path, text=opts["text"]).utterances)
+            except NoAudioError:
+                raise NoAudioError(f"{path}: has no audio track, so the speech rate cannot be measured; give the "
+                                   "utterances (--utterances FILE with start,end,syllables) or the transcript "
+                                   "(--text)") from None
+            except NotEnoughDataError as exc:
+                raise NotEnoughDataError(f"{path}: no speech found in the audio; give the utterances "
+                                         "(--utterances FILE with start,end,syllables) or the transcript (--text)",
+                                         found=exc.found, needed=exc.needed) from None
         else:
             from ..utterances import utterances_from_spans
 
@@ -144,6 +154,25 @@ def series(tracks, opts):
     xs = {r: np.where(tracks.valid, px_to_mm(getattr(tracks, f"{r}_px"), sc), np.nan) for r in REGIONS}
     contact = (xs["upper_lip"] + xs["lower_lip"]) < opts["contact_mm"]
     return sc, xs, contact
+
+
+def witness(utterances, tracks):
+    """The audio's utterances checked against the lips: nuclei outside the lips' speech span removed.
+
+    A voice in the background or a noise burst moves no lips (:func:`lipcal.witness.combine_with_lips`);
+    utterances counted from a transcript or given pass unchanged. Returns the utterances and, per
+    utterance, what the audio and the lips contributed (None where the lips could not witness).
+    """
+    from ..errors import NotEnoughDataError
+    from ..witness import combine_with_lips, lip_opening
+
+    if not utterances or not any(u.nuclei for u in utterances):
+        return tuple(utterances), None
+    try:
+        combined = combine_with_lips(utterances, *lip_opening(tracks))
+    except NotEnoughDataError:
+        return tuple(utterances), None
+    return tuple(combined.utterances), tuple(c.to_dict() for c in combined.contributions)
 
 
 def fit_spans(t, utterances, labels):
@@ -240,10 +269,12 @@ class StageProgress:
     def __init__(self, progress, n):
         self.progress, self.n = progress, n
         self.n_fits = n
+        self.n_fits_given = 0
         self.state = {}
 
     def expect_fits(self, n):
         """The gesture stage counts ``n`` stretches (:func:`fit_spans`) instead of one per video."""
+        self.n_fits_given = int(n)
         self.n_fits = max(1, int(n))
 
     def __call__(self, index, stage, done, total):
@@ -376,32 +407,46 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
                 yield (track_task, i, str(paths[i]), opts)
             yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
 
+    labels = {}
+    fitting = set()   # videos whose stretches are out
+
     def fit_stages():
-        labels = {}
-        for lab, members in labelled_groups([o["utterances"] for o in out]):
-            for vi, u in members:
-                labels[(vi, u)] = lab
+        """The fit tasks that can start now: those of each video with its tracks, once every rate is known.
+
+        The audio's utterances are first checked against the lips (:func:`witness`), so grouping waits for
+        every video's tracks.
+        """
+        if not all("utterances" in o and "tracks" in o for o in out):
+            return []
+        if not labels:
+            for o in out:
+                o["utterances"], o["witness"] = witness(o["utterances"], o["tracks"])
+            for lab, members in labelled_groups([o["utterances"] for o in out]):
+                for vi, u in members:
+                    labels[(vi, u)] = lab
+            for i, o in enumerate(out):     # kept again with the rate group each utterance went to
+                grouped = tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"])
+                if on_utterances is not None:
+                    on_utterances(i, grouped)
+                if on_rate is not None:
+                    on_rate(i, grouped, o["nuclei"])
         work = []
         for i, o in enumerate(out):
-            grouped = tuple(replace(u, group=labels[(i, u)]) for u in o["utterances"])
-            if on_utterances is not None:   # kept again with the rate group each utterance went to
-                on_utterances(i, grouped)
-            if on_rate is not None:
-                on_rate(i, grouped, o["nuclei"])
+            if i in fitting or "tracks" not in o:
+                continue
+            fitting.add(i)
             o["scale"], xs, contact = series(o["tracks"], opts)
             t = o["tracks"].t
             o["series"] = (t, xs, contact)
             stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]]) \
                 if o["utterances"] else [(0, len(t))]
+            bar.expect_fits(bar.n_fits_given + len(stretches))
             for a, b in stretches:
                 work.append((b - a, (fit_task, i, (a, b), t[a:b], xs["upper_lip"][a:b], xs["lower_lip"][a:b],
                                      opts["contact_mm"], len(stretches) == 1)))
-        return [w for _, w in sorted(work, key=lambda w: -w[0])]
+        return [w for _, w in sorted(work, key=lambda w: -w[0])]   # longest first
 
-    run_tasks(list(first_stages()), absorb, jobs=jobs, bar=bar)
-    fits = fit_stages()
-    bar.expect_fits(len(fits))
-    run_tasks(fits, absorb, jobs=jobs, bar=bar)
+    run_tasks(list(first_stages()), absorb, jobs=jobs, bar=bar, more=fit_stages)
     for o in out:
         o["fits"] = merge_fits([f for _, f in sorted(o.pop("parts"), key=lambda p: p[0])])
         if not any(o["fits"][r].gestures for r in REGIONS):
@@ -413,11 +458,19 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     return out
 
 
-def run_tasks(tasks, absorb, *, jobs, bar):
-    """Run ``(fn, index, *args)`` tasks in this process or in ``jobs`` worker processes; ``absorb`` each result."""
+def run_tasks(tasks, absorb, *, jobs, bar, more=None):
+    """Run ``(fn, index, *args)`` tasks in this process or in ``jobs`` worker processes; ``absorb`` each result.
+
+    ``more()``, called after each result is absorbed, gives the tasks that have become ready
+    (run by the same workers); the run ends when every task is done and ``more`` gives none.
+    """
+    more = more if more is not None else list
     if jobs == 0:
-        for fn, i, *args in tasks:
+        todo = list(tasks)
+        while todo:
+            fn, i, *args = todo.pop(0)
             absorb(fn(i, *args, report=lambda s, d, t, i=i: bar(i, s, d, t)))
+            todo += more()
         return
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -428,8 +481,8 @@ def run_tasks(tasks, absorb, *, jobs, bar):
     # the calling script, which needs the ``if __name__ == "__main__":`` guard.
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(tasks))), mp_context=ctx,
-                               initializer=_worker_init, initargs=(queue,))
+    pool = ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx, initializer=_worker_init,
+                               initargs=(queue,))
     try:
         with single_threaded_blas_env():  # the workers start (and load BLAS) during submit
             pending = {pool.submit(_worker_task, *task) for task in tasks}
@@ -451,6 +504,8 @@ def run_tasks(tasks, absorb, *, jobs, bar):
                 if "error" in res:
                     _raise_remote(res["error"])
                 absorb(res)
+                with single_threaded_blas_env():
+                    pending |= {pool.submit(_worker_task, *task) for task in more()}
     except BaseException:
         # Ctrl-C or an error: stop every worker now (no orphans left)
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
