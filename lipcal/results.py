@@ -23,7 +23,7 @@ Examples
 >>> from lipcal.fit import fit_observations
 >>> from lipcal.infer import observations_from_profile
 >>> from lipcal.profile import default_profile, save_profile
->>> res = fit_observations(observations_from_profile(default_profile(), [117.0, 190.0, 286.0], n=20))
+>>> res = fit_observations(observations_from_profile(default_profile(), [190.0], n=20))
 >>> d = pathlib.Path(tempfile.mkdtemp())
 >>> save_profile(res.profile, d / "p.json")
 >>> record = FitRecord.from_fit(res)
