@@ -777,15 +777,15 @@ def _run_fit(args):
             again = " ".join(f"--tracks {p}" for p in keep_tracks if p in made)
             raise LipcalError(f"{exc}; kept: {', '.join(map(str, made))}"
                               + (f" (rerun with {again})" if again else "")) from None
-        from .results import FitRecord
+    from .results import FitRecord
 
-        record = FitRecord.from_fit(res)
-        if args.report:
-            from .report import write_report
-
-            report = write_report(record, args.report)
+    record = FitRecord.from_fit(res)
     record.write(args.output, names=kept.names)
     atomic_write_bytes(args.output, res.profile.to_json().encode("utf-8"))
+    if args.report:    # after the profile and the files it is drawn from: lipcal report can draw it again
+        from .report import write_report
+
+        report = write_report(record, args.report)
     post = res.posterior
     con = _console()
     table = Table(title=f"lipcal fit: {args.output}")

@@ -315,7 +315,11 @@ _CORNER_KEYS = (("s_ref", "s (mm)"), ("v_ref", "v (mm/s)"), ("wn", "wn (rad/s)")
 
 
 def _fig_corner(rec, region):
-    import corner
+    try:
+        import corner
+    except ImportError:  # pragma: no cover - a dependency of lipcal
+        raise ParameterError("the report's posterior figures need the corner package, a dependency of lipcal: "
+                             "pip install corner (or reinstall lipcal), then lipcal report PROFILE -o DIR") from None
 
     post = rec.posterior
     if region not in post.regions:
