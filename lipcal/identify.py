@@ -36,7 +36,11 @@ Four estimators are offered (``method``):
     differences.
 
 Every SINDy variant gets one constant per constant-target window (the target
-differs from gesture to gesture), passed to pysindy as control inputs.
+differs from gesture to gesture). The discrete and finite-difference variants
+absorb them by fitting each window's deviations from its own means: by the
+Frisch-Waugh-Lovell theorem least squares then gives the same dynamics
+coefficients and residuals as with one indicator column per window, at the cost
+of a library of two or three terms instead of hundreds.
 
 Why the step response
 ---------------------
@@ -492,10 +496,9 @@ def _windows(trajs, min_len):
     return out
 
 
-def _onehot(n, j, n_windows):
-    u = np.zeros((n, n_windows))
-    u[:, j] = 1.0
-    return u
+def _within(rows):
+    """Each window's rows less their mean: its own constant absorbed (Frisch-Waugh-Lovell)."""
+    return [r - r.mean(axis=0) for r in rows]
 
 
 def _stlsq(threshold=1e-10):
@@ -531,20 +534,17 @@ def _fit_discrete(trajs, *, cubic):
     dt = float(np.median(dts))
     if np.max(np.abs(dts - dt)) > 1e-3 * dt:
         raise ParameterError("the discrete map needs a constant frame interval")
-    X, Xn, U = [], [], []
+    X = _within([np.c_[x[1:-1], x[:-2]] for _, x in wins])
+    Xn = _within([np.c_[x[2:], x[1:-1]] for _, x in wins])
+    U = _within([x[1:-1, None] ** 3 for _, x in wins]) if cubic else None
     nw = len(wins)
-    for j, (t, x) in enumerate(wins):
-        X.append(np.c_[x[1:-1], x[:-2]])
-        Xn.append(np.c_[x[2:], x[1:-1]])
-        extra = [x[1:-1, None] ** 3] if cubic else []
-        U.append(np.hstack([*extra, _onehot(t.size - 2, j, nw)]))
     model = ps.DiscreteSINDy(feature_library=ps.PolynomialLibrary(degree=1, include_bias=False),
                              optimizer=_stlsq())
-    names = ["x", "x_prev"] + (["x^3"] if cubic else []) + [f"c{j}" for j in range(nw)]
+    names = ["x", "x_prev"] + (["x^3"] if cubic else [])
     model.fit(X, t=dt, x_next=Xn, u=U, feature_names=names)
     a = model.coefficients()[0]
     wn, xi = _continuous_from_discrete(a[0], a[1], dt)
-    pred = np.concatenate([np.hstack([x, u]) for x, u in zip(X, U)]) @ a
+    pred = np.concatenate([np.hstack([x, u]) for x, u in zip(X, U)] if cubic else X) @ a
     resid = np.concatenate(Xn)[:, 0] - pred
     eq = f"x[k+1] = {a[0]:.4g} x[k] + {a[1]:.4g} x[k-1]" + (f" + {a[2]:.4g} x[k]^3" if cubic else "") + " + c_j"
     c3 = None
@@ -564,18 +564,16 @@ def _fit_finite_difference(trajs, *, cubic):
                                  found=0, needed=1)
     fd = ps.FiniteDifference()
     X, XD, U, T = [], [], [], []
-    nw = len(wins)
-    for j, (t, x) in enumerate(wins):
+    for t, x in wins:
         xd = fd(x[:, None], t)[:, 0]
         xdd = fd(xd[:, None], t)[:, 0]
         X.append(np.c_[x, xd])
         XD.append(np.c_[xd, xdd])
-        extra = [x[:, None] ** 3] if cubic else []
-        U.append(np.hstack([*extra, _onehot(t.size, j, nw)]))
+        U.append(x[:, None] ** 3)
         T.append(t)
     model = ps.SINDy(feature_library=ps.PolynomialLibrary(degree=1, include_bias=False), optimizer=_stlsq())
-    names = ["x", "x'"] + (["x^3"] if cubic else []) + [f"c{j}" for j in range(nw)]
-    model.fit(X, t=T, x_dot=XD, u=U, feature_names=names)
+    names = ["x", "x'"] + (["x^3"] if cubic else [])
+    model.fit(_within(X), t=T, x_dot=_within(XD), u=_within(U) if cubic else None, feature_names=names)
     c = model.coefficients()[1]
     wn = float(np.sqrt(-c[0])) if c[0] < 0 else np.nan
     xi = float(-c[1] / (2 * wn)) if np.isfinite(wn) else np.nan

@@ -94,6 +94,22 @@ def test_finite_differences_underestimate_wn_at_30fps_and_discrete_does_not(rng)
     assert "x[k+1]" in dis.equation_ and dis.model_ is not None
 
 
+def test_discrete_map_absorbs_each_windows_constant_as_indicator_columns_would(rng):
+    # Frisch-Waugh-Lovell: fitting within-window deviations gives the coefficients of least
+    # squares with one indicator column per window (the per-gesture target)
+    trajs = gestures(rng, 30.0, noise=0.05, n=12)
+    dis = LipDynamicsIdentifier(method="discrete").fit(trajs)
+    rows, ys = [], []
+    for j, tr in enumerate(trajs):
+        x = tr.x
+        ind = np.zeros((x.size - 2, len(trajs)))
+        ind[:, j] = 1.0
+        rows.append(np.c_[x[1:-1], x[:-2], ind])
+        ys.append(x[2:])
+    a = np.linalg.lstsq(np.vstack(rows), np.concatenate(ys), rcond=None)[0]
+    assert dis.equation_.startswith(f"x[k+1] = {a[0]:.4g} x[k] + {a[1]:.4g} x[k-1] + c_j")
+
+
 def test_alias_above_nyquist_is_not_chosen(rng):
     # at 30 fps wd = 37.5 rad/s and its alias 2 pi 30 - 37.5 = 151 rad/s fit equally well
     ident = LipDynamicsIdentifier().fit(gestures(rng, 30.0, noise=0.01, n=10))
