@@ -65,6 +65,7 @@ from .syllables import analyse_audio, low_confidence, mono
 __all__ = [
     "DEFAULT_MIN_PAUSE",
     "METHODS",
+    "pauses",
     "Utterance",
     "TextUtterance",
     "RateReport",
@@ -487,6 +488,39 @@ def syllable_nuclei(samples, sr, *, method="twoband", min_pause=DEFAULT_MIN_PAUS
     found, _ = _analyse(x, sr, min_pause=_min_pause(min_pause), method=_method(method),
                         min_dip=float(min_dip_db))
     return np.concatenate([n for n, _ in found]) if found else np.zeros(0)
+
+
+def pauses(samples, sr, *, min_pause=DEFAULT_MIN_PAUSE):
+    """The silences of at least ``min_pause`` seconds between a recording's sounding stretches.
+
+    Silence as :func:`utterances_from_audio` has it (more than 25 dB below the 99th percentile
+    of the intensity); the stretches before the first sound and after the last are not pauses.
+
+    Parameters
+    ----------
+    samples : array_like, shape (n,) or (n, channels)
+    sr : float
+    min_pause : float
+
+    Returns
+    -------
+    list of (float, float)
+        Start and end (s) of each pause, in time order; empty without speech.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sr = 16000
+    >>> t = np.arange(3 * sr) / sr
+    >>> x = np.sin(2 * np.pi * 140 * t) * ((t > 0.2) & (t < 0.9) | (t > 2.1) & (t < 2.6))
+    >>> [(round(a, 1), round(b, 1)) for a, b in pauses(x, sr)]
+    [(0.9, 2.1)]
+    """
+    import parselmouth
+
+    x, sr, _, _ = _samples(samples, sr, channels=True)
+    spans, _ = _spans(parselmouth.Sound(x, sampling_frequency=sr), min_pause=_min_pause(min_pause))
+    return [(a[1], b[0]) for a, b in zip(spans, spans[1:])]
 
 
 def utterances_from_audio(samples, sr, *, min_pause=DEFAULT_MIN_PAUSE, method="twoband", min_dip_db=2.0):

@@ -657,8 +657,10 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
                           "heldout_linear_mm": c.heldout_linear, "heldout_cubic_mm": c.heldout_cubic,
                           "cubic_coefficient": c.cubic_coefficient} for r, c in libraries.items()},
         "sindy": sindy,
-        "tracking": [{"frames": int(tr.n_frames), "confident": float(tr.valid.mean()), "fps": float(tr.fps)}
-                     for tr in tracks],
+        # seams: where a video's tracking was cut to be tracked side by side (s; in its pauses)
+        "tracking": [{"frames": int(tr.n_frames), "confident": float(tr.valid.mean()), "fps": float(tr.fps),
+                      "seams_s": [float(tr.t[np.searchsorted(tr.frame, f)]) for f in d.get("seams", ())]}
+                     for tr, d in zip(tracks, done)],
         # per video and utterance: syllables the audio counted, removed as outside the lips' speech span
         "rate_witness": [d.get("witness") for d in done],
     }

@@ -21,7 +21,8 @@ from ..errors import LipcalError, ParameterError
 from ..profile import REGIONS
 from .stopwatch import stopwatch
 
-__all__ = ["available_cores", "resolve_jobs", "track_task", "rate_task", "nuclei_of", "fit_task", "series", "witness",
+__all__ = ["available_cores", "resolve_jobs", "track_task", "piece_task", "tracking_seams", "rate_task", "nuclei_of",
+           "fit_task", "series", "witness",
            "fit_spans", "merge_fits", "run_videos", "run_tasks", "track_together", "StageProgress"]
 
 
@@ -65,6 +66,98 @@ def track_task(index, path, opts, report=None):
     with one_blas_thread(), stopwatch(wall, cpu, "track"):
         tr = track_video(path, progress=cb, backend=opts["backend"], smooth=False)
     return {"index": index, "kind": "track", "tracks": tr, "wall": wall, "cpu": cpu}
+
+
+MIN_PIECE_S = 8.0
+"""The shortest piece (s) of a video whose tracking is cut: a piece's start costs a landmark search."""
+
+MAX_SEAM_GAP = 0.04
+"""The most (mouth widths) two pieces may put a point apart at their seam
+(:func:`lipcal.tracking.track.seam_gaps`; where the landmark anchoring starts to count a
+disagreement as real, :attr:`lipcal.tracking.anchor.AnchorSettings.blend_from`); beyond it a
+piece's start went wrong and the video is tracked again whole."""
+
+SEAM_PAUSE_S = 1.0
+"""The shortest pause (s) a video's tracking is cut in: its middle lies at least 0.5 s from speech,
+outside every utterance's trajectories (which reach 0.3 s beyond it)."""
+
+
+def tracking_seams(pauses, duration, fps, pieces):
+    """The frames at which one video's tracking is cut into (at most) ``pieces`` pieces tracked side by side.
+
+    Each seam is the middle of a pause of at least :data:`SEAM_PAUSE_S`, the one nearest to an
+    even division of the video, with every piece at least :data:`MIN_PIECE_S` long; fewer seams
+    where the pauses do not allow more. The gesture fits are cut at the seams too
+    (:func:`fit_spans`), so that no fit spans two pieces.
+
+    Parameters
+    ----------
+    pauses : sequence of (float, float)
+        Start and end (s) of the video's pauses (:func:`lipcal.rate.pauses`, or the gaps between given
+        utterances).
+    duration, fps : float
+    pieces : int
+
+    Returns
+    -------
+    list of int
+        Seam frames, increasing: a piece ends with its seam frame, the next starts there.
+
+    Examples
+    --------
+    >>> tracking_seams([(8.7, 11.2), (15.8, 17.0), (21.5, 24.1), (27.3, 28.3)], 37.0, 30.0, 2)
+    [492]
+    >>> tracking_seams([(2.0, 2.5)], 37.0, 30.0, 2)     # no pause long enough
+    []
+    """
+    mids = sorted(0.5 * (a + b) for a, b in pauses if b - a >= SEAM_PAUSE_S)
+    chosen = []
+    for k in range(1, int(pieces)):
+        target = duration * k / pieces
+        ok = [m for m in mids if m not in chosen
+              and all(abs(m - c) >= MIN_PIECE_S for c in (0.0, duration, *chosen))]
+        if ok:
+            chosen.append(min(ok, key=lambda m: abs(m - target)))
+    return sorted(int(round(m * fps)) for m in chosen)
+
+
+def _pauses(path, spans):
+    """A video's pauses: the gaps between the given utterances, else the audio's silences; none without either."""
+    from ..errors import NoAudioError
+    from ..rate import pauses
+    from ..tracking.video import read_audio
+
+    if spans is not None:
+        ordered = sorted((float(s.start), float(s.end)) for s in spans)
+        return [(a[1], b[0]) for a, b in zip(ordered, ordered[1:]) if b[0] > a[1]]
+    try:
+        samples, sr = read_audio(path)
+    except NoAudioError:
+        return []
+    return pauses(samples, sr)
+
+
+def piece_task(index, path, opts, first, stop, report=None):
+    """Stage 1 of one video cut in pieces: the frames ``[first, stop)`` tracked (a worker's task).
+
+    ``index`` is ``(video, piece)``. A piece after the first whose start finds no face gives
+    None: the video is then tracked whole, as it is where the pieces disagree at a seam
+    (:data:`MAX_SEAM_GAP`).
+    """
+    from ..errors import NoFaceFoundError
+    from ..tracking.track import track_piece
+
+    i, k = index
+    wall, cpu = {}, {}
+    cb = None if report is None else (lambda done, total: report("track", done, total))
+    with one_blas_thread(), stopwatch(wall, cpu, "track"):
+        try:
+            piece = track_piece(path, first=first, stop=stop, progress=cb, backend=opts["backend"])
+        except NoFaceFoundError:
+            if k == 0:
+                raise
+            piece = None
+    return {"index": i, "kind": "piece", "piece": k, "result": piece, "wall": wall, "cpu": cpu}
 
 
 def nuclei_of(path):
@@ -175,11 +268,13 @@ def witness(utterances, tracks):
     return tuple(combined.utterances), tuple(c.to_dict() for c in combined.contributions)
 
 
-def fit_spans(t, utterances, labels):
+def fit_spans(t, utterances, labels, breaks=()):
     """Stretches of one video to fit apart: one per run of consecutive utterances of one rate group.
 
     The cut between two stretches lies in the middle of the pause between them, so that
     each holds whole gestures; a video with a single group is one stretch (all of it).
+    ``breaks`` cut the stretches as well (the frames where the tracking was cut,
+    :func:`tracking_seams`, which lie in pauses).
 
     Parameters
     ----------
@@ -188,6 +283,8 @@ def fit_spans(t, utterances, labels):
     utterances : sequence of Utterance
     labels : sequence of str
         The rate group of each utterance.
+    breaks : sequence of int
+        Frame positions (indices into ``t``) at which a stretch ends too.
 
     Returns
     -------
@@ -203,14 +300,16 @@ def fit_spans(t, utterances, labels):
     ...      Utterance(6.0, 8.0, 5, 150, "audio")]
     >>> fit_spans(t, u, ["a", "a", "b"])
     [(0, 10), (10, 20)]
+    >>> fit_spans(t, u, ["a", "a", "b"], breaks=[5])
+    [(0, 5), (5, 10), (10, 20)]
     """
     order = sorted(range(len(utterances)), key=lambda i: utterances[i].start)
-    cuts = [0]
+    cuts = {0, len(t)} | {int(b) for b in breaks if 0 < int(b) < len(t)}
     for a, b in zip(order, order[1:]):
         if labels[a] != labels[b]:
             mid = 0.5 * (utterances[a].end + utterances[b].start)
-            cuts.append(int(np.searchsorted(t, mid)))
-    cuts.append(len(t))
+            cuts.add(int(np.searchsorted(t, mid)))
+    cuts = sorted(cuts)
     return [(i0, i1) for i0, i1 in zip(cuts, cuts[1:]) if i1 > i0]
 
 
@@ -271,6 +370,11 @@ class StageProgress:
         self.n_fits = n
         self.n_fits_given = 0
         self.state = {}
+        self.weights = {}     # a piece's share of its video's tracking, by (video, piece)
+
+    def expect_pieces(self, index, shares):
+        """Video ``index`` is tracked in pieces (reported as ``(index, k)``), each its share of the video."""
+        self.weights.update({(index, k): float(w) for k, w in enumerate(shares)})
 
     def expect_fits(self, n):
         """The gesture stage counts ``n`` stretches (:func:`fit_spans`) instead of one per video."""
@@ -289,7 +393,8 @@ class StageProgress:
             self.progress(stage, sum(1 for s, _ in self.state if s == stage), self.n)
             return
         self.state[(stage, index)] = (done, max(total, 1))
-        frac = sum(min(d / t, 1.0) for (s, _), (d, t) in self.state.items() if s == stage) / self.n
+        frac = sum(self.weights.get(i, 1.0) * min(d / t, 1.0)
+                   for (s, i), (d, t) in self.state.items() if s == stage) / self.n
         self.progress("track", int(round(1000 * frac)), 1000)
 
 
@@ -330,7 +435,9 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
                on_rate=None):
     """Stages 1-3 of every video, in this process (``jobs=0``) or in ``jobs`` worker processes.
 
-    Each video is tracked and its rate measured side by side (two tasks); once every
+    Each video is tracked and its rate measured side by side (two tasks); where there are
+    more workers than videos to track, a video is tracked in pieces side by side, cut in
+    its pauses (:func:`tracking_seams`, :func:`lipcal.tracking.track.join_pieces`). Once every
     video's utterances are known they are grouped by rate, and each video's gestures are
     fitted stretch by stretch (:func:`fit_spans`), the stretches side by side.
 
@@ -357,8 +464,8 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     -------
     list of dict
         Per video: ``tracks``, ``utterances``, ``nuclei`` (the audio's syllable nuclei, s),
-        ``rate_source``, ``scale``, ``series`` (t, displacements, contact), ``fits``, ``wall``
-        and ``cpu`` per stage.
+        ``rate_source``, ``scale``, ``series`` (t, displacements, contact), ``fits``, ``seams``
+        (the frames where its tracking was cut), ``wall`` and ``cpu`` per stage.
     """
     from .grouping import labelled_groups
 
@@ -387,6 +494,22 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
         for k in ("wall", "cpu"):
             for stage, v in res[k].items():
                 out[i][k][stage] += v
+        if res["kind"] == "piece":
+            o = out[i]
+            if res["result"] is None:          # a later piece found no face at its start
+                o["retrack"] = True
+            if o.get("retrack"):
+                return
+            o["pieces"][res["piece"]] = res["result"]
+            if any(p is None for p in o["pieces"]):
+                return
+            from ..tracking.track import join_pieces, seam_gaps
+
+            gaps = seam_gaps(o["pieces"])
+            if not np.all(gaps <= MAX_SEAM_GAP):     # NaN too: a later piece found the lips late
+                o["retrack"] = True
+                return
+            res = {"kind": "track", "tracks": join_pieces(o.pop("pieces"), path=str(paths[i]), smooth=False)}
         if res["kind"] == "track":
             out[i]["tracks"] = res["tracks"]
             if on_tracks is not None:
@@ -401,21 +524,67 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
         else:
             out[i].setdefault("parts", []).append((res["t"][0], res["fits"]))
 
+    to_track = [i for i in range(n) if "tracks" not in out[i]]
+    n_pieces = jobs // len(to_track) if to_track and opts["backend"] == "opencv" else 1
+
     def first_stages():
         for i in sorted(range(n), key=lambda i: -_duration(paths[i])):   # longest first
-            if "tracks" not in out[i]:
+            if "tracks" in out[i]:
+                pass
+            elif n_pieces < 2:
                 yield (track_task, i, str(paths[i]), opts)
+            else:
+                yield from _pieces(i)
+                yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
+                yield from later.pop(i, [])
+                continue
             yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
+
+    later = {}
+
+    def _pieces(i):
+        """Video i's first piece (yielded; the rest kept in ``later``), or the whole video as one task."""
+        from ..tracking.video import probe
+
+        info = probe(paths[i])
+        seams = tracking_seams(_pauses(paths[i], spans[i]), info.duration, info.fps, n_pieces)
+        out[i]["seams"] = seams
+        if not seams:
+            yield (track_task, i, str(paths[i]), opts)
+            return
+        edges = [0, *seams, None]
+        ranges = [(a, None if b is None else b + 1) for a, b in zip(edges, edges[1:])]
+        total = max(info.n_frames, 1)
+        bar.expect_pieces(i, [((b if b is not None else total) - a) / total for a, b in ranges])
+        out[i]["pieces"] = [None] * len(ranges)
+        tasks = [(piece_task, (i, k), str(paths[i]), opts, a, b) for k, (a, b) in enumerate(ranges)]
+        tasks.sort(key=lambda task: -((task[5] if task[5] is not None else total) - task[4]))   # longest first
+        yield tasks[0]
+        later[i] = tasks[1:]
 
     labels = {}
     fitting = set()   # videos whose stretches are out
+
+    retracked = set()
 
     def fit_stages():
         """The fit tasks that can start now: those of each video with its tracks, once every rate is known.
 
         The audio's utterances are first checked against the lips (:func:`witness`), so grouping waits for
-        every video's tracks.
+        every video's tracks. A video whose later piece found no face is tracked again, whole.
         """
+        again = [i for i, o in enumerate(out) if o.get("retrack") and i not in retracked]
+        for i in again:
+            retracked.add(i)
+            out[i]["seams"] = []
+            out[i].pop("pieces", None)
+            bar.weights = {key: w for key, w in bar.weights.items() if key[0] != i}
+            bar.state = {key: v for key, v in bar.state.items()
+                         if not (isinstance(key[1], tuple) and key[1][0] == i)}
+        if again:
+            return [(track_task, i, str(paths[i]), opts) for i in again]
+        if any(o.get("retrack") and "tracks" not in o for o in out):
+            return []
         if not all("utterances" in o and "tracks" in o for o in out):
             return []
         if not labels:
@@ -438,8 +607,9 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
             o["scale"], xs, contact = series(o["tracks"], opts)
             t = o["tracks"].t
             o["series"] = (t, xs, contact)
-            stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]]) \
-                if o["utterances"] else [(0, len(t))]
+            breaks = [int(np.searchsorted(o["tracks"].frame, f)) for f in o.get("seams", ())]
+            stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]], breaks) \
+                if o["utterances"] else fit_spans(t, [], [], breaks)
             bar.expect_fits(bar.n_fits_given + len(stretches))
             for a, b in stretches:
                 work.append((b - a, (fit_task, i, (a, b), t[a:b], xs["upper_lip"][a:b], xs["lower_lip"][a:b],

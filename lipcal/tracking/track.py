@@ -66,7 +66,8 @@ from .face import (
 )
 from .flow import LipFlow, apply_similarity, fit_similarity, invert_similarity, rts_smooth
 
-__all__ = ["Tracks", "track_video", "write_overlay", "lip_displacements", "CSV_COLUMNS"]
+__all__ = ["Tracks", "track_video", "track_piece", "join_pieces", "seam_gaps", "TrackPiece", "write_overlay",
+           "lip_displacements", "CSV_COLUMNS"]
 
 CSV_COLUMNS = (("frame", "t")
                + tuple(f"{n}_{c}" for n in POINT_NAMES for c in ("x", "y", "conf"))
@@ -373,6 +374,39 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     TrackingLostError
         Fewer than a fifth of the frames could be tracked.
     """
+    return join_pieces([track_piece(path, init=init, progress=progress, search_frames=search_frames,
+                                    redetect=redetect, lost_frames=lost_frames, flow=flow, backend=backend,
+                                    finder=finder, anchor=anchor)], path=path, smooth=smooth)
+
+
+def track_piece(path, *, first=0, stop=None, init=None, progress=None, search_frames=30, redetect=True,
+                lost_frames=3, flow=None, backend="opencv", finder="landmarks", anchor=None):
+    """Track the frames ``[first, stop)`` of a video on their own, to be joined by :func:`join_pieces`.
+
+    Pieces of one video can be tracked side by side (``lipcal fit`` cuts a long video in its
+    pauses). Each piece starts as :func:`track_video` starts a video: the lips found by the
+    finder in its first ``search_frames`` frames (``init``: the points of frame ``first``), its
+    head motion relative to its start frame.
+
+    Parameters
+    ----------
+    path : str or Path
+    first : int
+        The piece's first frame.
+    stop : int, optional
+        The frame after its last (default: the end of the video).
+    init, progress, search_frames, redetect, lost_frames, flow, backend, finder, anchor
+        As :func:`track_video` (``progress`` counts the piece's frames).
+
+    Returns
+    -------
+    TrackPiece
+
+    Raises
+    ------
+    As :func:`track_video`; :class:`~lipcal.errors.VideoError` also where the video has no frame
+    ``first``.
+    """
     from .anchor import AnchorSettings
     from .video import iter_frames, probe
 
@@ -380,6 +414,11 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         raise ParameterError(f"finder must be one of {', '.join(FINDERS)}, got {finder!r}")
     if anchor is not None and not isinstance(anchor, AnchorSettings):
         raise ParameterError(f"anchor must be an AnchorSettings, got {type(anchor).__name__}")
+    for name, v in (("first", first), ("stop", stop)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0):
+            raise ParameterError(f"{name} must be a frame index >= 0, got {v!r}")
+    if stop is not None and stop <= first:
+        raise ParameterError(f"stop ({stop}) must come after first ({first})")
     info = probe(path)
     if init is not None and isinstance(init, (str, Path)):
         init = load_points(init)
@@ -387,24 +426,25 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
         raise ParameterError(f"search_frames must be a positive integer, got {search_frames!r}")
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
+    n_piece = max(1, (info.n_frames if stop is None else min(stop, info.n_frames)) - first)
     mesh = None
     if finder == "landmarks":
         from .landmarks import FaceMesh
 
         mesh = FaceMesh()          # the model files checked before any work
     try:
-        frames = iter_frames(path, gray=True)
+        frames = iter_frames(path, gray=True, start=int(first), stop=stop)
         landmarks0 = None
         if init is not None:
-            first = next(frames, None)
-            if first is None:
+            first_frame = next(frames, None)
+            if first_frame is None:
                 raise VideoError(f"{path}: no frames to track")
-            start_points = validate_points(init, shape=first.image.shape, name="init points")
+            start_points = validate_points(init, shape=first_frame.image.shape, name="init points")
             try:  # too dark or clipped: the flow cannot follow the lips' edges even from given points
-                check_exposure(measure_exposure(first.image, mouth_roi(start_points, first.image.shape)))
+                check_exposure(measure_exposure(first_frame.image, mouth_roi(start_points, first_frame.image.shape)))
             except ExposureError as exc:
-                raise _in_video(exc, path, [first.index]) from None
-            start, buffered = 0, [first]
+                raise _in_video(exc, path, [first_frame.index]) from None
+            start, buffered = first_frame.index, [first_frame]
         elif mesh is not None:
             start, start_points, landmarks0, buffered = _find_start_landmarks(mesh, frames, search_frames, path)
         else:
@@ -413,14 +453,14 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
             from .flow_torch import TorchLipFlow, require_torch
 
             require_torch()
-            flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True)])
+            flow = TorchLipFlow([fr.image for fr in iter_frames(path, gray=True, start=int(first), stop=stop)])
         tracker = flow if flow is not None else LipFlow()
 
         def frames_all():
             yield from buffered
             yield from frames
 
-        run = dict(path=path, info=info, frames=frames_all(), start=start, start_points=start_points,
+        run = dict(path=path, total=n_piece, frames=frames_all(), start=start, start_points=start_points,
                    tracker=tracker, progress=progress, redetect=redetect)
         if mesh is not None:
             out = _track_landmarks(**run, mesh=mesh, landmarks0=landmarks0, from_init=init is not None,
@@ -430,7 +470,130 @@ def track_video(path, *, init=None, progress=None, search_frames=30, smooth=True
     finally:
         if mesh is not None:
             mesh.close()
-    return _finish(path, info, out, smooth=smooth)
+    if out.t.size == 0:
+        raise VideoError(f"{path}: no frames to track")
+    return TrackPiece(first=int(first), fps=float(info.fps), raw=out)
+
+
+@dataclass(frozen=True)
+class TrackPiece:
+    """Frames of a video tracked on their own (:func:`track_piece`).
+
+    Attributes
+    ----------
+    first : int
+        The first frame asked for.
+    fps : float
+        The video's mean frame rate.
+    raw : object
+        What the tracking loop measured, before smoothing (lipcal's own; for :func:`join_pieces`).
+    """
+
+    first: int
+    fps: float
+    raw: object
+
+    @property
+    def frames(self):
+        """The frame indices the piece holds."""
+        return self.raw.frame
+
+
+def join_pieces(pieces, *, path="the video", smooth=True):
+    """One :class:`Tracks` from pieces of a video tracked apart (in frame order, each starting at or
+    before the frame after the one before).
+
+    A later piece's head motion is relative to its own start frame; it is carried to the first
+    piece's by the earlier pieces' head at that frame where they overlap it (pieces cut with a
+    frame of overlap), else by the landmark model's rigid face points, so that the displacements
+    of every piece are measured from the first piece's rest shape. The frames where two pieces
+    overlap come from the later piece; its start is a restart (as where a track is lost).
+
+    Parameters
+    ----------
+    pieces : sequence of TrackPiece
+    path : str, optional
+        Named in errors.
+    smooth : bool
+        As :func:`track_video`.
+
+    Returns
+    -------
+    Tracks
+    """
+    pieces = list(pieces)
+    if not pieces:
+        raise ParameterError("no pieces to join")
+    raws = [pieces[0].raw]
+    heads = [pieces[0].raw.heads]
+    for prev, piece in zip(pieces, pieces[1:]):
+        r = piece.raw
+        if r.frame[0] > raws[-1].frame[-1] + 1:
+            raise ParameterError(f"{path}: the pieces leave out frames {raws[-1].frame[-1] + 1}-{r.frame[0] - 1}")
+        at = np.flatnonzero(raws[-1].frame == r.start)
+        if at.size:        # the earlier pieces' head at this piece's start frame
+            carry = heads[-1][at[0]]
+        else:
+            carry = _rigid_motion(pieces[0].raw.rigid0, r.rigid0, fallback=heads[-1][-1])
+        keep = raws[-1].frame < r.frame[0]
+        raws[-1] = _cut(raws[-1], keep)
+        heads[-1] = heads[-1][keep]
+        raws.append(r)
+        heads.append(np.array([_compose(carry, h) for h in r.heads]).reshape(-1, 2, 3))
+    if len(raws) == 1:
+        joined = raws[0]
+    else:
+        def cat(name):
+            parts = [getattr(x, name) for x in raws]
+            return None if any(p is None for p in parts) else np.concatenate(parts)
+
+        joined = _Raw(t=cat("t"), frame=cat("frame"), start=raws[0].start, points=cat("points"), conf=cat("conf"),
+                      weight=cat("weight"), heads=np.concatenate(heads), head_conf=cat("head_conf"),
+                      flow=cat("flow"), landmarks=cat("landmarks"), disagreement=cat("disagreement"),
+                      restarts=tuple(i for x in raws for i in x.restarts) + tuple(x.start for x in raws[1:]),
+                      rigid0=raws[0].rigid0)
+    return _finish(path, pieces[0].fps, joined, smooth=smooth)
+
+
+def seam_gaps(pieces):
+    """How far apart two consecutive pieces put the lips at the frame both hold (their seam).
+
+    A start that went wrong (a later piece begun on an open mouth, its points on the wrong
+    edges) shows here: the earlier piece's flow followed the lips into that frame.
+
+    Parameters
+    ----------
+    pieces : sequence of TrackPiece
+        In frame order, cut with a frame of overlap (:func:`track_piece` with ``stop`` one past
+        the next piece's ``first``).
+
+    Returns
+    -------
+    ndarray
+        Per seam, the largest distance of a point between the two pieces at the later piece's start
+        frame, in mouth widths (the earlier piece's corner distance); NaN where the earlier piece
+        does not reach that frame.
+    """
+    out = []
+    for a, b in zip(pieces, pieces[1:]):
+        ra, rb = a.raw, b.raw
+        ia = np.flatnonzero(ra.frame == rb.start)
+        if not ia.size:     # the later piece found the lips only after the earlier one ended
+            out.append(np.nan)
+            continue
+        pa, pb = ra.points[ia[0]], rb.points[np.flatnonzero(rb.frame == rb.start)[0]]
+        width = float(np.linalg.norm(pa[1] - pa[0])) or np.nan
+        out.append(float(np.max(np.linalg.norm(pa - pb, axis=1))) / width)
+    return np.asarray(out, dtype=float)
+
+
+def _cut(r, keep):
+    """The frames ``keep`` of a raw piece."""
+    sel = lambda a: None if a is None else a[keep]  # noqa: E731
+    return _Raw(t=r.t[keep], frame=r.frame[keep], start=r.start, points=r.points[keep], conf=r.conf[keep],
+                weight=r.weight[keep], heads=r.heads[keep], head_conf=r.head_conf[keep], flow=sel(r.flow),
+                landmarks=sel(r.landmarks), disagreement=sel(r.disagreement),
+                restarts=tuple(i for i in r.restarts if i in set(r.frame[keep].tolist())), rigid0=r.rigid0)
 
 
 @dataclass(frozen=True)
@@ -449,6 +612,7 @@ class _Raw:
     landmarks: np.ndarray | None = None    # (n, 6, 2) the landmark model's, NaN without a face
     disagreement: np.ndarray | None = None  # (n, 6), NaN without a face
     restarts: tuple = ()
+    rigid0: np.ndarray | None = None        # the landmark model's rigid points at the start frame
 
 
 def _smoother_weight(conf):
@@ -460,7 +624,7 @@ def _smoother_weight(conf):
     return np.where(good, 1.0, np.where(frame_ok[:, None] & (conf > 0), 0.3, 0.0))
 
 
-def _finish(path, info, r, *, smooth):
+def _finish(path, fps, r, *, smooth):
     """Smoothing, the head-compensated displacements and the checks common to both finders."""
     raw, conf, heads, head_conf = r.points, r.conf.copy(), r.heads, r.head_conf
     n = raw.shape[0]
@@ -488,7 +652,7 @@ def _finish(path, info, r, *, smooth):
         conf[bad] = 0.0
     up, lo, width = lip_displacements(pts, heads, start_index=int(np.searchsorted(r.frame, r.start)))
     return Tracks(t=r.t, frame=np.asarray(r.frame, int), points=pts, conf=np.clip(conf, 0.0, 1.0),
-                  upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(info.fps))
+                  upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(fps))
 
 
 def _find_start_landmarks(mesh, frames, search_frames, path):
@@ -532,20 +696,20 @@ def _flow_step(tracker, fr, last, ref):
     return tracker.update(img), exposure
 
 
-def _track_landmarks(*, path, info, frames, start, start_points, tracker, progress, redetect, mesh, landmarks0,
+def _track_landmarks(*, path, total, frames, start, start_points, tracker, progress, redetect, mesh, landmarks0,
                      from_init, settings):
     """The landmark path: the flow anchored by the landmark model in every frame (:mod:`lipcal.tracking.anchor`)."""
     from .anchor import agreed, anchor_points, blend, confidence, disagreement, is_lost, learn_offset, offset_sample
     from .refine import refine_points
 
     S = settings
-    total = max(info.n_frames, 1)
     eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     nan6 = np.full((6, 2), np.nan)
     ts, idxs, flow_pts, fconf, lms, heads, head_conf, fixed = [], [], [], [], [], [], [], []
     seen, limits = [], []
     samples, restarts = [], []
     base_head = eye.copy()
+    rigid0 = None
     rest_width = float(np.linalg.norm(start_points[1] - start_points[0]))
     badly_lit, lost_run, started, unsure = False, 0, False, False
     last = start_points
@@ -701,7 +865,7 @@ def _track_landmarks(*, path, info, frames, start, start_points, tracker, progre
             weight[i] = _smoother_weight(conf[i:i + 1])[0]
     return _Raw(t=np.asarray(ts, np.float64), frame=np.asarray(idxs, int), start=start, points=pts, conf=conf,
                 weight=weight, heads=np.array(heads).reshape(n, 2, 3), head_conf=np.asarray(head_conf, np.float64),
-                flow=f_all, landmarks=L, disagreement=D_all, restarts=tuple(restarts))
+                flow=f_all, landmarks=L, disagreement=D_all, restarts=tuple(restarts), rigid0=rigid0)
 
 
 def _rigid_motion(rigid0, rigid, *, fallback):
@@ -713,14 +877,12 @@ def _rigid_motion(rigid0, rigid, *, fallback):
     return M if int(np.sum(inliers)) >= 6 else fallback
 
 
-def _track_colour(*, path, info, frames, start, start_points, tracker, progress, redetect, lost_frames):
+def _track_colour(*, path, total, frames, start, start_points, tracker, progress, redetect, lost_frames):
     """The colour path: the flow alone, the lips searched by colour at the start and where it is lost."""
     # Frames whose light changed are rescaled to the reference's level (lipcal.tracking.face.match_level)
     # for every tracker that takes them (LipFlow.takes_level_matched_frames; not the torch backend).
     level_match = tracker.takes_level_matched_frames
-    total = max(info.n_frames, 1)
-
-    n_est = info.n_frames + 16
+    n_est = total + 16
     ts, idxs = [], []
     raw = np.zeros((n_est, 6, 2))
     conf = np.zeros((n_est, 6))

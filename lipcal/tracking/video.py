@@ -298,7 +298,7 @@ def probe(path):
         container.close()
 
 
-def iter_frames(path, *, gray=False, stop=None, threads=True):
+def iter_frames(path, *, gray=False, start=0, stop=None, threads=True):
     """Decode a video's frames one at a time, with their presentation times.
 
     Parameters
@@ -307,8 +307,12 @@ def iter_frames(path, *, gray=False, stop=None, threads=True):
     gray : bool, optional
         Yield ``(h, w)`` uint8 luma instead of ``(h, w, 3)`` BGR (the cheapest to
         decode); :meth:`Frame.bgr` still gives the colour image of such a frame.
+    start : int, optional
+        The first frame to yield: the frames before it are decoded (their timestamps
+        set the clock) but neither converted nor yielded, so that indices and times are
+        those of a read from the first frame.
     stop : int, optional
-        Stop after this many frames.
+        Stop before the frame of this index (after this many frames from the first).
     threads : bool, optional
         Let FFmpeg decode with several threads (default True).
 
@@ -329,6 +333,8 @@ def iter_frames(path, *, gray=False, stop=None, threads=True):
 
     if stop is not None and (not isinstance(stop, (int, np.integer)) or stop < 0):
         raise ParameterError(f"stop must be a non-negative integer, got {stop!r}")
+    if not isinstance(start, (int, np.integer)) or start < 0:
+        raise ParameterError(f"start must be a non-negative integer, got {start!r}")
     container = _open(path)
     try:
         stream = _video_stream(container, path)
@@ -354,6 +360,9 @@ def iter_frames(path, *, gray=False, stop=None, threads=True):
                 if t <= last_t:  # repeated or missing timestamps: keep time increasing
                     t = last_t + 1.0 / fps
                 last_t = t
+                if index < start:
+                    index += 1
+                    continue
                 image = frame.to_ndarray(format=fmt)
                 rotation = _rotation_of(frame)
                 if rotation:
@@ -366,6 +375,8 @@ def iter_frames(path, *, gray=False, stop=None, threads=True):
                              f"{index} frames ({_reason(exc)})") from None
         if index == 0 and stop != 0:
             raise VideoError(f"{path}: the video track holds no decodable frames (empty or cut off)")
+        if start and index <= start and (stop is None or stop > start):
+            raise VideoError(f"{path}: the video has {index} frames, none from frame {start} on")
     finally:
         container.close()
 

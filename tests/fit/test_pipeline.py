@@ -266,6 +266,21 @@ def test_sample_videos_truth_inside_the_95_intervals(sample_fit):
     assert res.profile.strategy.label == true_profile.strategy.label
 
 
+def test_one_video_is_tracked_in_pieces_cut_in_a_pause(sample_fit):
+    """With two workers or more the one video is tracked in two pieces side by side, cut in the
+    middle of a pause of at least SEAM_PAUSE_S nearest its middle (the truth test above holds with it)."""
+    from lipcal.fit.workers import SEAM_PAUSE_S, available_cores
+
+    res, truth, _ = sample_fit
+    if len(res.videos) != 1 or available_cores() < 2:
+        pytest.skip("the one-video fit with two workers or more")
+    seams = res.profile.data["diagnostics"]["tracking"][0]["seams_s"]
+    assert len(seams) == 1
+    spans = sorted((u["start"], u["end"]) for lab in ("slow", "habitual", "fast") for u in truth[lab]["utterances"])
+    pauses = [(a[1], b[0]) for a, b in zip(spans, spans[1:])]
+    assert any(a + SEAM_PAUSE_S / 2 - 0.1 <= seams[0] <= b - SEAM_PAUSE_S / 2 + 0.1 for a, b in pauses), (seams, pauses)
+
+
 def test_sample_truth_table_tool_counts_the_tests_29(sample_fit, tmp_path, capsys):
     """tools/sample_truth_table.py (the README's table) reads the written profile as the test above
     reads the fit: the same 29 truths and intervals, the same misses."""

@@ -405,3 +405,55 @@ def test_tracks_csv_that_cannot_be_read_is_named(tmp_path):
     bad.write_bytes("frame,t,é\n".encode("latin-1"))
     with pytest.raises(ParameterError, match=r"^tracks file .*latin1\.csv is not UTF-8 text"):
         Tracks.from_csv(bad)
+
+
+def _speaker_truth():
+    from lipcal.tracking.face import POINT_NAMES
+
+    d = np.genfromtxt(SAMPLE_VIDEOS / "speaker.points.csv", delimiter=",", names=True)
+    return np.stack([np.stack([d[n + "_x"], d[n + "_y"]], 1) for n in POINT_NAMES], 1)
+
+
+@pytest.mark.skipif(not (SAMPLE_VIDEOS / "speaker.mp4").exists(), reason="sample videos not present")
+def test_pieces_tracked_apart_join_into_the_whole_track():
+    # lipcal fit tracks a long video in pieces side by side, cut in the middle of its pauses. Here
+    # frames 270-560 of the one-video speaker (9.0-18.7 s; rest at 9.0 s), cut at frame 491, the
+    # middle of the pause at 15.9-16.9 s. The first piece is the whole track's first frames exactly;
+    # the second starts again from the landmarks, so its points may differ from the whole track's by
+    # what a start changes (the learned landmark offset): held to the 1.0 px raw goal
+    # against the truth. Its head motion is carried over, so that the displacements go on from the
+    # same rest shape: the seam steps them by under 0.5 px (the tracker's after-offset goal).
+    from lipcal.errors import ParameterError
+    from lipcal.fit.workers import MAX_SEAM_GAP
+    from lipcal.tracking.track import join_pieces, seam_gaps, track_piece
+
+    video, seam = SAMPLE_VIDEOS / "speaker.mp4", 491
+    truth = _speaker_truth()
+    whole = join_pieces([track_piece(video, first=270, stop=560)], smooth=False)
+    a = track_piece(video, first=270, stop=seam + 1)
+    b = track_piece(video, first=seam, stop=560)
+    assert seam_gaps([a, b])[0] <= MAX_SEAM_GAP
+    joined = join_pieces([a, b], smooth=False)
+    assert np.array_equal(joined.frame, whole.frame) and np.array_equal(joined.t, whole.t)
+    k = seam - 270
+    assert np.array_equal(joined.points[:k], whole.points[:k])
+    e = joined.points - truth[joined.frame]
+    assert np.all(np.sqrt(np.mean(np.sum(e ** 2, axis=2), axis=0)) <= 1.0)
+    for name in ("upper_lip_px", "lower_lip_px"):
+        step = getattr(joined, name)[k:] - getattr(whole, name)[k:]
+        assert abs(np.median(step)) < 0.5, (name, np.median(step))
+    with pytest.raises(ParameterError, match="leave out frames"):
+        join_pieces([a, track_piece(video, first=seam + 5, stop=seam + 40)])
+
+
+@pytest.mark.skipif(not _HAVE_SAMPLES, reason="sample videos not present")
+def test_a_piece_begun_in_speech_is_told_by_its_seam(sample_videos):
+    # A piece started on a moving, open mouth (the slow sample at frame 120, mid-utterance) learns
+    # its landmark offset from a wrong start: the earlier piece's flow, which followed the lips into
+    # that frame, disagrees by more than the anchoring's threshold, so lipcal fit tracks the video
+    # whole instead (measured 0.084 mouth widths, against 0.001 at a pause).
+    from lipcal.fit.workers import MAX_SEAM_GAP
+    from lipcal.tracking.track import seam_gaps, track_piece
+
+    video = sample_videos / "slow" / "video.mp4"
+    assert seam_gaps([track_piece(video, stop=121), track_piece(video, first=120)])[0] > MAX_SEAM_GAP
