@@ -795,7 +795,7 @@ class LibraryComparison:
     bic_linear, bic_cubic : float
         Bayesian information criteria of the discrete map's one-step residuals.
     heldout_linear, heldout_cubic : float
-        Root-mean-square held-out one-step error (mm), folds of whole trajectories.
+        Root-mean-square held-out one-step error (mm), folds of the constant-target windows.
     cubic_coefficient : float
         Coefficient of ``x^3`` in the continuous equation for ``x''`` (1/(mm^2 s^2));
         negative when the tissue stiffens with displacement.
@@ -812,28 +812,91 @@ class LibraryComparison:
     equations: dict = field(default_factory=dict)
 
 
-def _heldout(trajs, folds, cubic):
-    idx = np.arange(len(trajs))
-    errs = []
-    for k in range(folds):
-        test = [trajs[i] for i in idx[idx % folds == k]]
-        train = [trajs[i] for i in idx[idx % folds != k]]
-        if not test or not train:
-            continue
-        fit = _fit_discrete(train, cubic=cubic)
-        a = fit["a"]
-        for t, x in _windows(test, 4):
-            # the test window's own constant is fitted (it is the unknown target), the dynamics are not
-            X = np.c_[x[1:-1], x[:-2]] @ a[:2]
-            if cubic:
-                X = X + a[2] * x[1:-1] ** 3
-            r = x[2:] - X
-            errs.append(r - r.mean())
-    e = np.concatenate(errs)
-    return float(np.sqrt(np.mean(e**2)))
+def _map_rows(wins, gid, n_groups, cubic):
+    """Regressors and targets of the discrete map, each window less its means (its constant absorbed):
+    ``x[k]`` and ``x[k-1]`` once per rate group (each group its own linear dynamics), ``x[k]^3`` shared."""
+    rows, ys = [], []
+    for (_, x), g in zip(wins, gid):
+        cols = np.zeros((x.size - 2, 2 * n_groups + (1 if cubic else 0)))
+        cols[:, 2 * g], cols[:, 2 * g + 1] = x[1:-1], x[:-2]
+        if cubic:
+            cols[:, -1] = x[1:-1] ** 3
+        rows.append(cols - cols.mean(axis=0))
+        ys.append(x[2:] - x[2:].mean())
+    return rows, ys
 
 
-def compare_libraries(trajectories, *, folds=5):
+def _map_fit(rows, ys):
+    opt = _stlsq()
+    opt.fit(np.vstack(rows), np.concatenate(ys)[:, None])
+    return np.asarray(opt.coef_)[0]
+
+
+def _compare(trajs, folds, groups):
+    wins, gid = [], []
+    for tr, g in zip(trajs, groups):
+        w = _windows([tr], 4)
+        wins += w
+        gid += [g] * len(w)
+    if len(wins) < 2 * folds:
+        raise NotEnoughDataError(f"{len(wins)} constant-target windows cannot be split into {folds} folds for "
+                                 "the library comparison; give more gestures", found=len(wins), needed=2 * folds)
+    dts = np.concatenate([np.diff(t) for t, _ in wins])
+    dt = float(np.median(dts))
+    if np.max(np.abs(dts - dt)) > 1e-3 * dt:
+        raise ParameterError("the discrete map needs a constant frame interval")
+    labels = sorted(set(gid), key=str)
+    gid = np.array([labels.index(g) for g in gid])
+    G = len(labels)
+    fits = {}
+    idx = np.arange(len(wins))
+    for cubic in (False, True):
+        rows, ys = _map_rows(wins, gid, G, cubic)
+        a = _map_fit(rows, ys)
+        resid = np.concatenate(ys) - np.vstack(rows) @ a
+        # held out: folds of windows (gestures), so that every group is in every fold's training set;
+        # a test window's own constant is fitted (it is the unknown target), the dynamics are not
+        errs = []
+        for k in range(folds):
+            train = idx % folds != k
+            a_k = _map_fit([rows[i] for i in idx[train]], [ys[i] for i in idx[train]])
+            errs += [ys[i] - rows[i] @ a_k for i in idx[~train]]
+        e = np.concatenate(errs)
+        fits[cubic] = dict(a=a, resid=resid, heldout=float(np.sqrt(np.mean(e ** 2))))
+    n = fits[False]["resid"].size
+
+    def bic(resid, k):
+        return float(n * np.log(np.mean(resid**2) + 1e-300) + k * np.log(n))
+
+    k_lin = 2 * G + len(wins)        # each group's dynamics, each window's constant
+    b_lin, b_cub = bic(fits[False]["resid"], k_lin), bic(fits[True]["resid"], k_lin + 1)
+    h_lin, h_cub = fits[False]["heldout"], fits[True]["heldout"]
+    chosen = "cubic" if (b_lin - b_cub > 10.0 and h_cub < h_lin) else "linear"
+    # the continuous x^3 coefficient: the map's x^3 term over each group's input gain, times the
+    # group's wn^2 (the ZOH map's), averaged over the groups by their samples
+    a = fits[True]["a"]
+    c3s, weights = [], []
+    for j in range(G):
+        a1, a2 = a[2 * j], a[2 * j + 1]
+        wn, _ = _continuous_from_discrete(a1, a2, dt)
+        gain = 1.0 - a1 - a2
+        if np.isfinite(wn) and gain != 0:
+            c3s.append(a[-1] / gain * wn**2)
+            weights.append(sum(wins[i][1].size - 2 for i in np.flatnonzero(gid == j)))
+    c3 = float(np.average(c3s, weights=weights)) if c3s else float("nan")
+
+    def equation(cubic):
+        c = fits[cubic]["a"]
+        per = [f"{c[2 * j]:.4g} x[k] + {c[2 * j + 1]:.4g} x[k-1]" for j in range(G)]
+        body = per[0] if G == 1 else "; ".join(f"{lab}: {p}" for lab, p in zip(labels, per))
+        return f"x[k+1] = {body}" + (f" + {c[-1]:.4g} x[k]^3" if cubic else "") + " + c_j"
+
+    return LibraryComparison(chosen=chosen, bic_linear=b_lin, bic_cubic=b_cub, heldout_linear=h_lin,
+                             heldout_cubic=h_cub, cubic_coefficient=c3,
+                             equations={"linear": equation(False), "cubic": equation(True)})
+
+
+def compare_libraries(trajectories, *, folds=5, groups=None):
     """Whether the data support a cubic stiffness term ``x^3`` beyond the linear model.
 
     Parameters
@@ -841,7 +904,12 @@ def compare_libraries(trajectories, *, folds=5):
     trajectories : list of Trajectory
         Constant frame interval (the discrete map is used).
     folds : int
-        Folds of whole trajectories for the held-out error.
+        Folds of the constant-target windows (the gestures) for the held-out error.
+    groups : sequence, optional
+        A rate group per trajectory. Both libraries then give each group its own linear
+        dynamics (the model's ``wn`` changes with rate) and the cubic one adds one shared
+        ``x^3`` term: pooled over rates with one ``wn``, a cubic term would stand in for
+        the rate's effect on stiffness, larger displacements going with slower rates.
 
     Returns
     -------
@@ -864,26 +932,8 @@ def compare_libraries(trajectories, *, folds=5):
     folds = int(folds)
     if folds < 2:
         raise ParameterError(f"folds must be >= 2, got {folds}")
-    if len(trajs) < folds:
-        raise NotEnoughDataError(
-            f"{len(trajs)} trajectories cannot be split into {folds} folds; give more gestures or fewer folds",
-            found=len(trajs), needed=folds)
+    groups = [0] * len(trajs) if groups is None else list(groups)
+    if len(groups) != len(trajs):
+        raise ParameterError(f"{len(groups)} groups for {len(trajs)} trajectories; give one per trajectory")
     with one_blas_thread():
-        return _compare(trajs, folds)
-
-
-def _compare(trajs, folds):
-    lin = _fit_discrete(trajs, cubic=False)
-    cub = _fit_discrete(trajs, cubic=True)
-    n = lin["resid"].size
-
-    def bic(resid, k):
-        return float(n * np.log(np.mean(resid**2) + 1e-300) + k * np.log(n))
-
-    k_lin = 2 + lin["n_windows"]
-    b_lin, b_cub = bic(lin["resid"], k_lin), bic(cub["resid"], k_lin + 1)
-    h_lin, h_cub = _heldout(trajs, folds, False), _heldout(trajs, folds, True)
-    chosen = "cubic" if (b_lin - b_cub > 10.0 and h_cub < h_lin) else "linear"
-    return LibraryComparison(chosen=chosen, bic_linear=b_lin, bic_cubic=b_cub, heldout_linear=h_lin,
-                             heldout_cubic=h_cub, cubic_coefficient=float(cub["c3"]),
-                             equations={"linear": lin["equation"], "cubic": cub["equation"]})
+        return _compare(trajs, folds, groups)

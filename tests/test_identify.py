@@ -139,6 +139,30 @@ def test_compare_libraries_finds_cubic_stiffness(rng):
     assert cmp.cubic_coefficient == pytest.approx(-k3, rel=0.3)
 
 
+def test_compare_libraries_per_rate_group_is_not_fooled_by_the_rate(rng):
+    # Linear lips whose wn rises with rate while their openings shrink (the model's speakers): pooled
+    # with one wn, a cubic term stands in for the rate's effect (softer at the large, slow
+    # openings); with each rate group its own linear dynamics the data need no cubic term. A real
+    # cubic stiffness is still found with groups (the same trajectories in two arbitrary groups).
+    t = np.arange(0, 0.4, 1 / 30)
+    trajs, groups = [], []
+    for label, wn, lo, hi in (("slow", 30.0, 6.0, 9.0), ("fast", 55.0, 1.5, 3.0)):
+        for u in rng.uniform(lo, hi, 25):
+            x = piecewise_response(t, xi=0.3, wn=wn, switch_times=[0.0], targets=[u], x0=0.0)
+            trajs.append(Trajectory(t, x + rng.normal(0, 0.02, t.size)))
+            groups.append(label)
+    assert compare_libraries(trajs).chosen == "cubic"
+    by_rate = compare_libraries(trajs, groups=groups)
+    assert by_rate.chosen == "linear"
+    assert "slow:" in by_rate.equations["linear"] and "fast:" in by_rate.equations["linear"]
+    t = np.arange(0, 0.4, 1 / 60)
+    k3 = 0.3 * 1600 * 6 / 216
+    cubic = [Trajectory(t, _cubic_trajectory(t, u, k3) + rng.normal(0, 0.02, t.size)) for u in rng.uniform(3, 8, 25)]
+    assert compare_libraries(cubic, groups=[i % 2 for i in range(25)]).chosen == "cubic"
+    with pytest.raises(ParameterError, match="one per trajectory"):
+        compare_libraries(cubic, groups=[0, 1])
+
+
 def test_errors():
     with pytest.raises(NotFittedError):
         LipDynamicsIdentifier().xi_

@@ -634,10 +634,14 @@ def fit_videos(paths=(), *, tracks=None, utterances=None, utterance_tier=None, k
     with stopwatch(sindy_wall, sindy_cpu, "sindy"):
         libraries, sindy = {}, {}
         for r in REGIONS:
-            pooled = [tr for (_, rr), trs in trajectories.items() if rr == r for tr in trs]
+            pooled = [(lab, tr) for (lab, rr), trs in trajectories.items() if rr == r for tr in trs]
+            trs = [tr for _, tr in pooled]
+            try:     # each rate group its own linear dynamics (wn changes with rate), one shared x^3
+                libraries[r] = compare_libraries(trs, groups=[lab for lab, _ in pooled])
+            except LipcalError:
+                pass   # too few gestures to compare: no entry
             try:
-                libraries[r] = compare_libraries(pooled, folds=min(5, max(2, len(pooled))))
-                sindy[r] = LipDynamicsIdentifier(method="discrete").fit(pooled).equation_
+                sindy[r] = LipDynamicsIdentifier(method="discrete").fit(trs).equation_
             except LipcalError as exc:
                 sindy[r] = f"not identified: {exc}"
     rejected = {}
