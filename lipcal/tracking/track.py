@@ -427,6 +427,7 @@ def track_piece(path, *, first=0, stop=None, init=None, progress=None, search_fr
     if backend not in ("opencv", "torch"):
         raise ParameterError(f"backend must be 'opencv' or 'torch', got {backend!r}")
     n_piece = max(1, (info.n_frames if stop is None else min(stop, info.n_frames)) - first)
+    settings = anchor if anchor is not None else AnchorSettings()
     mesh = None
     if finder == "landmarks":
         from .landmarks import FaceMesh
@@ -446,7 +447,8 @@ def track_piece(path, *, first=0, stop=None, init=None, progress=None, search_fr
                 raise _in_video(exc, path, [first_frame.index]) from None
             start, buffered = first_frame.index, [first_frame]
         elif mesh is not None:
-            start, start_points, landmarks0, buffered = _find_start_landmarks(mesh, frames, search_frames, path)
+            start, start_points, landmarks0, buffered = _find_start_landmarks(mesh, frames, search_frames, path,
+                                                                              settings)
         else:
             start, start_points, buffered = _find_start(frames, search_frames, path)
         if backend == "torch" and flow is None:
@@ -464,7 +466,7 @@ def track_piece(path, *, first=0, stop=None, init=None, progress=None, search_fr
                    tracker=tracker, progress=progress, redetect=redetect)
         if mesh is not None:
             out = _track_landmarks(**run, mesh=mesh, landmarks0=landmarks0, from_init=init is not None,
-                                   settings=anchor if anchor is not None else AnchorSettings())
+                                   settings=settings)
         else:
             out = _track_colour(**run, lost_frames=lost_frames)
     finally:
@@ -655,7 +657,28 @@ def _finish(path, fps, r, *, smooth):
                   upper_lip_px=up, lower_lip_px=lo, width_px=width, fps=float(fps))
 
 
-def _find_start_landmarks(mesh, frames, search_frames, path):
+def _second_look(mesh, fr, lips, settings):
+    """The landmarks of the start frame, looked at once more with the mesh in its tracking state.
+
+    The mesh's first pass on a frame sits in the face detector's box, every later one in the box of
+    its own last landmarks. On clean pictures the two agree within the model's spread (0.005-0.02
+    disagreement units on the sample, portrait, GRID and carphone clips); on heavily compressed
+    ones the first is an outlier (carphone_distorted: 0.13, a mouth 13.4 px wide and 9.6 px open,
+    then 10.5 px and 7.3 px on the same frame, as in the frames after it), and the start is the
+    rest shape of every displacement. So the second pass is taken where the two disagree by more
+    than :attr:`~lipcal.tracking.anchor.AnchorSettings.blend_from`; elsewhere the first is kept
+    (the edge refinement from either is as good, and a move of a pixel can change which edges it
+    finds: docs/design/anchoring.md#the-start-frame).
+    """
+    from .anchor import disagreement
+
+    again = mesh.find(fr.rgb())
+    if again is None or np.max(disagreement(again.points, lips.points, settings)) <= settings.blend_from:
+        return lips
+    return again
+
+
+def _find_start_landmarks(mesh, frames, search_frames, path, settings):
     """The first frame where the landmark model finds a face: (index, refined points, its landmarks, buffered)."""
     from .refine import refine_points
 
@@ -664,6 +687,8 @@ def _find_start_landmarks(mesh, frames, search_frames, path):
         buffered.append(fr)
         searched.append(fr.index)
         lips = mesh.find(fr.rgb())
+        if lips is not None:
+            lips = _second_look(mesh, fr, lips, settings)
         if lips is not None and lips.mouth_width < MIN_MOUTH_PX:
             small, lips = lips.mouth_width, None
         if lips is not None:

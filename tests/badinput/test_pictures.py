@@ -166,9 +166,9 @@ def test_heavy_compression_tracks_with_flags(track):
     # Compression artefacts may only cost confidence, never add it ...
     assert 0.2 <= tr.valid.mean() <= ref.valid.mean() + 0.05
     # ... and where both are confident the lower lip agrees with the pristine clip's (it travels
-    # ~15 px): the colour finder's tracks within 1.4 px (median; blocking moves edges by ~1 px),
-    # the landmark finder's within 3.4-3.8 px. On the distorted clip the landmark model finds the
-    # face in only 52% of the frames, and the restarts on its anchors step the lower lip by 2-3 px
-    # (docs/limitations.md): held at 4.5 px, a third of the lip's travel.
+    # ~15 px). The distorted clip is low-bitrate MPEG-4: its 8x8 block quantisation moves a lip edge
+    # by about a pixel, and skipped blocks leave the mouth an exact copy of the previous frame in a
+    # third of the frames. A displacement is the difference of two edge positions (this frame's and
+    # the rest frame's), each about a pixel off: a median within 2 px, an eighth of the lip's travel.
     both = tr.valid & ref.valid
-    assert np.median(np.abs(tr.lower_lip_px - ref.lower_lip_px)[both]) < 4.5
+    assert np.median(np.abs(tr.lower_lip_px - ref.lower_lip_px)[both]) < 2.0
