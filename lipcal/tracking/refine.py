@@ -11,7 +11,9 @@ lip contours say where to look, and the image where the edges are:
   widths outside the mesh's outer lip contour, to the lips' median colour: a blend of lip and
   skin reads its share of lip there), then half-way between its own values 0.02 mouth widths
   either side of that crossing; the corner is the tip of the lips' wedge, the rows that reach
-  out furthest (their crossings within 0.01 mouth widths of the furthest, weighted by reach);
+  out furthest (their crossings within 0.01 mouth widths of the furthest, weighted by reach),
+  and on mouths at least :data:`SEAM_MIN_WIDTH` px wide on the seam's row across the corner line
+  (the darkest row just inside the corner);
 - **outer points**: on the middle column (midway between the corners), walking outward from
   the middle of each lip, two guesses of the edge: where the pseudo-hue ``R / (R + G)`` (blind
   to the lips' shading) is half-way from the lips' to the skin's, and where the colour is
@@ -48,6 +50,34 @@ REFINE_GATE = 0.06
 """Largest move (mouth widths) from a landmark point to a refined one: about twice the
 landmark model's own disagreement with another model on real faces (0.02-0.035 mouth widths
 median, MediaPipe against dlib on the GRID clips), and under its worst on the sample videos."""
+
+
+SEAM_MIN_WIDTH = 60.0
+"""Mouth width (px) from which a corner's row across the corner line is the seam's (:func:`_seam_row`).
+
+On the 640x480 renders (137 px mouths) the wedge's tip lay 0.0-0.3 px from the truth across the
+corner line on five of six faces and 0.8-1.4 px below it on the GRID portrait enlarged 3.6x,
+whose blurred wedge is blunt; the seam 0.0-0.5 px above it on all six. The flow's corner follows
+the lower lip's edge when it starts below the seam (docs/design/anchoring.md#the-corners-row).
+On smaller mouths the seam is a row or two of pixels: taken there, the GRID clips' (36-45 px)
+opening correlation fell to 0.77 on one, so the wedge's row is kept."""
+
+
+def _seam_row(gray, corner, inward, nrm, W):
+    """Offset (px, along ``nrm``) of the seam from ``corner``: the median over the columns 1 px to
+    0.04 mouth widths inside the corner of the darkest row within 0.04 mouth widths across."""
+    import cv2
+
+    g = np.asarray(gray, np.float32)
+    rows = np.arange(-0.04 * W, 0.04 * W + 1e-9, 0.25)
+    seam = []
+    for s in np.arange(1.0, max(2.0, 0.04 * W), 0.5):
+        c = corner + s * inward
+        xs = (c[0] + rows * nrm[0]).astype(np.float32)[None]
+        ys = (c[1] + rows * nrm[1]).astype(np.float32)[None]
+        prof = cv2.remap(g, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+        seam.append(rows[int(np.argmin(prof))])
+    return float(np.median(seam))
 
 
 @dataclass(frozen=True)
@@ -222,6 +252,8 @@ def refine_points(image, gray, lips, *, gate=REFINE_GATE):
             o0 = float((offs * wgt).sum() / wgt.sum())
             along = float((reach * wgt).sum() / wgt.sum())
             out[k] = p[k] + sgn * along * u + o0 * nrm
+            if W >= SEAM_MIN_WIDTH:
+                out[k] = out[k] + _seam_row(gray[y0:y1, x0:x1], out[k], -sgn * u, nrm, W) * nrm
             done[k] = True
     # outer points on the middle column, in the blend share of lip colour
     xm = 0.5 * (out[0, 0] + out[1, 0])
