@@ -661,9 +661,9 @@ def _second_look(mesh, fr, lips, settings):
     """The landmarks of the start frame, looked at once more with the mesh in its tracking state.
 
     The mesh's first pass on a frame sits in the face detector's box, every later one in the box of
-    its own last landmarks. On clean pictures the two agree within the model's spread (0.005-0.02
+    its own last landmarks. On clean pictures the two agree within the model's spread (0.004-0.028
     disagreement units on the sample, portrait, GRID and carphone clips); on heavily compressed
-    ones the first is an outlier (carphone_distorted: 0.13, a mouth 13.4 px wide and 9.6 px open,
+    ones the first is an outlier (carphone_distorted: 0.125, a mouth 13.4 px wide and 9.6 px open,
     then 10.5 px and 7.3 px on the same frame, as in the frames after it), and the start is the
     rest shape of every displacement. So the second pass is taken where the two disagree by more
     than :attr:`~lipcal.tracking.anchor.AnchorSettings.blend_from`; elsewhere the first is kept
