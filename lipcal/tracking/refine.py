@@ -12,8 +12,8 @@ lip contours say where to look, and the image where the edges are:
   skin reads its share of lip there), then half-way between its own values 0.02 mouth widths
   either side of that crossing; the corner is the tip of the lips' wedge, the rows that reach
   out furthest (their crossings within 0.01 mouth widths of the furthest, weighted by reach),
-  and on mouths at least :data:`SEAM_MIN_WIDTH` px wide on the seam's row across the corner line
-  (the darkest row just inside the corner);
+  and on closed mouths at least :data:`SEAM_MIN_WIDTH` px wide on the seam's row across the
+  corner line (the darkest row just inside the corner);
 - **outer points**: on the middle column (midway between the corners), walking outward from
   the middle of each lip, two guesses of the edge: where the pseudo-hue ``R / (R + G)`` (blind
   to the lips' shading) is half-way from the lips' to the skin's, and where the colour is
@@ -61,6 +61,12 @@ whose blurred wedge is blunt; the seam 0.0-0.5 px above it on all six. The flow'
 the lower lip's edge when it starts below the seam (docs/design/anchoring.md#the-corners-row).
 On smaller mouths the seam is a row or two of pixels: taken there, the GRID clips' (36-45 px)
 opening correlation fell to 0.77 on one, so the wedge's row is kept."""
+
+
+SEAM_MAX_OPENING = 0.05
+"""Inner opening (mouth widths, the landmark model's) above which there is no seam to take: on an
+open mouth the darkest row inside a corner is the opening, and a restart on one (a track lost and
+found again while the mouth is open) put the corners 5-10 px off with the seam's row."""
 
 
 def _seam_row(gray, corner, inward, nrm, W):
@@ -179,6 +185,7 @@ def refine_points(image, gray, lips, *, gate=REFINE_GATE):
 
     m = np.asarray(lips.points, np.float64)
     W = float(np.linalg.norm(m[1] - m[0]))
+    closed = float(np.linalg.norm(m[4] - m[3])) <= SEAM_MAX_OPENING * W    # the lips meet at a seam
     h, w = gray.shape
     none = Refined(points=m.copy(), refined=np.zeros(6, bool))
     if W < 4.0 or not lips.contours:
@@ -252,7 +259,7 @@ def refine_points(image, gray, lips, *, gate=REFINE_GATE):
             o0 = float((offs * wgt).sum() / wgt.sum())
             along = float((reach * wgt).sum() / wgt.sum())
             out[k] = p[k] + sgn * along * u + o0 * nrm
-            if W >= SEAM_MIN_WIDTH:
+            if W >= SEAM_MIN_WIDTH and closed:
                 out[k] = out[k] + _seam_row(gray[y0:y1, x0:x1], out[k], -sgn * u, nrm, W) * nrm
             done[k] = True
     # outer points on the middle column, in the blend share of lip colour
