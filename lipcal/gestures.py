@@ -1326,6 +1326,10 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     accepted, rejected = [], []
     for k in range(K):
         onset, offset = float(ch_sorted[k]), float(ends[k])
+        if onset > tt[-1]:
+            # a change the fit moved past its run's end acts on none of its frames: no gesture (one
+            # before the start acts through the start state, and stays)
+            continue
         s = float(d[k])
         j = 2 + K + 3 + order[k]  # index of this step in the covariance
         s_sd = math.sqrt(max(cov[j, j], 0.0))

@@ -342,3 +342,24 @@ def test_a_change_before_the_run_goes_into_the_start_state():
     levels = np.r_[beta[0], beta[0] + np.cumsum(beta[3:])]
     resp = response_with_states(t, switch_times=np.r_[t[0], changes], targets=levels, wn=40.0, xi=0.3, x0=x0, v0=v0)
     np.testing.assert_allclose(resp.x, model, atol=1e-12)
+
+
+def test_a_change_moved_past_the_runs_end_is_no_gesture():
+    # A speaker drawn from the prior (the one-video bench's prior4: lower lip xi 0.46, wn 26 rad/s
+    # at the slow rate), its true curves over 1-4 s of its one-video passage: the fit's last
+    # lower-lip change left the run (to about 9e5 s, where no frame constrains it) and was reported
+    # as a "closing" gesture at that time, in PROFILE.gestures.csv too. Every gesture reported
+    # must lie inside the data.
+    from lipcal.gestures import fit_lips
+    from lipcal.infer import sample_prior_profile
+    from tools.make_sample_videos import speaker_animation
+
+    rng = np.random.default_rng(2026)
+    profile = [sample_prior_profile(rng) for _ in range(4)][-1]
+    anim, _ = speaker_animation(profile)
+    sel = (anim.t >= 1.0) & (anim.t <= 4.0)
+    t = anim.t[sel]
+    fits = fit_lips(t, anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
+    for r in ("upper_lip", "lower_lip"):
+        onsets = [g.onset for g in (*fits[r].gestures, *fits[r].rejected)]
+        assert onsets and max(onsets) <= t[-1], (r, max(onsets))
