@@ -528,39 +528,37 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
     n_pieces = jobs // len(to_track) if to_track and opts["backend"] == "opencv" else 1
 
     def first_stages():
-        for i in sorted(range(n), key=lambda i: -_duration(paths[i])):   # longest first
+        """Each video's tracking (the longest piece first) with its rate task after it, longest video first."""
+        for i in sorted(range(n), key=lambda i: -_duration(paths[i])):
             if "tracks" in out[i]:
-                pass
+                tracking = []
             elif n_pieces < 2:
-                yield (track_task, i, str(paths[i]), opts)
+                tracking = [(track_task, i, str(paths[i]), opts)]
             else:
-                yield from _pieces(i)
-                yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
-                yield from later.pop(i, [])
-                continue
+                tracking = _track_tasks(i)
+            yield from tracking[:1]
             yield (rate_task, i, None if paths[i] is None else str(paths[i]), opts, spans[i])
+            yield from tracking[1:]
 
-    later = {}
-
-    def _pieces(i):
-        """Video i's first piece (yielded; the rest kept in ``later``), or the whole video as one task."""
+    def _track_tasks(i):
+        """Video i's pieces (:func:`tracking_seams`), the longest first; the whole video where it has no seam."""
         from ..tracking.video import probe
 
         info = probe(paths[i])
         seams = tracking_seams(_pauses(paths[i], spans[i]), info.duration, info.fps, n_pieces)
         out[i]["seams"] = seams
         if not seams:
-            yield (track_task, i, str(paths[i]), opts)
-            return
-        edges = [0, *seams, None]
-        ranges = [(a, None if b is None else b + 1) for a, b in zip(edges, edges[1:])]
+            return [(track_task, i, str(paths[i]), opts)]
         total = max(info.n_frames, 1)
-        bar.expect_pieces(i, [((b if b is not None else total) - a) / total for a, b in ranges])
+        edges = [0, *seams, total - 1]
+        ranges = [(a, b + 1) for a, b in zip(edges, edges[1:])]   # each ends with the next one's first frame
+        bar.expect_pieces(i, [(b - a) / total for a, b in ranges])
         out[i]["pieces"] = [None] * len(ranges)
-        tasks = [(piece_task, (i, k), str(paths[i]), opts, a, b) for k, (a, b) in enumerate(ranges)]
-        tasks.sort(key=lambda task: -((task[5] if task[5] is not None else total) - task[4]))   # longest first
-        yield tasks[0]
-        later[i] = tasks[1:]
+        # the last piece reads to the video's end, whatever its frame count says
+        tasks = [(piece_task, (i, k), str(paths[i]), opts, a, b if k < len(ranges) - 1 else None)
+                 for k, (a, b) in enumerate(ranges)]
+        order = sorted(range(len(ranges)), key=lambda k: ranges[k][0] - ranges[k][1])   # longest first
+        return [tasks[k] for k in order]
 
     labels = {}
     fitting = set()   # videos whose stretches are out
@@ -608,8 +606,7 @@ def run_videos(paths, opts, *, jobs, progress=None, tracks=None, spans=None, on_
             t = o["tracks"].t
             o["series"] = (t, xs, contact)
             breaks = [int(np.searchsorted(o["tracks"].frame, f)) for f in o.get("seams", ())]
-            stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]], breaks) \
-                if o["utterances"] else fit_spans(t, [], [], breaks)
+            stretches = fit_spans(t, o["utterances"], [labels[(i, u)] for u in o["utterances"]], breaks)
             bar.expect_fits(bar.n_fits_given + len(stretches))
             for a, b in stretches:
                 work.append((b - a, (fit_task, i, (a, b), t[a:b], xs["upper_lip"][a:b], xs["lower_lip"][a:b],

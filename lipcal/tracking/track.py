@@ -495,11 +495,6 @@ class TrackPiece:
     fps: float
     raw: object
 
-    @property
-    def frames(self):
-        """The frame indices the piece holds."""
-        return self.raw.frame
-
 
 def join_pieces(pieces, *, path="the video", smooth=True):
     """One :class:`Tracks` from pieces of a video tracked apart (in frame order, each starting at or
