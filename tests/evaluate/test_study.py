@@ -1,5 +1,6 @@
 """The study folder and a real browser: headless Chromium takes the study, downloads the CSV, we score it."""
 
+import contextlib
 import json
 import re
 import time
@@ -207,6 +208,23 @@ def _viewer_order(manifest, viewer):
     return seed, dam, practice + vc
 
 
+@contextlib.contextmanager
+def study_page(folder):
+    """The study's ``index.html`` open in headless Chromium (downloads accepted), and the page errors seen."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_context(accept_downloads=True).new_page()
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto((Path(folder) / "index.html").as_uri())
+            yield page, errors
+        finally:
+            browser.close()
+
+
 def set_fast_clips(page):
     page.evaluate("document.querySelectorAll('video').forEach(v => { v.defaultPlaybackRate = 4; })")
 
@@ -222,87 +240,77 @@ def take_study(folder, answer_vcmrt, dam_rating, viewer="viewer 1", other_viewer
     first rating (DAM), and again before Next; ``replays[item]`` times "Play again" is pressed
     (each replay played through). Returns, per trial shown, what the test did and saw.
     """
-    from playwright.sync_api import sync_playwright
-
     wait_s, replays = wait_s or {}, replays or {}
     m = read_manifest(folder)
     features = list(m["features"])
     vcmrt_items = m["vcmrt"] + m["practice"]["vcmrt"]
     practice_ids = {it["id"] for it in m["practice"]["vcmrt"] + m["practice"]["dam"]}
     out = folder.parent / f"responses-{viewer.replace(' ', '_')}.csv"
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_context(accept_downloads=True).new_page()
-            errors = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto((folder / "index.html").as_uri())
-            assert page.is_visible("#reference-note") and page.is_visible("#carrier-note")
-            assert page.is_visible("#practice-intro")
-            set_fast_clips(page)
-            assert page.is_disabled("#start")                 # no viewer ID yet
-            page.fill("#viewer", other_viewer)
-            other_seed = page.text_content("#seed-line")
-            page.fill("#viewer", viewer)
-            seed_line = page.text_content("#seed-line")
-            page.click("#start")
-            shown = []
-            n_steps = len(m["vcmrt"]) + len(m["dam"]) + len(practice_ids)
-            for step in range(n_steps):
-                if step == reload_after:
-                    page.reload()
-                    set_fast_clips(page)
-                    page.fill("#viewer", viewer)
-                    page.click("#start")
-                    assert page.is_visible("#resumed")
-                    assert f"your {reload_after} answered" in page.text_content("#resumed")
-                page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
-                test = "dam" if page.is_visible("#dam") else "vcmrt"
-                x = test[0]
-                page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
-                opened = time.monotonic()
-                if test == "dam":
-                    ref = page.get_attribute("#d-ref", "src")
-                    item = next(it for it in m["dam"] + m["practice"]["dam"] if it["reference"] == ref)
-                else:
-                    src_a = page.get_attribute("#v-a", "src")
-                    src_b = page.get_attribute("#v-b", "src")
-                    item = next(it for it in vcmrt_items
-                                if {src_a, src_b} == {it["clips"]["target"], it["clips"]["foil"]}
-                                and page.get_attribute("#v-ref", "src") == it["reference"])
-                note = page.text_content("#practice-note") if page.is_visible("#practice-note") else ""
-                for _ in range(replays.get(item["id"], 0)):
-                    page.click(f"#{x}-replay")
-                    page.wait_for_function(f"document.getElementById('{x}-status').textContent === "
-                                           f"{json.dumps(m['strings']['status.played'])}", timeout=20000)
-                delay = wait_s.get(item["id"], 0.0)
-                time.sleep(delay)
-                if test == "dam":
-                    assert page.is_disabled("#d-next")
-                    picked = None
-                    for f in features:
-                        page.fill(f"#d-{f}", str(dam_rating[item["id"]][f]))
-                    a_is_target = None
-                else:
-                    correct, rating = answer_vcmrt[item["id"]]
-                    a_is_target = src_a == item["clips"]["target"]
-                    picked = time.monotonic() - opened          # the page's clock runs from earlier to later
-                    page.check("#v-pick-a" if a_is_target == correct else "#v-pick-b")
-                    assert page.is_disabled("#v-next")           # no rating yet
-                    page.fill("#v-rating", str(rating))
-                time.sleep(delay)
-                elapsed = time.monotonic() - opened
-                page.click(f"#{x}-next")
-                shown.append({"test": test, "item": item["id"], "a_is_target": a_is_target, "note": note,
-                              "picked_s": picked, "elapsed_s": elapsed, "practice": item["id"] in practice_ids})
-            page.wait_for_selector("#done:not([hidden])", timeout=10000)
-            with page.expect_download() as dl:
-                page.click("#download")
-            dl.value.save_as(out)
-            name = dl.value.suggested_filename
-            assert not errors, errors
-        finally:
-            browser.close()
+    with study_page(folder) as (page, errors):
+        assert page.is_visible("#reference-note") and page.is_visible("#carrier-note")
+        assert page.is_visible("#practice-intro")
+        set_fast_clips(page)
+        assert page.is_disabled("#start")                 # no viewer ID yet
+        page.fill("#viewer", other_viewer)
+        other_seed = page.text_content("#seed-line")
+        page.fill("#viewer", viewer)
+        seed_line = page.text_content("#seed-line")
+        page.click("#start")
+        shown = []
+        n_steps = len(m["vcmrt"]) + len(m["dam"]) + len(practice_ids)
+        for step in range(n_steps):
+            if step == reload_after:
+                page.reload()
+                set_fast_clips(page)
+                page.fill("#viewer", viewer)
+                page.click("#start")
+                assert page.is_visible("#resumed")
+                assert f"your {reload_after} answered" in page.text_content("#resumed")
+            page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
+            test = "dam" if page.is_visible("#dam") else "vcmrt"
+            x = test[0]
+            page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
+            opened = time.monotonic()
+            if test == "dam":
+                ref = page.get_attribute("#d-ref", "src")
+                item = next(it for it in m["dam"] + m["practice"]["dam"] if it["reference"] == ref)
+            else:
+                src_a = page.get_attribute("#v-a", "src")
+                src_b = page.get_attribute("#v-b", "src")
+                item = next(it for it in vcmrt_items
+                            if {src_a, src_b} == {it["clips"]["target"], it["clips"]["foil"]}
+                            and page.get_attribute("#v-ref", "src") == it["reference"])
+            note = page.text_content("#practice-note") if page.is_visible("#practice-note") else ""
+            for _ in range(replays.get(item["id"], 0)):
+                page.click(f"#{x}-replay")
+                page.wait_for_function(f"document.getElementById('{x}-status').textContent === "
+                                       f"{json.dumps(m['strings']['status.played'])}", timeout=20000)
+            delay = wait_s.get(item["id"], 0.0)
+            time.sleep(delay)
+            if test == "dam":
+                assert page.is_disabled("#d-next")
+                picked = None
+                for f in features:
+                    page.fill(f"#d-{f}", str(dam_rating[item["id"]][f]))
+                a_is_target = None
+            else:
+                correct, rating = answer_vcmrt[item["id"]]
+                a_is_target = src_a == item["clips"]["target"]
+                picked = time.monotonic() - opened          # the page's clock runs from earlier to later
+                page.check("#v-pick-a" if a_is_target == correct else "#v-pick-b")
+                assert page.is_disabled("#v-next")           # no rating yet
+                page.fill("#v-rating", str(rating))
+            time.sleep(delay)
+            elapsed = time.monotonic() - opened
+            page.click(f"#{x}-next")
+            shown.append({"test": test, "item": item["id"], "a_is_target": a_is_target, "note": note,
+                          "picked_s": picked, "elapsed_s": elapsed, "practice": item["id"] in practice_ids})
+        page.wait_for_selector("#done:not([hidden])", timeout=10000)
+        with page.expect_download() as dl:
+            page.click("#download")
+        dl.value.save_as(out)
+        name = dl.value.suggested_filename
+        assert not errors, errors
     return out, name, shown, (seed_line, other_seed)
 
 
@@ -389,55 +397,45 @@ def latin_words(text):
 def test_chinese_interface(chinese_study):
     if not CHROMIUM.exists():
         pytest.skip("Debian chromium is not installed at /usr/bin/chromium (apt-get install chromium)")
-    from playwright.sync_api import sync_playwright
-
     zh = STRINGS["zh"]
     m = read_manifest(chinese_study)
     assert m["lang"] == "zh" and m["title"] == zh["study.title"] and m["reference_note"] == zh["note.synthetic"]
     seen = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_context(accept_downloads=True).new_page()
-            errors = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto((chinese_study / "index.html").as_uri())
-            assert page.title() == zh["page.title"]
-            assert page.get_attribute("html", "lang") == "zh-Hans"
-            set_fast_clips(page)
-            page.fill("#viewer", "zh viewer")
+    with study_page(chinese_study) as (page, errors):
+        assert page.title() == zh["page.title"]
+        assert page.get_attribute("html", "lang") == "zh-Hans"
+        set_fast_clips(page)
+        page.fill("#viewer", "zh viewer")
+        seen.append(page.inner_text("body"))
+        assert page.text_content("#start") == zh["button.start"]
+        assert page.text_content("#title") == zh["study.title"]
+        assert page.text_content("#carrier-note") == zh["intro.carrier"].replace("{carrier}", "ba ___ ba")
+        assert page.text_content("#practice-intro") == zh["intro.practice"].replace("{n}", "1")
+        page.click("#start")
+        for _ in range(4):
+            page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
+            x = "d" if page.is_visible("#dam") else "v"
+            page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
             seen.append(page.inner_text("body"))
-            assert page.text_content("#start") == zh["button.start"]
-            assert page.text_content("#title") == zh["study.title"]
-            assert page.text_content("#carrier-note") == zh["intro.carrier"].replace("{carrier}", "ba ___ ba")
-            assert page.text_content("#practice-intro") == zh["intro.practice"].replace("{n}", "1")
-            page.click("#start")
-            for _ in range(4):
-                page.wait_for_selector("#vcmrt:not([hidden]), #dam:not([hidden])", timeout=10000)
-                x = "d" if page.is_visible("#dam") else "v"
-                page.wait_for_selector(f"#{x}-answer:not([disabled])", timeout=20000)
-                seen.append(page.inner_text("body"))
-                assert page.text_content(f"#{x}-status") == zh["status.played"]
-                assert page.text_content(f"#{x}-replay") == zh["button.replay"]
-                assert page.text_content(f"#{x}-ref-caption") == zh["caption.reference_synthetic"]
-                if x == "d":
-                    assert page.text_content("#d-features").startswith(zh["feature.speed"])
-                    for f in m["features"]:
-                        page.fill(f"#d-{f}", "60")
-                else:
-                    assert zh["vcmrt.question"] in page.inner_text("#v-answer")
-                    page.check("#v-pick-a")
-                    page.fill("#v-rating", "80")
-                page.click(f"#{x}-next")
-            page.wait_for_selector("#done:not([hidden])", timeout=10000)
-            seen.append(page.inner_text("body"))
-            assert page.text_content("#download") == zh["button.download"]
-            with page.expect_download() as dl:
-                page.click("#download")
-            dl.value.save_as(chinese_study.parent / "zh.csv")
-            assert not errors, errors
-        finally:
-            browser.close()
+            assert page.text_content(f"#{x}-status") == zh["status.played"]
+            assert page.text_content(f"#{x}-replay") == zh["button.replay"]
+            assert page.text_content(f"#{x}-ref-caption") == zh["caption.reference_synthetic"]
+            if x == "d":
+                assert page.text_content("#d-features").startswith(zh["feature.speed"])
+                for f in m["features"]:
+                    page.fill(f"#d-{f}", "60")
+            else:
+                assert zh["vcmrt.question"] in page.inner_text("#v-answer")
+                page.check("#v-pick-a")
+                page.fill("#v-rating", "80")
+            page.click(f"#{x}-next")
+        page.wait_for_selector("#done:not([hidden])", timeout=10000)
+        seen.append(page.inner_text("body"))
+        assert page.text_content("#download") == zh["button.download"]
+        with page.expect_download() as dl:
+            page.click("#download")
+        dl.value.save_as(chinese_study.parent / "zh.csv")
+        assert not errors, errors
     # every screen the viewer saw is in Chinese: no English word left
     for text in seen:
         assert re.search(r"[\u4e00-\u9fff]", text)
