@@ -543,6 +543,17 @@ def _box(shape, points, margin):
     return x0, y0, x1, y1
 
 
+def _pixel_centres(shape, points, margin):
+    """An ``inf`` float32 image of ``shape``, the box within ``margin`` of ``points`` and its pixel
+    centres as (x, y) rows (None where the box is empty)."""
+    out = np.full((int(shape[0]), int(shape[1])), np.inf, np.float32)
+    x0, y0, x1, y1 = _box(shape, points, margin)
+    if x1 <= x0 or y1 <= y0:
+        return out, (x0, y0, x1, y1), None
+    Y, X = np.mgrid[y0:y1, x0:x1]
+    return out, (x0, y0, x1, y1), np.column_stack([X.ravel(), Y.ravel()]).astype(np.float64)
+
+
 def polyline_distance(shape, polyline, *, margin):
     """Distance (px, float32) of each pixel centre to an open polyline; ``inf`` beyond ``margin`` of its box.
 
@@ -554,13 +565,10 @@ def polyline_distance(shape, polyline, *, margin):
     ([2.0, 1.0, 0.0, 1.0, 2.0], 1.0)
     """
     p = np.asarray(polyline, np.float64).reshape(-1, 2)
-    out = np.full((int(shape[0]), int(shape[1])), np.inf, np.float32)
-    x0, y0, x1, y1 = _box(shape, p, margin)
-    if x1 <= x0 or y1 <= y0:
-        return out
-    Y, X = np.mgrid[y0:y1, x0:x1]
-    q = np.column_stack([X.ravel(), Y.ravel()]).astype(np.float64)
-    out[y0:y1, x0:x1] = _segment_distance(q, p[:-1], p[1:]).reshape(y1 - y0, x1 - x0)
+    out, box, q = _pixel_centres(shape, p, margin)
+    if q is not None:
+        x0, y0, x1, y1 = box
+        out[y0:y1, x0:x1] = _segment_distance(q, p[:-1], p[1:]).reshape(y1 - y0, x1 - x0)
     return out
 
 
@@ -578,12 +586,10 @@ def polygon_distance(shape, polygon, *, margin):
     [1.0, -0.0, -1.0, -0.5, 0.5, 1.5]
     """
     p = np.asarray(polygon, np.float64).reshape(-1, 2)
-    out = np.full((int(shape[0]), int(shape[1])), np.inf, np.float32)
-    x0, y0, x1, y1 = _box(shape, p, margin)
-    if x1 <= x0 or y1 <= y0:
+    out, box, q = _pixel_centres(shape, p, margin)
+    if q is None:
         return out
-    Y, X = np.mgrid[y0:y1, x0:x1]
-    q = np.column_stack([X.ravel(), Y.ravel()]).astype(np.float64)
+    x0, y0, x1, y1 = box
     a, b = p, np.roll(p, -1, axis=0)
     dist = _segment_distance(q, a, b)
     inside = np.zeros(len(q), bool)
