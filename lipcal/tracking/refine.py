@@ -55,18 +55,16 @@ median, MediaPipe against dlib on the GRID clips), and under its worst on the sa
 SEAM_MIN_WIDTH = 60.0
 """Mouth width (px) from which a corner's row across the corner line is the seam's (:func:`_seam_row`).
 
-On the 640x480 renders (137 px mouths) the wedge's tip lay 0.0-0.3 px from the truth across the
-corner line on five of six faces and 0.8-1.4 px below it on the GRID portrait enlarged 3.6x,
-whose blurred wedge is blunt; the seam 0.0-0.5 px above it on all six. The flow's corner follows
-the lower lip's edge when it starts below the seam (docs/design/anchoring.md#the-corners-row).
-On smaller mouths the seam is a row or two of pixels: taken there, the GRID clips' (36-45 px)
-opening correlation fell to 0.77 on one, so the wedge's row is kept."""
+A blurred wedge's tip can lie below the corner, and the flow's corner then follows the lower lip's
+edge as the mouth opens; the seam is never below it. On smaller mouths the seam is a row or two of
+pixels, too few to find it by, so the wedge's row is kept there (the measurements:
+docs/design/anchoring.md#the-corners-row)."""
 
 
 SEAM_MAX_OPENING = 0.05
 """Inner opening (mouth widths, the landmark model's) above which there is no seam to take: on an
-open mouth the darkest row inside a corner is the opening, and a restart on one (a track lost and
-found again while the mouth is open) put the corners 5-10 px off with the seam's row."""
+open mouth the darkest row inside a corner is the opening (a restart while the mouth is open would
+take it for the seam; docs/design/anchoring.md#the-corners-row)."""
 
 
 def _seam_row(gray, corner, inward, nrm, W):
