@@ -40,7 +40,12 @@ How :func:`fit_gestures` finds them
    state, every change time and step, and one ``(wn, xi)`` for the run. The
    starts come from a grid of ``(wn, xi)`` and of leads of the changes over the
    turning points, scored with the steps solved linearly; the eight best starts
-   of distinct dynamics are run and the lowest cost wins. Continuity of
+   of distinct dynamics are run and the lowest cost wins. A second set of
+   changes is then found one at a time at fixed dynamics (matching pursuit: at
+   the fit's dynamics and three others, each refitted), and the lowest cost
+   with the BIC's penalty wins (a fit from the turning points can settle on
+   slow dynamics with huge steps when the lip turns long after or long before
+   its target changes). Continuity of
    position and velocity across changes is built in, so a gesture cut off after
    two or three frames still has a final value: the target that the curvature
    of those frames points to. Changes closer than 1.5 frames are merged, steps
@@ -132,6 +137,8 @@ _MAX_REL_SD = 0.25  # a step known no better than this (relative standard error)
 _MAX_SEEDS = 4  # a run is also refitted seeded with up to this many other runs' dynamics
 _REST_S = 0.4  # a lip still for this long (s) has settled: runs are split there
 _PRIOR_NOISE_MM = 0.05  # scale of the weak prior on step sizes (see _RunProblem.ridge)
+# dynamics (wn rad/s, xi) at which changes are also searched for one at a time (_greedy_refits)
+_GREEDY_DYNAMICS = ((24.0, 0.4), (65.0, 0.15), (100.0, 0.4))
 
 
 # ---------------------------------------------------------------- results
@@ -584,8 +591,11 @@ def _gauss_newton(As, gs, nonzero):
     if info != 0:
         return None
     y = np.zeros(gs.size)
-    y[nonzero] = dpotrs(L, gs[nonzero], lower=1)[0]
-    dxnorm = math.sqrt(float(y @ y))
+    with np.errstate(over="ignore", invalid="ignore"):
+        y[nonzero] = dpotrs(L, gs[nonzero], lower=1)[0]
+        dxnorm = math.sqrt(float(y @ y))
+    if not math.isfinite(dxnorm):  # a factor singular to round-off in all but name
+        return None
     ww = None
     if full_rank and dxnorm > 0:
         w = dtrtrs(L, y / dxnorm, lower=1)[0]
@@ -731,6 +741,68 @@ def _levenberg_marquardt(fun, jac, x0, *, ftol=1e-8, xtol=1e-8, gtol=1e-8, max_n
                 return _LMResult(x, f, nfev, njev, 3)
             if ratio >= 1e-4:
                 break
+
+
+def _greedy_changes(prob, wn, xi, *, t_hi, dt, min_amp):
+    """Change times found one at a time at fixed dynamics ``(wn, xi)`` (orthogonal matching pursuit).
+
+    The candidates are the step responses of changes every half frame. Each round
+    adds the candidate most correlated with the residual and re-solves all the steps
+    (:func:`_solve_linear`: frames in contact count only where the model rises above
+    them), up to a change every three frames; the number kept is the one of least BIC
+    (two parameters a change, the residual variance unknown but at least
+    :data:`_PRIOR_NOISE_MM` squared). Picks within a frame of each other with steps of
+    one sign are one change (at their step-weighted time); steps below ``min_amp / 4``
+    are dropped.
+
+    Unlike the turning points, this places a change where the motion's curvature says
+    the target moved: after an overshoot has settled onto a plateau, say, or a whole
+    rise time before the turning point of a stiff lip at a fast rate
+    (docs/design/gesture-fit.md#changes-found-at-the-dynamics).
+    """
+    n = prob.t.size
+    grid = np.arange(prob.t0 + 0.25 * dt, t_hi - 0.25 * dt, 0.5 * dt)
+    if n < 8 or grid.size == 0:
+        return np.zeros(0)
+    Phi = _basis(prob.t, prob.t0, grid, wn, xi)
+    C = Phi[:, 3:]
+    norms = np.linalg.norm(C, axis=0)
+    usable = norms > 1e-6 * max(float(norms.max()), 1e-300)
+    norms = np.where(usable, norms, 1.0)
+    chosen = []
+    beta, r = _solve_linear(Phi[:, :3], prob.x, prob.contact, prob.ridge(0))
+    path = [(float(r[:n] @ r[:n]), beta)]
+    # BIC over the path (unknown variance, at least _PRIOR_NOISE_MM): 2 parameters a change
+    floor = n * _PRIOR_NOISE_MM ** 2
+    bic = [n * math.log((path[0][0] + floor) / n)]
+    while len(chosen) < n // 3:
+        score = np.abs(C.T @ r[:n]) / norms
+        score[~usable] = 0.0
+        score[chosen] = 0.0
+        j = int(np.argmax(score))
+        if score[j] <= 0.0:
+            break
+        chosen.append(j)
+        beta, r = _solve_linear(Phi[:, np.r_[0, 1, 2, 3 + np.array(chosen)]], prob.x, prob.contact,
+                                prob.ridge(len(chosen)))
+        path.append((float(r[:n] @ r[:n]), beta))
+        bic.append(n * math.log((path[-1][0] + floor) / n) + 2.0 * len(chosen) * math.log(n))
+    k_best = int(np.argmin(bic))
+    if k_best == 0:
+        return np.zeros(0)
+    chosen, steps = np.array(chosen[:k_best]), path[k_best][1][3:]
+    order = np.argsort(chosen)
+    times, steps = grid[chosen[order]], steps[order]
+    out_t, out_s = [], []
+    for ti, si in zip(times, steps):
+        if out_t and ti - out_t[-1][-1] <= 1.01 * dt and si * out_s[-1][-1] > 0:
+            out_t[-1].append(ti)
+            out_s[-1].append(si)
+        else:
+            out_t.append([ti])
+            out_s.append([si])
+    merged = [(float(np.average(ts, weights=np.abs(ss) + 1e-12)), float(np.sum(ss))) for ts, ss in zip(out_t, out_s)]
+    return np.array([ti for ti, si in merged if abs(si) >= 0.25 * min_amp])
 
 
 def _fit_run(prob, changes, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, start=None, fix_changes=False, seed=None):
@@ -1268,6 +1340,34 @@ def _tidy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp
     return fit
 
 
+def _greedy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_amp, others=True):
+    """The run's fit, or a refit from changes found at fixed dynamics, whichever is better.
+
+    The changes are found by :func:`_greedy_changes` at the fit's dynamics and (with
+    ``others``) at each of :data:`_GREEDY_DYNAMICS`, and refitted from there; the lowest
+    cost plus ``2 ln n`` residual variances (at least :data:`_PRIOR_NOISE_MM` squared)
+    per change wins. The turning points place a change where the lip turns; after an
+    overshoot has settled onto a plateau, or for a stiff lip that turns a whole rise
+    time after its target changed, that start leads the fit to slow dynamics with
+    large steps that it cannot leave (docs/design/gesture-fit.md#changes-found-at-the-dynamics).
+    """
+    n = prob.t.size
+    kw = dict(fix_wn=fix_wn, fix_xi=fix_xi, t_lo=t_lo, t_hi=t_hi)
+    dyn = [(fit[0], fit[1])]
+    if others:
+        dyn += [(wn0 if fix_wn else w, xi0 if fix_xi else z) for w, z in _GREEDY_DYNAMICS]
+    cands = [fit]
+    for wn, xi in dyn:
+        c = _greedy_changes(prob, wn, xi, t_hi=t_hi, dt=dt, min_amp=min_amp)
+        if c.size:
+            cands.append(_fit_run(prob, c, wn0, xi0, start=(wn, xi), **kw))
+    rss = [float(f[4] @ f[4]) for f in cands]
+    k_best = min(range(len(cands)), key=lambda i: rss[i])
+    P = 2 + 2 * cands[k_best][2].size + 3
+    pen = 2.0 * math.log(n) * max(rss[k_best] / max(n - P, 1), _PRIOR_NOISE_MM ** 2)
+    return min(zip(rss, cands), key=lambda rc: rc[0] + pen * rc[1][2].size)[1]
+
+
 def _state_at_start(t0, changes, steps, wn, xi, x0, v0):
     """The state at the run's start with the changes that the fit moved before it (``changes < t0``).
 
@@ -1307,6 +1407,8 @@ def _fit_one_run(tt, xx, cc, *, region, min_amp, min_frames, local_min_frames, w
     fit = _fit_run(prob, changes, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
                    fix_changes=known is not None, seed=start)
     if known is None:
+        fit = _greedy_refits(prob, fit, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
+                             dt=dt, min_amp=min_amp, others=start is None)
         fit = _tidy_refits(prob, fit, wn0, xi0, fix_wn=fix_wn, fix_xi=fix_xi, t_lo=tt[0], t_hi=tt[-1],
                            dt=dt, min_amp=min_amp)
     wn, xi, ch, beta, r, cov = fit

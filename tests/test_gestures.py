@@ -363,3 +363,54 @@ def test_a_change_moved_past_the_runs_end_is_no_gesture():
     for r in ("upper_lip", "lower_lip"):
         onsets = [g.onset for g in (*fits[r].gestures, *fits[r].rejected)]
         assert onsets and max(onsets) <= t[-1], (r, max(onsets))
+
+
+def _prior_speaker_block(k, label):
+    """The one-video passage's true curves of the bench's k-th prior speaker, one rate block."""
+    from lipcal.infer import sample_prior_profile
+    from tools.make_sample_videos import speaker_animation
+
+    rng = np.random.default_rng(2026)
+    profile = [sample_prior_profile(rng) for _ in range(k)][-1]
+    anim, blocks = speaker_animation(profile)
+    _, first, count, block = blocks[label]
+    return anim, first / anim.fps, (first + count) / anim.fps, block[0].regions
+
+
+def test_settled_overshoot_before_a_closing_is_found():
+    # The bench's prior4 at 117 syllables/min (lower lip xi 0.46, wn 25.8 rad/s): each syllable's
+    # opening overshoots, settles onto a plateau, and the closing target change comes 0.18 s after
+    # the turning point. Started from the turning points alone the fit settled at wn 14 with every
+    # opening "undetermined". The curves are exact but for contact clipping (censored), so the
+    # dynamics and steps come back to within round-off of the truth: 2% allows for the censored
+    # frames' flat directions.
+    from lipcal.gestures import fit_lips
+
+    anim, t0, _, regions = _prior_speaker_block(4, "slow")
+    sel = (anim.t >= 1.0) & (anim.t <= 4.0)
+    fits = fit_lips(anim.t[sel], anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
+    for r in ("upper_lip", "lower_lip"):
+        # an opening in the last 0.1 s (three frames) is cut off by the window's end
+        true_open = [g.step for g in anim.gestures if g.region == r and g.kind == "opening"
+                     and 1.0 <= g.onset < 3.9 and g.step >= 0.5]
+        found = [g for g in fits[r].gestures if g.kind == "opening" and g.onset < 3.9]
+        assert len(found) == len(true_open), (r, len(found), len(true_open))
+        assert np.median([g.wn for g in found]) == pytest.approx(regions[r].wn, rel=0.02), r
+        assert np.mean([g.s for g in found]) == pytest.approx(np.mean(true_open), rel=0.02), r
+
+
+def test_stiff_lip_at_a_fast_rate_keeps_its_dynamics():
+    # The bench's prior2 at 286 syllables/min (lower lip wn 54 rad/s, xi 0.28; lips in contact
+    # in 60% of the frames): the target changes a rise time (40 ms) before the lip turns, and
+    # from the turning points the fit read a critically damped lip of wn 17 with steps 4.5
+    # times too large. Three to four frames a gesture leave a trade-off between wn and the
+    # change times (docs/design/gesture-fit.md#changes-found-at-the-dynamics), so the
+    # tolerance is the bench's 15%.
+    from lipcal.gestures import fit_lips
+
+    anim, t0, t1, regions = _prior_speaker_block(2, "fast")
+    sel = (anim.t >= t0) & (anim.t < t0 + 5.1)  # the block's first repetition
+    fits = fit_lips(anim.t[sel], anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
+    found = [g for g in fits["lower_lip"].gestures if g.kind == "opening"]
+    assert len(found) >= 10
+    assert np.median([g.wn for g in found]) == pytest.approx(regions["lower_lip"].wn, rel=0.15)
