@@ -124,6 +124,7 @@ True
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -1279,9 +1280,11 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
         n = min(block, max_steps - sampler.iteration)
         state = sampler.run_mcmc(state, n, progress=False)
         tau = sampler.get_autocorr_time(tol=0)
-        need = 50 * np.max(tau)
+        # NaN where a parameter has not moved in any walker (emcee divides by its zero variance)
+        need = 50 * float(np.max(tau)) if np.all(np.isfinite(tau)) else math.inf
         if progress is not None:
-            progress(pilot_steps + sampler.iteration, pilot_steps + int(max(need, sampler.iteration)))
+            progress(pilot_steps + sampler.iteration,
+                     pilot_steps + int(min(max(need, sampler.iteration), max_steps)))
         stable = old_tau is not None and np.all(np.abs(old_tau - tau) / tau < 0.05)
         if np.all(np.isfinite(tau)) and sampler.iteration >= need and stable:
             converged = True
@@ -1289,10 +1292,16 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
         old_tau = tau
     acc = float(np.mean(sampler.acceptance_fraction))
     if not converged:
+        if not np.all(np.isfinite(tau)):
+            stuck = [name for name, t in zip(model.names, tau) if not np.isfinite(t)]
+            raise ConvergenceError(
+                f"the MCMC did not converge in {sampler.iteration} steps: {', '.join(stuck)} did not move "
+                f"(acceptance {acc:.2f}); the gestures leave the posterior without room there: give "
+                "more gestures at more rates", tau=tau)
         raise ConvergenceError(
             f"the MCMC did not converge in {sampler.iteration} steps (autocorrelation time up to "
-            f"{np.nanmax(tau):.0f} steps, needs 50 of them; acceptance {acc:.2f}); raise max_steps "
-            f"(to about {int(60 * np.nanmax(tau))}) or give more gestures at more rates", tau=tau)
+            f"{np.max(tau):.0f} steps, needs 50 of them; acceptance {acc:.2f}); raise max_steps "
+            f"(to about {int(60 * np.max(tau))}) or give more gestures at more rates", tau=tau)
     burn = int(np.ceil(2 * np.max(tau)))
     thin = max(1, int(0.5 * np.min(tau)))
     samples = sampler.get_chain(discard=burn, thin=thin, flat=True)

@@ -100,6 +100,29 @@ def test_unconverged_chain_raises_with_tau():
     assert "max_steps" in str(err.value)
 
 
+def test_a_parameter_that_never_moves_is_named_not_a_crash(monkeypatch):
+    # emcee's autocorrelation time is NaN for a parameter that no walker has moved (it divides by
+    # its zero variance): seen on a speaker drawn from the prior, where the progress report then
+    # failed on int(NaN) after the whole fit. The chain must end in a ConvergenceError naming it.
+    import emcee
+
+    obs = observations_from_profile(default_profile(), RATES, n=20)
+    real = emcee.EnsembleSampler.get_autocorr_time
+
+    def stuck(self, **kw):
+        tau = np.array(real(self, **kw), dtype=float)
+        tau[0] = np.nan
+        return tau
+
+    monkeypatch.setattr(emcee.EnsembleSampler, "get_autocorr_time", stuck)
+    seen = []
+    with pytest.raises(ConvergenceError) as err:
+        infer(obs, seed=0, max_steps=300, block=150, pilot_steps=200, progress=lambda i, n: seen.append((i, n)))
+    assert "did not move" in str(err.value)
+    assert np.isnan(err.value.tau[0])
+    assert seen and all(n <= 200 + 300 for _, n in seen)
+
+
 def test_small_coverage_over_speakers_from_the_prior():
     """The 95% intervals contain the truth about 95% of the time (tools/coverage_fit.py: more)."""
     rng = np.random.default_rng(11)
