@@ -772,9 +772,11 @@ def _greedy_changes(prob, wn, xi, *, t_hi, dt, min_amp):
     chosen = []
     beta, r = _solve_linear(Phi[:, :3], prob.x, prob.contact, prob.ridge(0))
     path = [(float(r[:n] @ r[:n]), beta)]
-    # BIC over the path (unknown variance, at least _PRIOR_NOISE_MM): 2 parameters a change
+    # BIC over the path (residual variance unknown, at least _PRIOR_NOISE_MM squared): generous,
+    # the candidates' refits are judged more strictly (_greedy_refits)
     floor = n * _PRIOR_NOISE_MM ** 2
     bic = [n * math.log((path[0][0] + floor) / n)]
+    per_change = 2.0 * math.log(n)
     while len(chosen) < n // 3:
         score = np.abs(C.T @ r[:n]) / norms
         score[~usable] = 0.0
@@ -786,7 +788,7 @@ def _greedy_changes(prob, wn, xi, *, t_hi, dt, min_amp):
         beta, r = _solve_linear(Phi[:, np.r_[0, 1, 2, 3 + np.array(chosen)]], prob.x, prob.contact,
                                 prob.ridge(len(chosen)))
         path.append((float(r[:n] @ r[:n]), beta))
-        bic.append(n * math.log((path[-1][0] + floor) / n) + 2.0 * len(chosen) * math.log(n))
+        bic.append(n * math.log((path[-1][0] + floor) / n) + len(chosen) * per_change)
     k_best = int(np.argmin(bic))
     if k_best == 0:
         return np.zeros(0)
@@ -1344,9 +1346,12 @@ def _greedy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_a
     """The run's fit, or a refit from changes found at fixed dynamics, whichever is better.
 
     The changes are found by :func:`_greedy_changes` at the fit's dynamics and (with
-    ``others``) at each of :data:`_GREEDY_DYNAMICS`, and refitted from there; the lowest
-    cost plus ``2 ln n`` residual variances (at least :data:`_PRIOR_NOISE_MM` squared)
-    per change wins. The turning points place a change where the lip turns; after an
+    ``others``) at each of :data:`_GREEDY_DYNAMICS`, and refitted from there. The fit and
+    the refits are compared by ``n ln(rss / n)`` (with the residual variance at least
+    :data:`_PRIOR_NOISE_MM` squared) plus ``ln n + 2 ln G`` a change (BIC for its step, the
+    risk inflation criterion for its time, picked among ``G`` candidates); the least wins.
+
+    The turning points place a change where the lip turns; after an
     overshoot has settled onto a plateau, or for a stiff lip that turns a whole rise
     time after its target changed, that start leads the fit to slow dynamics with
     large steps that it cannot leave (docs/design/gesture-fit.md#changes-found-at-the-dynamics).
@@ -1361,11 +1366,12 @@ def _greedy_refits(prob, fit, wn0, xi0, *, fix_wn, fix_xi, t_lo, t_hi, dt, min_a
         c = _greedy_changes(prob, wn, xi, t_hi=t_hi, dt=dt, min_amp=min_amp)
         if c.size:
             cands.append(_fit_run(prob, c, wn0, xi0, start=(wn, xi), **kw))
-    rss = [float(f[4] @ f[4]) for f in cands]
-    k_best = min(range(len(cands)), key=lambda i: rss[i])
-    P = 2 + 2 * cands[k_best][2].size + 3
-    pen = 2.0 * math.log(n) * max(rss[k_best] / max(n - P, 1), _PRIOR_NOISE_MM ** 2)
-    return min(zip(rss, cands), key=lambda rc: rc[0] + pen * rc[1][2].size)[1]
+    # residual variance unknown (at least _PRIOR_NOISE_MM squared); a change costs BIC's ln n
+    # for its step and the risk inflation criterion's 2 ln G for its time, picked among the
+    # pursuit's G candidates: tracking errors are smooth, and a change placed at will fits them
+    floor = n * _PRIOR_NOISE_MM ** 2
+    per_change = math.log(n) + 2.0 * math.log(max(2.0 * (t_hi - t_lo) / dt, 2.0))
+    return min(cands, key=lambda f: n * math.log((float(f[4] @ f[4]) + floor) / n) + per_change * f[2].size)
 
 
 def _state_at_start(t0, changes, steps, wn, xi, x0, v0):
