@@ -351,12 +351,8 @@ def test_a_change_moved_past_the_runs_end_is_no_gesture():
     # as a "closing" gesture at that time, in PROFILE.gestures.csv too. Every gesture reported
     # must lie inside the data.
     from lipcal.gestures import fit_lips
-    from lipcal.infer import sample_prior_profile
-    from tools.make_sample_videos import speaker_animation
 
-    rng = np.random.default_rng(2026)
-    profile = [sample_prior_profile(rng) for _ in range(4)][-1]
-    anim, _ = speaker_animation(profile)
+    anim, _ = _prior_speaker(4)
     sel = (anim.t >= 1.0) & (anim.t <= 4.0)
     t = anim.t[sel]
     fits = fit_lips(t, anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
@@ -365,16 +361,13 @@ def test_a_change_moved_past_the_runs_end_is_no_gesture():
         assert onsets and max(onsets) <= t[-1], (r, max(onsets))
 
 
-def _prior_speaker_block(k, label):
-    """The one-video passage's true curves of the bench's k-th prior speaker, one rate block."""
+def _prior_speaker(k):
+    """The one-video passage (animation, rate blocks) of the one-video bench's k-th prior speaker."""
     from lipcal.infer import sample_prior_profile
     from tools.make_sample_videos import speaker_animation
 
     rng = np.random.default_rng(2026)
-    profile = [sample_prior_profile(rng) for _ in range(k)][-1]
-    anim, blocks = speaker_animation(profile)
-    _, first, count, block = blocks[label]
-    return anim, first / anim.fps, (first + count) / anim.fps, block[0].regions
+    return speaker_animation([sample_prior_profile(rng) for _ in range(k)][-1])
 
 
 def test_settled_overshoot_before_a_closing_is_found():
@@ -386,7 +379,8 @@ def test_settled_overshoot_before_a_closing_is_found():
     # frames' flat directions. (The upper lip takes the lower lip's change times.)
     from lipcal.gestures import fit_lips
 
-    anim, t0, _, regions = _prior_speaker_block(4, "slow")
+    anim, blocks = _prior_speaker(4)
+    regions = blocks["slow"][3][0].regions
     sel = (anim.t >= 1.0) & (anim.t <= 4.0)
     fits = fit_lips(anim.t[sel], anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
     for r in ("lower_lip",):
@@ -409,7 +403,9 @@ def test_stiff_lip_at_a_fast_rate_keeps_its_dynamics():
     # tolerance is the bench's 15%.
     from lipcal.gestures import fit_lips
 
-    anim, t0, t1, regions = _prior_speaker_block(2, "fast")
+    anim, blocks = _prior_speaker(2)
+    _, first, _, block = blocks["fast"]
+    t0, regions = first / anim.fps, block[0].regions
     sel = (anim.t >= t0) & (anim.t < t0 + 5.1)  # the block's first repetition
     fits = fit_lips(anim.t[sel], anim.upper_lip[sel], anim.lower_lip[sel], contact_mm=0.5)
     found = [g for g in fits["lower_lip"].gestures if g.kind == "opening"]
