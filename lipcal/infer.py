@@ -1286,7 +1286,7 @@ def _infer(obs, ref, vr, *, seed, n_walkers, max_steps, block, pilot_steps, rope
             progress(pilot_steps + sampler.iteration,
                      pilot_steps + int(min(max(need, sampler.iteration), max_steps)))
         stable = old_tau is not None and np.all(np.abs(old_tau - tau) / tau < 0.05)
-        if np.all(np.isfinite(tau)) and sampler.iteration >= need and stable:
+        if sampler.iteration >= need and stable:  # need is inf unless every time is finite
             converged = True
             break
         old_tau = tau
